@@ -1,0 +1,41 @@
+# Every target works on a fresh machine: it creates the virtual environment first.
+PYTHON ?= python3
+VENV   ?= .venv
+BIN     = $(VENV)/bin
+STAMP   = $(VENV)/.installed
+SAMPLE ?= samples/Bird.mm3d
+OUT    ?= out
+
+.PHONY: install test demo lint bench tools clean
+
+$(STAMP): pyproject.toml
+	$(PYTHON) -m venv $(VENV)
+	$(BIN)/pip install --quiet --upgrade pip
+	$(BIN)/pip install --quiet -e '.[dev]'
+	touch $(STAMP)
+
+install: $(STAMP)
+
+# External tools the interop and validation tests use: Maverick Model 3D and the
+# Khronos glTF validator.
+tools:
+	bash .ci/install-tools
+
+demo: install
+	$(BIN)/mm3d2x info $(SAMPLE)
+	mkdir -p $(OUT)
+	$(BIN)/mm3d2x $(SAMPLE) $(OUT)/demo.glb
+	$(BIN)/mm3d2x $(SAMPLE) $(OUT)/demo.usda
+	$(BIN)/mm3d2x info $(OUT)/demo.glb >/dev/null 2>&1 || true
+
+test: install tools
+	$(BIN)/python -m pytest -q
+
+lint: install
+	$(BIN)/ruff check mm3d2x tests benchmarks
+
+bench: install
+	$(BIN)/python benchmarks/run.py
+
+clean:
+	rm -rf $(VENV) .cache .pytest_cache $(OUT)

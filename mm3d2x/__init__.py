@@ -1,0 +1,29 @@
+"""mm3d2x: Maverick / Misfit Model 3D (.mm3d) to glTF 2.0 and OpenUSD, and back.
+
+>>> import mm3d2x
+>>> scene, report = mm3d2x.read("model.mm3d")          # doctest: +SKIP
+>>> mm3d2x.convert("model.mm3d", "model.glb")          # doctest: +SKIP
+"""
+
+from __future__ import annotations
+
+from .anim import vertex_positions
+from .api import convert, read, write
+from .options import Options
+from .report import MM3DError, Report, ReportEntry
+from .scene import Scene
+
+__version__ = "0.1.0"
+
+__all__ = [
+    "MM3DError",
+    "Options",
+    "Report",
+    "ReportEntry",
+    "Scene",
+    "__version__",
+    "convert",
+    "read",
+    "vertex_positions",
+    "write",
+]

@@ -1,0 +1,126 @@
+"""The library entry points: read, write and convert, dispatching on file extensions.
+
+Each backend package (``mm3d2x.mm3d``, ``mm3d2x.gltf``, ``mm3d2x.usd``) provides
+``read_scene(source, *, options, report, base_dir)`` and
+``write_scene(scene, path, *, options, report)``; this module only picks one.
+"""
+
+from __future__ import annotations
+
+import importlib
+import os
+from pathlib import Path
+from typing import Any, Protocol
+
+from .options import Options
+from .report import MM3DError, Report, UsageError
+from .scene import Scene
+
+#: Extension → backend module (relative to this package).
+BACKENDS: dict[str, str] = {
+    ".mm3d": ".mm3d",
+    ".glb": ".gltf",
+    ".gltf": ".gltf",
+    ".usd": ".usd",
+    ".usda": ".usd",
+    ".usdc": ".usd",
+    ".usdz": ".usd",
+}
+
+Source = str | os.PathLike[str] | bytes
+
+
+class Backend(Protocol):
+    def read_scene(
+        self, source: Path | bytes, *, options: Options, report: Report, base_dir: Path | None
+    ) -> Scene: ...
+
+    def write_scene(self, scene: Scene, path: Path, *, options: Options, report: Report) -> None: ...
+
+
+def backend_for(path: str | os.PathLike[str], *, role: str = "input") -> Backend:
+    """The backend module handling a file name's extension."""
+    ext = Path(path).suffix.lower()
+    module = BACKENDS.get(ext)
+    if module is None:
+        known = ", ".join(sorted(BACKENDS))
+        raise UsageError(f"unsupported {role} extension {ext or '(none)'!r} (known: {known})",
+                         file=str(path))
+    return importlib.import_module(module, __package__)  # type: ignore[return-value]
+
+
+def _options(options: Options | None, kwargs: dict[str, Any]) -> Options:
+    if options is not None and kwargs:
+        raise UsageError("pass either options= or keyword options, not both")
+    if options is not None:
+        options.validate()
+        return options
+    return Options.from_kwargs(**kwargs)
+
+
+def read(
+    source: Source,
+    *,
+    base_dir: str | os.PathLike[str] | None = None,
+    format: str = ".mm3d",
+    options: Options | None = None,
+    **kwargs: Any,
+) -> tuple[Scene, Report]:
+    """Read a model into a :class:`~mm3d2x.scene.Scene`.
+
+    ``source`` is a path, or the file's bytes (then ``format`` names the format by
+    extension, MM3D by default, and ``base_dir`` is where textures are looked up).
+    Returns the scene and the :class:`~mm3d2x.report.Report` of what was noticed.
+    Raises :class:`~mm3d2x.report.MM3DError` on bad input.
+    """
+    opts = _options(options, kwargs)
+    if isinstance(source, (bytes, bytearray, memoryview)):
+        report = Report(file="<bytes>")
+        backend = backend_for("x" + format if format.startswith(".") else "x." + format)
+        data: Path | bytes = bytes(source)
+        base = Path(base_dir) if base_dir is not None else None
+    else:
+        path = Path(source)
+        report = Report(file=str(path))
+        backend = backend_for(path)
+        data = path
+        base = Path(base_dir) if base_dir is not None else path.parent
+    try:
+        scene = backend.read_scene(data, options=opts, report=report, base_dir=base)
+    except MM3DError as exc:
+        raise exc.with_file(report.file or "")
+    return scene, report
+
+
+def write(
+    scene: Scene,
+    path: str | os.PathLike[str],
+    *,
+    options: Options | None = None,
+    **kwargs: Any,
+) -> Report:
+    """Write a scene; the format follows the extension of ``path``. The output appears
+    completely or not at all."""
+    opts = _options(options, kwargs)
+    target = Path(path)
+    report = Report(file=str(target))
+    backend = backend_for(target, role="output")
+    backend.write_scene(scene, target, options=opts, report=report)
+    return report
+
+
+def convert(
+    src: str | os.PathLike[str],
+    dst: str | os.PathLike[str],
+    *,
+    options: Options | None = None,
+    **kwargs: Any,
+) -> Report:
+    """Convert ``src`` to ``dst`` (formats by extension) with the CLI's options in snake
+    case, e.g. ``convert("a.mm3d", "a.glb", scale=0.01, clips=["walk"])``."""
+    opts = _options(options, kwargs)
+    backend_for(dst, role="output")  # fail on a bad output name before reading
+    scene, report = read(src, options=opts)
+    out = write(scene, dst, options=opts)
+    report.extend(out)
+    return report

@@ -1,0 +1,76 @@
+"""Options shared by the command line, :func:`mm3d2x.convert` and the backends.
+
+The CLI flag ``--some-option`` is the keyword ``some_option`` here and in the API.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, fields
+from pathlib import Path
+from typing import Any, Literal
+
+from .report import UsageError
+
+NormalsMode = Literal["final", "vn"]
+VertexAnimMode = Literal["step", "linear", "none"]
+UsdClipLayout = Literal["timeline", "variants"]
+
+
+@dataclass
+class Options:
+    """Every conversion option, with its default."""
+
+    #: Multiply positions (and joint/point translations) by this factor.
+    scale: float = 1.0
+    #: Corner normals to export: the editor's blended ``final`` or the exporters' ``vn``.
+    normals: NormalsMode = "final"
+    #: Also write NORMAL morph targets for frame clips (glTF).
+    morph_normals: bool = False
+    #: How frame clips are written (glTF): stepped, interpolated or not at all.
+    vertex_anim: VertexAnimMode = "step"
+    #: Clip selectors (ids, names, ``skeletal:NAME`` / ``frame:NAME``); None = all.
+    clips: list[str] | None = None
+    #: Extra folders searched for textures after the model's own folder.
+    texture_dir: list[Path] = field(default_factory=list)
+    #: Loop pre-1.7 clips, as the program that wrote them did.
+    legacy_loop: bool = True
+    #: Frame rate used when resampling foreign animations (glTF/USD import).
+    fps: float = 30.0
+    #: USD: all clips on one timeline, or one variant per clip.
+    usd_clips: UsdClipLayout = "timeline"
+    #: USD stage metersPerUnit.
+    meters_per_unit: float = 1.0
+    #: USD: hold stepped values with a duplicate sample just before the next frame.
+    usd_step_hold: bool = True
+    #: usdz: also satisfy ARKit's packaging rules.
+    arkit: bool = False
+
+    @classmethod
+    def from_kwargs(cls, **kwargs: Any) -> Options:
+        """Build options from keyword arguments, rejecting unknown names."""
+        known = {f.name for f in fields(cls)}
+        unknown = sorted(set(kwargs) - known)
+        if unknown:
+            raise UsageError(f"unknown option(s): {', '.join(unknown)}")
+        opts = cls(**kwargs)
+        opts.validate()
+        return opts
+
+    def validate(self) -> None:
+        if not (self.scale > 0 and self.scale < float("inf")):
+            raise UsageError(f"scale must be a positive number, not {self.scale!r}")
+        if self.normals not in ("final", "vn"):
+            raise UsageError(f"normals must be 'final' or 'vn', not {self.normals!r}")
+        if self.vertex_anim not in ("step", "linear", "none"):
+            raise UsageError(f"vertex_anim must be step, linear or none, not {self.vertex_anim!r}")
+        if self.usd_clips not in ("timeline", "variants"):
+            raise UsageError(f"usd_clips must be timeline or variants, not {self.usd_clips!r}")
+        if not (self.fps > 0 and self.fps < float("inf")):
+            raise UsageError(f"fps must be a positive number, not {self.fps!r}")
+        if not (self.meters_per_unit > 0):
+            raise UsageError("meters_per_unit must be positive")
+        if isinstance(self.texture_dir, (str, Path)):
+            self.texture_dir = [Path(self.texture_dir)]
+        self.texture_dir = [Path(p) for p in self.texture_dir]
+        if isinstance(self.clips, str):
+            self.clips = [c for c in self.clips.split(",") if c]

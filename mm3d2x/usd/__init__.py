@@ -1,0 +1,1 @@
+"""OpenUSD backend (.usda, .usdc, .usdz)."""
