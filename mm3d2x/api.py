@@ -105,6 +105,11 @@ def write(
     target = Path(path)
     report = Report(file=str(target))
     backend = backend_for(target, role="output")
+    if opts.clips is not None:
+        try:
+            scene.select_clips(opts.clips)
+        except KeyError as exc:
+            raise UsageError(f"{exc.args[0]} (see 'mm3d2x info' for the clip list)") from exc
     backend.write_scene(scene, target, options=opts, report=report)
     return report
 

@@ -1,0 +1,7 @@
+"""``python -m mm3d2x`` runs the command line."""
+
+import sys
+
+from .cli import main
+
+sys.exit(main())

@@ -1,0 +1,188 @@
+"""Command line: ``mm3d2x IN OUT [options]`` and ``mm3d2x info FILE [--json]``.
+
+Exit codes: 0 success (warnings allowed), 1 bad input, 2 usage, 3 output not writable.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+
+from . import __version__
+from .api import BACKENDS, read, write
+from .atomic import staged_output
+from .options import Options
+from .report import MM3DError, OutputError, Report, UsageError
+
+EXIT_OK, EXIT_INPUT, EXIT_USAGE, EXIT_OUTPUT = 0, 1, 2, 3
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str) -> None:  # type: ignore[override]
+        self.print_usage(sys.stderr)
+        print(f"{self.prog}: error: {message}", file=sys.stderr)
+        raise SystemExit(EXIT_USAGE)
+
+
+def _convert_parser() -> argparse.ArgumentParser:
+    formats = ", ".join(sorted(BACKENDS))
+    p = _Parser(
+        prog="mm3d2x",
+        description=f"Convert 3D models between MM3D, glTF 2.0 and OpenUSD ({formats}). "
+        "The output format follows OUT's extension. "
+        "'mm3d2x info FILE' describes a file instead.",
+    )
+    p.add_argument("--version", action="version", version=f"mm3d2x {__version__}")
+    p.add_argument("input", metavar="IN", help="model to read (.mm3d, .glb, .gltf, .usd[acz])")
+    p.add_argument("output", metavar="OUT", help="file to write; format by extension")
+    g = p.add_argument_group("geometry")
+    g.add_argument("--scale", type=float, default=1.0, help="multiply positions (default 1)")
+    g.add_argument("--normals", choices=("final", "vn"), default="final",
+                   help="corner normals: the editor's 'final' (default) or the exporters' 'vn'")
+    g.add_argument("--texture-dir", action="append", default=[], metavar="DIR", type=Path,
+                   help="extra folder searched for textures after the model's own (repeatable)")
+    a = p.add_argument_group("animation")
+    a.add_argument("--clips", metavar="SEL,...",
+                   help="only these clips: ids (skeletal_0, frame_1), names, skeletal:NAME or frame:NAME")
+    a.add_argument("--no-legacy-loop", dest="legacy_loop", action="store_false",
+                   help="pre-1.7 files: do not loop clips (today's program) instead of looping them")
+    a.add_argument("--vertex-anim", choices=("step", "linear", "none"), default="step",
+                   help="glTF frame clips: stepped (default), interpolated or left out")
+    a.add_argument("--morph-normals", action="store_true", help="glTF: also write NORMAL morph targets")
+    a.add_argument("--fps", type=float, default=30.0,
+                   help="frame rate for resampling glTF/USD animations on import (default 30)")
+    u = p.add_argument_group("USD")
+    u.add_argument("--usd-clips", choices=("timeline", "variants"), default="timeline",
+                   help="all clips end to end on one timeline (default) or one variant per clip")
+    u.add_argument("--meters-per-unit", type=float, default=1.0, help="stage metersPerUnit (default 1)")
+    u.add_argument("--no-usd-step-hold", dest="usd_step_hold", action="store_false",
+                   help="do not add hold samples before stepped changes")
+    u.add_argument("--arkit", action="store_true", help="usdz: also follow ARKit's rules")
+    o = p.add_argument_group("output")
+    o.add_argument("--report", type=Path, metavar="FILE.json", help="write the report as JSON")
+    o.add_argument("-q", "--quiet", action="store_true", help="print nothing but errors")
+    o.add_argument("-v", "--verbose", action="store_true", help="also print informational notes")
+    return p
+
+
+def _info_parser() -> argparse.ArgumentParser:
+    p = _Parser(prog="mm3d2x info", description="Describe a model file: sections, counts, "
+                "joints, clips, materials and textures, warnings.")
+    p.add_argument("file", metavar="FILE")
+    p.add_argument("--json", action="store_true", help="machine-readable output (schema in README)")
+    p.add_argument("--texture-dir", action="append", default=[], metavar="DIR", type=Path)
+    p.add_argument("--no-legacy-loop", dest="legacy_loop", action="store_false")
+    return p
+
+
+def _print_report(report: Report, *, quiet: bool, verbose: bool) -> None:
+    if quiet:
+        return
+    for entry in report:
+        if entry.severity == "info" and not verbose:
+            continue
+        print(str(entry), file=sys.stderr)
+
+
+def _write_report(path: Path, report: Report, error: MM3DError | None) -> None:
+    doc = report.to_dict()
+    doc["ok"] = error is None
+    if error is not None:
+        doc["error"] = {
+            "type": type(error).__name__,
+            "message": str(error),
+            "file": error.file,
+            "section": error.section,
+            "offset": error.offset,
+        }
+    with staged_output(path) as stage:
+        stage.write_bytes(path.name, (json.dumps(doc, indent=2, ensure_ascii=False) + "\n").encode())
+
+
+def _run_info(argv: Sequence[str]) -> int:
+    args = _info_parser().parse_args(argv)
+    from .info import describe, format_text
+
+    try:
+        scene, report = read(args.file, texture_dir=args.texture_dir)
+        doc = describe(scene, report, legacy_loop=args.legacy_loop)
+    except MM3DError as exc:
+        print(f"mm3d2x: error: {exc}", file=sys.stderr)
+        return exc.exit_code
+    except OSError as exc:
+        print(f"mm3d2x: error: {args.file}: {exc.strerror or exc}", file=sys.stderr)
+        return EXIT_INPUT
+    if args.json:
+        print(json.dumps(doc, indent=2, ensure_ascii=False))
+    else:
+        print(format_text(doc))
+    return EXIT_OK
+
+
+def _run_convert(argv: Sequence[str]) -> int:
+    args = _convert_parser().parse_args(argv)
+    report = Report(file=args.input)
+    error: MM3DError | None = None
+    try:
+        options = Options.from_kwargs(
+            scale=args.scale,
+            normals=args.normals,
+            morph_normals=args.morph_normals,
+            vertex_anim=args.vertex_anim,
+            clips=args.clips,
+            texture_dir=args.texture_dir,
+            legacy_loop=args.legacy_loop,
+            fps=args.fps,
+            usd_clips=args.usd_clips,
+            meters_per_unit=args.meters_per_unit,
+            usd_step_hold=args.usd_step_hold,
+            arkit=args.arkit,
+        )
+        from .api import backend_for
+
+        backend_for(args.output, role="output")
+        if Path(args.input).resolve() == Path(args.output).resolve():
+            raise UsageError("input and output are the same file", file=args.output)
+        try:
+            scene, report = read(args.input, options=options)
+        except OSError as exc:
+            raise MM3DError(f"cannot read: {exc.strerror or exc}", file=args.input) from exc
+        try:
+            report.extend(write(scene, args.output, options=options))
+        except OSError as exc:
+            raise OutputError(f"cannot write: {exc.strerror or exc}", file=args.output) from exc
+    except MM3DError as exc:
+        error = exc
+    _print_report(report, quiet=args.quiet, verbose=args.verbose)
+    if args.report is not None:
+        try:
+            _write_report(args.report, report, error)
+        except MM3DError as exc:
+            print(f"mm3d2x: error: {exc}", file=sys.stderr)
+            return exc.exit_code
+    if error is not None:
+        print(f"mm3d2x: error: {error}", file=sys.stderr)
+        return error.exit_code
+    return EXIT_OK
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the ``mm3d2x`` command; returns the exit code."""
+    args = list(sys.argv[1:] if argv is None else argv)
+    try:
+        if args and args[0] == "info":
+            return _run_info(args[1:])
+        if args and args[0] == "convert":
+            args = args[1:]
+        return _run_convert(args)
+    except SystemExit as exc:  # argparse's --help / --version / usage errors
+        return int(exc.code) if isinstance(exc.code, int) else EXIT_USAGE
+    except KeyboardInterrupt:
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

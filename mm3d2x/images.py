@@ -1,0 +1,111 @@
+"""Texture images prepared for export: PNG and JPEG files pass through byte for byte,
+every other format Pillow reads (TGA, PCX, BMP, …) is re-encoded once as PNG.
+
+Both the glTF and the USD backend embed or copy what :func:`load_export_image` returns.
+"""
+
+from __future__ import annotations
+
+import io
+import threading
+from dataclasses import dataclass
+from pathlib import Path
+
+from .report import FormatError
+
+_PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
+_JPEG_MAGIC = b"\xff\xd8\xff"
+
+
+class ImageError(FormatError):
+    """A texture image that cannot be read or converted."""
+
+
+@dataclass(frozen=True)
+class ExportImage:
+    """An image ready to embed: encoded bytes plus what renderers need to know."""
+
+    data: bytes
+    mime_type: str  # "image/png" | "image/jpeg"
+    suffix: str  # ".png" | ".jpg"
+    has_alpha_channel: bool
+    #: Some pixel has alpha < 255 (what makes the program draw it blended).
+    has_transparency: bool
+    width: int
+    height: int
+
+
+_cache: dict[tuple[str, int, int], ExportImage] = {}
+_cache_lock = threading.Lock()
+
+
+def load_export_image(path: Path) -> ExportImage:
+    """The export form of an image file (cached by resolved path, mtime and size).
+
+    Raises :class:`ImageError` when the file cannot be read or decoded.
+    """
+    path = Path(path)
+    try:
+        resolved = path.resolve()
+        st = resolved.stat()
+    except OSError as exc:
+        raise ImageError(f"cannot read image: {exc.strerror or exc}", file=str(path)) from exc
+    key = (str(resolved), st.st_mtime_ns, st.st_size)
+    with _cache_lock:
+        hit = _cache.get(key)
+    if hit is not None:
+        return hit
+    try:
+        raw = resolved.read_bytes()
+    except OSError as exc:
+        raise ImageError(f"cannot read image: {exc.strerror or exc}", file=str(path)) from exc
+    image = _convert(raw, str(path))
+    with _cache_lock:
+        _cache[key] = image
+    return image
+
+
+def _convert(raw: bytes, name: str) -> ExportImage:
+    from PIL import Image, UnidentifiedImageError
+
+    try:
+        with Image.open(io.BytesIO(raw)) as img:
+            img.load()
+            has_channel = _has_alpha_channel(img)
+            transparent = has_channel and _has_transparency(img)
+            width, height = img.size
+            if raw.startswith(_PNG_MAGIC) and img.format == "PNG":
+                return ExportImage(raw, "image/png", ".png", has_channel, transparent,
+                                   width, height)
+            if raw.startswith(_JPEG_MAGIC) and img.format == "JPEG":
+                return ExportImage(raw, "image/jpeg", ".jpg", False, False, width, height)
+            data = _encode_png(img, has_channel)
+    except (UnidentifiedImageError, OSError, ValueError, SyntaxError, EOFError) as exc:
+        raise ImageError(f"cannot decode image: {exc}", file=name) from exc
+    except Image.DecompressionBombError as exc:  # pragma: no cover - huge inputs only
+        raise ImageError(f"image too large: {exc}", file=name) from exc
+    return ExportImage(data, "image/png", ".png", has_channel, transparent, width, height)
+
+
+def _has_alpha_channel(img) -> bool:  # type: ignore[no-untyped-def]
+    return "A" in img.getbands() or "transparency" in img.info or img.mode == "PA"
+
+
+def _has_transparency(img) -> bool:  # type: ignore[no-untyped-def]
+    alpha = img.convert("RGBA").getchannel("A")
+    low, _high = alpha.getextrema()
+    return bool(low < 255)
+
+
+def _encode_png(img, keep_alpha: bool) -> bytes:  # type: ignore[no-untyped-def]
+    # Normalise to modes every glTF/USD consumer decodes (8-bit L/LA/RGB/RGBA).
+    if img.mode in ("1", "L", "LA", "RGB", "RGBA"):
+        target = img if img.mode != "1" else img.convert("L")
+    elif img.mode in ("I;16", "I", "F"):
+        target = img.convert("L")
+    else:
+        target = img.convert("RGBA" if keep_alpha else "RGB")
+    out = io.BytesIO()
+    # No metadata chunks: identical input gives identical bytes.
+    target.save(out, format="PNG", optimize=False, compress_level=6)
+    return out.getvalue()

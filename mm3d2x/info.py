@@ -1,0 +1,241 @@
+"""``mm3d2x info``: what a model file holds, as text for people or JSON for scripts.
+
+The JSON layout is versioned by :data:`INFO_SCHEMA`; README.md documents it. Fields are
+only ever added within one schema version.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+from . import anim
+from .report import Report
+from .scene import MaterialShading, Scene
+
+INFO_SCHEMA = 1
+
+_COUNT_KEYS = (
+    "vertices",
+    "triangles",
+    "groups",
+    "materials",
+    "textures",
+    "joints",
+    "points",
+    "skeletal_clips",
+    "frame_clips",
+)
+
+
+def _finite(value: float) -> float | None:
+    """JSON has no NaN/inf: such stored values are shown as null."""
+    return float(value) if math.isfinite(value) else None
+
+
+def _actual_counts(scene: Scene) -> dict[str, int]:
+    return {
+        "vertices": scene.vertex_count,
+        "triangles": scene.triangle_count,
+        "groups": len(scene.groups),
+        "materials": len(scene.materials),
+        "textures": len(scene.textures),
+        "joints": len(scene.joints),
+        "points": len(scene.points),
+        "skeletal_clips": len(scene.skeletal_clips),
+        "frame_clips": len(scene.frame_clips),
+    }
+
+
+def describe(scene: Scene, report: Report, *, legacy_loop: bool = True) -> dict[str, Any]:
+    """The ``--json`` document for a scene read with ``report``."""
+    actual = _actual_counts(scene)
+    declared = scene.source.declared_counts
+    counts = {k: int(declared.get(k, actual[k])) if declared else actual[k] for k in _COUNT_KEYS}
+    scratch = Report(file=report.file)  # evaluator notes (fps fallbacks...) for this listing
+    parents = anim.joint_parents(scene, scratch) if scene.joints else []
+    joints = [
+        {
+            "index": i,
+            "name": j.name,
+            "parent": int(j.parent),
+            "effective_parent": int(parents[i]),
+            "rotation": [float(v) for v in j.rotation],
+            "translation": [float(v) for v in j.translation],
+        }
+        for i, j in enumerate(scene.joints)
+    ]
+    clips = []
+    for cid, clip in scene.clips():
+        entry: dict[str, Any] = {
+            "id": cid,
+            "name": clip.name,
+            "kind": clip.kind,
+            "fps": _finite(clip.fps),
+            "effective_fps": anim.clip_fps(clip, scratch),
+            "frames": int(clip.frame_count),
+            "duration": anim.clip_duration(clip, scratch),
+            "loop": bool(clip.loop),
+            "effective_loop": anim.effective_loop(scene, clip, legacy_loop=legacy_loop),
+        }
+        if clip.kind == "skeletal":
+            entry["rotation_keys"] = sum(len(k.rotation) for k in clip.keys.values())
+            entry["translation_keys"] = sum(len(k.translation) for k in clip.keys.values())
+            entry["animated_joints"] = sorted(int(j) for j in clip.keys)
+        clips.append(entry)
+    textures = [
+        {"index": i, "path": t.path, "resolved": str(t.resolved) if t.resolved else None,
+         "found": t.resolved is not None}
+        for i, t in enumerate(scene.textures)
+    ]
+    materials = []
+    for i, m in enumerate(scene.materials):
+        tex = scene.textures[m.texture] if m.texture is not None else None
+        materials.append(
+            {
+                "index": i,
+                "name": m.name,
+                "shading": MaterialShading(m.shading).name.lower(),
+                "diffuse": [float(v) for v in m.diffuse],
+                "shininess": _finite(m.shininess),
+                "clamp_s": m.clamp_s,
+                "clamp_t": m.clamp_t,
+                "texture": None
+                if tex is None
+                else {
+                    "index": m.texture,
+                    "path": tex.path,
+                    "resolved": str(tex.resolved) if tex.resolved else None,
+                    "found": tex.resolved is not None,
+                },
+            }
+        )
+    groups = [
+        {
+            "index": i,
+            "name": g.name,
+            "triangles": int(g.triangles.size),
+            "material": g.material,
+            "smoothness": g.smoothness,
+            "smooth_angle": g.smooth_angle,
+        }
+        for i, g in enumerate(scene.groups)
+    ]
+    points = [
+        {
+            "index": i,
+            "name": p.name,
+            "position": [float(v) for v in p.position],
+            "joints": [int(j) for j in scene.point_influences.joints[i] if j >= 0]
+            if i < len(scene.point_influences)
+            else [],
+        }
+        for i, p in enumerate(scene.points)
+    ]
+    sections = [
+        {
+            "name": s.name,
+            "type": s.type_word,
+            "code": s.code,
+            "offset": s.offset,
+            "count": s.count,
+            "element_size": s.element_size,
+            "size": s.size,
+        }
+        for s in scene.source.sections
+    ]
+    return {
+        "schema": INFO_SCHEMA,
+        "file": str(scene.source.path) if scene.source.path else report.file,
+        "format": scene.source.format,
+        "version": scene.source.version,
+        "name": scene.name,
+        "counts": counts,
+        "sections": sections,
+        "joints": joints,
+        "clips": clips,
+        "groups": groups,
+        "materials": materials,
+        "textures": textures,
+        "points": points,
+        "metadata": [[k, v] for k, v in scene.metadata],
+        "warnings": [
+            {
+                "severity": e.severity,
+                "code": e.code,
+                "message": e.message,
+                "section": e.section,
+                "offset": e.offset,
+            }
+            for e in list(report) + list(scratch)
+            if e.severity != "info"
+        ],
+    }
+
+
+def _joint_tree_lines(doc: dict[str, Any]) -> list[str]:
+    children: dict[int, list[int]] = {}
+    for j in doc["joints"]:
+        children.setdefault(j["effective_parent"], []).append(j["index"])
+    lines: list[str] = []
+
+    def walk(index: int, depth: int) -> None:
+        joint = doc["joints"][index]
+        lines.append(f"    {'  ' * depth}{joint['name'] or '(unnamed)'} [{index}]")
+        for child in children.get(index, []):
+            walk(child, depth + 1)
+
+    for root in children.get(-1, []):
+        walk(root, 0)
+    return lines
+
+
+def format_text(doc: dict[str, Any]) -> str:
+    """A readable summary of :func:`describe`'s document."""
+    c = doc["counts"]
+    out = [
+        f"{doc['file']}: {doc['format'].upper()} {doc['version']}",
+        "  counts: " + ", ".join(f"{k.replace('_', ' ')} {c[k]}" for k in _COUNT_KEYS),
+    ]
+    if doc["sections"]:
+        out.append("  sections:")
+        for s in doc["sections"]:
+            size = f", element size {s['element_size']}" if s["element_size"] is not None else ""
+            count = f", count {s['count']}" if s["count"] is not None else ""
+            out.append(
+                f"    0x{s['type']:04X} {s['name']:<24} offset {s['offset']}{count}{size}"
+            )
+    if doc["joints"]:
+        out.append("  joints:")
+        out.extend(_joint_tree_lines(doc))
+    if doc["clips"]:
+        out.append("  clips:")
+        for cl in doc["clips"]:
+            loop = "loop" if cl["effective_loop"] else "once"
+            stored = "" if cl["loop"] == cl["effective_loop"] else f" (stored loop={int(cl['loop'])})"
+            keys = ""
+            if cl["kind"] == "skeletal":
+                keys = f", {cl['rotation_keys']} rotation + {cl['translation_keys']} translation keys"
+            fps = cl["fps"] if cl["fps"] is not None else "invalid"
+            out.append(
+                f"    {cl['id']:<12} {cl['kind']:<8} {cl['name']!r}: {cl['frames']} frames @ {fps} fps, "
+                f"{cl['duration']:.3f} s, {loop}{stored}{keys}"
+            )
+    if doc["materials"]:
+        out.append("  materials:")
+        for m in doc["materials"]:
+            tex = m["texture"]
+            t = ""
+            if tex is not None:
+                t = f", texture {tex['path']!r} " + ("found" if tex["found"] else "MISSING")
+            out.append(f"    [{m['index']}] {m['name']!r} ({m['shading']}){t}")
+    if doc["points"]:
+        out.append("  points: " + ", ".join(repr(p["name"]) for p in doc["points"]))
+    if doc["metadata"]:
+        out.append("  metadata: " + ", ".join(f"{k}={v}" for k, v in doc["metadata"]))
+    if doc["warnings"]:
+        out.append(f"  warnings ({len(doc['warnings'])}):")
+        for w in doc["warnings"]:
+            where = f" [{w['section']} @ {w['offset']}]" if w["section"] else ""
+            out.append(f"    {w['severity']}: {w['message']}{where} ({w['code']})")
+    return "\n".join(out)
