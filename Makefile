@@ -3,7 +3,7 @@ PYTHON ?= python3
 VENV   ?= .venv
 BIN     = $(VENV)/bin
 STAMP   = $(VENV)/.installed
-SAMPLE ?= samples/Bird.mm3d
+SAMPLE ?= samples/cally/cally.mm3d
 OUT    ?= out
 
 .PHONY: install test demo lint bench tools clean
@@ -24,9 +24,10 @@ tools:
 demo: install
 	$(BIN)/mm3d2x info $(SAMPLE)
 	mkdir -p $(OUT)
-	$(BIN)/mm3d2x $(SAMPLE) $(OUT)/demo.glb
-	$(BIN)/mm3d2x $(SAMPLE) $(OUT)/demo.usda
-	$(BIN)/mm3d2x info $(OUT)/demo.glb >/dev/null 2>&1 || true
+	$(BIN)/mm3d2x $(SAMPLE) $(OUT)/cally.glb
+	$(BIN)/mm3d2x $(SAMPLE) $(OUT)/cally.usdz
+	$(BIN)/mm3d2x samples/faerie/faerie.mm3d $(OUT)/faerie.glb
+	@echo "wrote: $$(ls $(OUT))"
 
 test: install tools
 	$(BIN)/python -m pytest -q
