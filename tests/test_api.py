@@ -1,0 +1,66 @@
+"""The library surface: read / write / convert dispatch, options, errors."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from conftest import shared_sample
+
+import mm3d2x
+from mm3d2x.report import MM3DError, UnsupportedVersionError, UsageError
+
+
+def test_read_path_and_bytes_agree_and_bytes_use_base_dir() -> None:
+    path = shared_sample("ms3d_bird")
+    scene_a, report_a = mm3d2x.read(path)
+    scene_b, _ = mm3d2x.read(path.read_bytes(), base_dir=path.parent)
+    scene_c, report_c = mm3d2x.read(path.read_bytes())
+    assert np.array_equal(scene_a.positions, scene_b.positions)
+    assert scene_a.textures[0].resolved == scene_b.textures[0].resolved == path.parent / "Bird_Skin.png"
+    assert scene_c.textures[0].resolved is None  # bytes without base_dir: nowhere to look
+    assert report_c.has("texture-missing") and not report_a.has("texture-missing")
+
+
+def test_errors_name_the_file(tmp_path: Path) -> None:
+    bad = tmp_path / "x.mm3d"
+    bad.write_bytes(b"MM3D2020" + bytes(30))
+    with pytest.raises(UnsupportedVersionError) as info:
+        mm3d2x.read(bad)
+    assert "x.mm3d" in str(info.value) and "MM3D2020" in str(info.value)
+    assert isinstance(info.value, MM3DError)
+
+
+def test_unknown_option_and_extension_are_usage_errors(tmp_path: Path) -> None:
+    src = shared_sample("ms3d_bird")
+    with pytest.raises(UsageError):
+        mm3d2x.convert(src, tmp_path / "a.glb", no_such_option=1)
+    with pytest.raises(UsageError):
+        mm3d2x.convert(src, tmp_path / "a.obj")
+    with pytest.raises(UsageError):
+        mm3d2x.convert(src, tmp_path / "a.glb", clips=["not a clip"])
+    assert not list(tmp_path.iterdir())
+
+
+def test_write_dispatches_on_extension(tmp_path: Path) -> None:
+    scene, _ = mm3d2x.read(shared_sample("mm3d_model_equal_test"))
+    for suffix, magic in ((".mm3d", b"MISFIT3D"), (".glb", b"glTF"), (".usdc", b"PXR-USDC")):
+        out = tmp_path / ("m" + suffix)
+        report = mm3d2x.write(scene, out)
+        assert isinstance(report, mm3d2x.Report)
+        assert out.read_bytes()[: len(magic)] == magic
+
+
+def test_vertex_positions_selects_clip_kinds() -> None:
+    scene, _ = mm3d2x.read(shared_sample("mm3d_model_equal_test"))
+    # "rotate" names both a skeletal and a frame clip: the plain name means the skeletal one.
+    t = 3 / 15
+    skel = mm3d2x.vertex_positions(scene, "rotate", t)
+    explicit = mm3d2x.vertex_positions(scene, "skeletal:rotate", t)
+    frame = mm3d2x.vertex_positions(scene, "frame:rotate", t)
+    assert np.array_equal(skel, explicit)
+    assert np.allclose(frame, scene.frame_clips[1].positions[3])
+    # The 2008 program baked the frame clip from the skeletal one (spec §12.2).
+    assert np.abs(skel - frame).max() < 2e-5
