@@ -1,0 +1,90 @@
+"""Clip timing (spec 5.2, 5.5, 7, 13 #39) and which joints clips animate."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ..report import Report
+from ..scene import Clip, FrameClip, Scene
+
+#: Frame rates substituted for unusable stored ones (fps <= 0, NaN, inf).
+FALLBACK_SKELETAL_FPS = 30.0
+FALLBACK_FRAME_FPS = 10.0
+#: First MM3D minor version that stores a per-clip loop bit.
+LOOP_BIT_MINOR_VERSION = 7
+
+
+def clip_fps(clip: Clip, report: Report | None = None) -> float:
+    """The clip's fps, or the fallback (30 skeletal, 10 frame) when unusable."""
+    fps = float(clip.fps)
+    if math.isfinite(fps) and fps > 0.0:
+        return fps
+    fallback = FALLBACK_FRAME_FPS if isinstance(clip, FrameClip) else FALLBACK_SKELETAL_FPS
+    if report is not None:
+        report.warn("clip-fps-invalid",
+                    f"{clip.kind} clip {clip.name!r} has fps {fps!r}; using {fallback:g}",
+                    section="animations")
+    return fallback
+
+
+def clip_duration(clip: Clip, report: Report | None = None) -> float:
+    """``T = frame_count / fps`` seconds."""
+    return max(int(clip.frame_count), 0) / clip_fps(clip, report)
+
+
+def _mm3d_minor_version(scene: Scene) -> int | None:
+    if scene.source.format.lower() != "mm3d":
+        return None
+    parts = str(scene.source.version).strip().split(".")
+    try:
+        return int(parts[1]) if len(parts) > 1 else None
+    except ValueError:
+        return None
+
+
+def effective_loop(scene: Scene, clip: Clip, *, legacy_loop: bool = True) -> bool:
+    """Whether a clip loops: the stored bit, or True for pre-1.7 files when
+    ``legacy_loop`` (the program that wrote them looped by default)."""
+    if clip.loop:
+        return True
+    if not legacy_loop:
+        return False
+    minor = _mm3d_minor_version(scene)
+    return minor is not None and minor < LOOP_BIT_MINOR_VERSION
+
+
+def animated_joints(scene: Scene) -> np.ndarray:
+    """Sorted indices of every joint any skeletal clip has a key for."""
+    count = len(scene.joints)
+    found: set[int] = set()
+    for clip in scene.skeletal_clips:
+        for j, keys in clip.keys.items():
+            if 0 <= int(j) < count and (len(keys.rotation) or len(keys.translation)):
+                found.add(int(j))
+    return np.array(sorted(found), dtype=np.int64)
+
+
+def wrap_skeletal_frames(frames: np.ndarray, frame_count: int, loop: bool) -> np.ndarray:
+    """Playback time (in frames) → time evaluated (spec 5.5).
+
+    Looping: while t > N, t −= N (so t == N is kept); negative times wrap into [0, N).
+    Non-looping: clamped to [0, N] — after the end the last pose holds.
+    """
+    n = float(frame_count)
+    f = np.asarray(frames, dtype=np.float64)
+    if not loop:
+        return np.clip(f, 0.0, n)
+    over = f > n
+    wrapped = f - n * (np.ceil(f / n) - 1.0)
+    f = np.where(over, wrapped, f)
+    return np.where(f < 0.0, np.mod(f, n), f)
+
+
+def snap_frames(frames: np.ndarray) -> np.ndarray:
+    """Times f/fps come back from ``t·fps`` one rounding step off f; snap them so
+    keys switch exactly at their frame (tolerance 1e-9 frames, far below δ)."""
+    f = np.asarray(frames, dtype=np.float64)
+    r = np.round(f)
+    return np.where(np.abs(f - r) <= 1e-9 * np.maximum(1.0, np.abs(f)), r, f)

@@ -1,0 +1,46 @@
+"""Posed geometry of a scene under any clip at one time (what the editor draws)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..scene import Clip, FrameClip, Scene
+from .frames import frame_index, frame_point_matrices, frame_positions
+from .pose import skeletal_world_matrices
+from .skinning import pose_points, rest_point_matrices, skin_positions
+
+
+def _resolve(scene: Scene, clip: str | Clip) -> Clip:
+    try:
+        return scene.find_clip(clip)[1]
+    except KeyError:
+        if isinstance(clip, str):
+            raise
+        return clip  # a clip object not stored in the scene is still usable
+
+
+def vertex_positions(
+    scene: Scene, clip: str | Clip, t: float, *, legacy_loop: bool = True
+) -> np.ndarray:
+    """The scene's vertices (V, 3) posed by a clip at ``t`` seconds, as the program
+    draws them. ``clip``: an id, a clip object, a name, ``skeletal:NAME``/``frame:NAME``."""
+    c = _resolve(scene, clip)
+    if isinstance(c, FrameClip):
+        f = frame_index(scene, c, t, legacy_loop=legacy_loop)
+        if f is None or f >= c.positions.shape[0]:
+            return np.asarray(scene.positions, dtype=np.float64).copy()
+        return frame_positions(c, f).copy()
+    world = skeletal_world_matrices(scene, c, np.array([t]), legacy_loop=legacy_loop)[0]
+    return skin_positions(scene, world)
+
+
+def point_transforms(
+    scene: Scene, clip: str | Clip, t: float, *, legacy_loop: bool = True
+) -> np.ndarray:
+    """(P, 4, 4) point transforms under a clip at ``t`` seconds."""
+    c = _resolve(scene, clip)
+    if isinstance(c, FrameClip):
+        f = frame_index(scene, c, t, legacy_loop=legacy_loop)
+        return rest_point_matrices(scene) if f is None else frame_point_matrices(scene, c, f)
+    world = skeletal_world_matrices(scene, c, np.array([t]), legacy_loop=legacy_loop)[0]
+    return pose_points(scene, world)

@@ -1,0 +1,194 @@
+"""Skeletal poses (spec 5.3–5.6): every track of a clip evaluated at many times at once.
+
+Keys of all tracks are packed into one sorted array (track index × stride + frame),
+so one ``np.searchsorted`` finds the current key of every (time, track) pair.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..scene import Scene, SkeletalClip
+from .clips import clip_fps, effective_loop, snap_frames, wrap_skeletal_frames
+from .rotations import (
+    compose_matrix,
+    euler_to_matrix,
+    euler_to_quat,
+    quat_multiply,
+    quat_nlerp,
+)
+from .skeleton import compose_hierarchy, joint_parents
+
+
+@dataclass
+class LocalPose:
+    """Local joint transforms at n times: ``translations`` (n, J, 3), ``rotations``
+    (n, J, 4) quaternions (x, y, z, w); rest · key composed (spec 5.4)."""
+
+    translations: np.ndarray
+    rotations: np.ndarray
+
+
+@dataclass
+class PackedTracks:
+    """One kind of track (rotation or translation) of every keyed joint of a clip."""
+
+    joints: np.ndarray  # (m,) joint per track
+    starts: np.ndarray  # (m,) first key of each track in the packed arrays
+    counts: np.ndarray  # (m,) keys per track (>= 1)
+    frames: np.ndarray  # (K,) float64 key frames, ascending within a track
+    values: np.ndarray  # (K, 3) Euler or translation deltas
+    quats: np.ndarray | None  # (K, 4) rotation keys as quaternions
+
+    @property
+    def first_frames(self) -> np.ndarray:
+        return self.frames[self.starts] if len(self.starts) else np.zeros(0)
+
+
+def pack_tracks(scene: Scene, clip: SkeletalClip, kind: str) -> PackedTracks:
+    """Pack the ``kind`` ("rotation" / "translation") tracks of ``clip``."""
+    count = len(scene.joints)
+    joints, frames, values = [], [], []
+    for j in sorted(int(k) for k in clip.keys):
+        if not 0 <= j < count:
+            continue
+        track = getattr(clip.keys[j], kind)
+        if len(track) == 0:
+            continue
+        f = np.asarray(track.frames, dtype=np.float64).reshape(-1)
+        v = np.asarray(track.values, dtype=np.float64).reshape(-1, 3)
+        order = np.argsort(f, kind="stable")
+        joints.append(j)
+        frames.append(f[order])
+        values.append(v[order])
+    if not joints:
+        empty = np.zeros(0, dtype=np.int64)
+        return PackedTracks(empty, empty, empty, np.zeros(0), np.zeros((0, 3)),
+                            np.zeros((0, 4)) if kind == "rotation" else None)
+    counts = np.array([len(f) for f in frames], dtype=np.int64)
+    starts = np.concatenate([[0], np.cumsum(counts)[:-1]]).astype(np.int64)
+    all_values = np.concatenate(values)
+    return PackedTracks(
+        joints=np.array(joints, dtype=np.int64),
+        starts=starts,
+        counts=counts,
+        frames=np.concatenate(frames),
+        values=all_values,
+        quats=euler_to_quat(all_values) if kind == "rotation" else None,
+    )
+
+
+def evaluate_tracks(
+    tracks: PackedTracks, frames: np.ndarray, frame_count: int, loop: bool
+) -> tuple[np.ndarray, np.ndarray]:
+    """Key deltas of every track at evaluated times (in frames, already wrapped).
+
+    Returns (n, m, 3|4) values (quaternions for rotation tracks) and an (n, m) mask
+    of where a delta applies (False = non-looping, before the track's first key).
+    """
+    tf = np.asarray(frames, dtype=np.float64).reshape(-1)
+    m = tracks.joints.shape[0]
+    n_total = float(frame_count)
+    track_of_key = np.repeat(np.arange(m), tracks.counts)
+    top = max(n_total, float(tracks.frames.max()) + 1.0 if tracks.frames.size else 0.0)
+    stride = top + 2.0
+    packed = track_of_key * stride + tracks.frames
+    query = np.arange(m)[None, :] * stride + tf[:, None]
+    cur = np.searchsorted(packed, query, side="right") - 1 - tracks.starts[None, :]
+    has_cur = cur >= 0
+    nxt = cur + 1
+    has_nxt = nxt < tracks.counts[None, :]
+    if loop:
+        cur = np.where(has_cur, cur, tracks.counts[None, :] - 1)
+        nxt = np.where(has_nxt, nxt, 0)
+        valid = np.ones_like(has_cur)
+    else:
+        cur = np.where(has_cur, cur, 0)
+        nxt = np.where(has_nxt, nxt, cur)
+        valid = has_cur
+    ci = tracks.starts[None, :] + cur
+    ni = tracks.starts[None, :] + nxt
+    f_cur, f_nxt = tracks.frames[ci], tracks.frames[ni]
+    span = f_nxt - f_cur
+    span = np.where(span < 0.0, span + n_total, span)
+    tt = np.broadcast_to(tf[:, None], span.shape)
+    tt = np.where(tt < f_cur, tt + n_total, tt)
+    s = np.where(span > 0.0, (tt - f_cur) / np.where(span > 0.0, span, 1.0), 0.0)
+    if tracks.quats is not None:
+        out = quat_nlerp(tracks.quats[ci], tracks.quats[ni], s)
+    else:
+        a, b = tracks.values[ci], tracks.values[ni]
+        out = a + s[..., None] * (b - a)
+    return out, valid
+
+
+def clip_frames_at(
+    scene: Scene, clip: SkeletalClip, times: np.ndarray, *, legacy_loop: bool = True
+) -> np.ndarray:
+    """Playback times (seconds) → evaluated times in frames (snapped, wrapped)."""
+    fps = clip_fps(clip)
+    frames = snap_frames(np.asarray(times, dtype=np.float64).reshape(-1) * fps)
+    loop = effective_loop(scene, clip, legacy_loop=legacy_loop)
+    return wrap_skeletal_frames(frames, int(clip.frame_count), loop)
+
+
+def rest_local_trs(scene: Scene) -> tuple[np.ndarray, np.ndarray]:
+    """(J, 3) rest translations and (J, 4) rest quaternions."""
+    if not scene.joints:
+        return np.zeros((0, 3)), np.zeros((0, 4))
+    rot = np.array([j.rotation for j in scene.joints], dtype=np.float64).reshape(-1, 3)
+    trans = np.array([j.translation for j in scene.joints], dtype=np.float64).reshape(-1, 3)
+    return trans, euler_to_quat(rot)
+
+
+def key_deltas(
+    scene: Scene, clip: SkeletalClip, times: np.ndarray, *, legacy_loop: bool = True
+) -> tuple[np.ndarray, np.ndarray]:
+    """(n, J, 3) key translations and (n, J, 4) key quaternions (identity = no delta)."""
+    times = np.asarray(times, dtype=np.float64).reshape(-1)
+    n, count = times.shape[0], len(scene.joints)
+    tk = np.zeros((n, count, 3))
+    qk = np.zeros((n, count, 4))
+    qk[..., 3] = 1.0
+    if int(clip.frame_count) <= 0 or count == 0 or n == 0:
+        return tk, qk  # the program never poses an empty clip
+    frames = clip_frames_at(scene, clip, times, legacy_loop=legacy_loop)
+    loop = effective_loop(scene, clip, legacy_loop=legacy_loop)
+    for kind, target, neutral in (("translation", tk, np.zeros(3)),
+                                  ("rotation", qk, np.array([0.0, 0.0, 0.0, 1.0]))):
+        tracks = pack_tracks(scene, clip, kind)
+        if tracks.joints.size == 0:
+            continue
+        values, valid = evaluate_tracks(tracks, frames, int(clip.frame_count), loop)
+        target[:, tracks.joints] = np.where(valid[..., None], values, neutral)
+    return tk, qk
+
+
+def skeletal_local_pose(
+    scene: Scene, clip: SkeletalClip, times: np.ndarray, *, legacy_loop: bool = True
+) -> LocalPose:
+    """Local TRS of every joint at each time (seconds). Past the end of a
+    non-looping clip the last pose holds."""
+    tk, qk = key_deltas(scene, clip, times, legacy_loop=legacy_loop)
+    t_rest, q_rest = rest_local_trs(scene)
+    if not scene.joints:
+        return LocalPose(tk, qk)
+    r_rest = euler_to_matrix(np.array([j.rotation for j in scene.joints], dtype=np.float64))
+    translations = t_rest[None] + np.einsum("jab,njb->nja", r_rest, tk)
+    rotations = quat_multiply(q_rest[None], qk)
+    return LocalPose(translations=translations, rotations=rotations)
+
+
+def local_to_world(scene: Scene, pose: LocalPose) -> np.ndarray:
+    """(n, J, 4, 4) model-space transforms from local TRS (topological order)."""
+    local = compose_matrix(pose.translations, pose.rotations)
+    return compose_hierarchy(joint_parents(scene), local)
+
+
+def skeletal_world_matrices(
+    scene: Scene, clip: SkeletalClip, times: np.ndarray, *, legacy_loop: bool = True
+) -> np.ndarray:
+    """(n, J, 4, 4) model-space joint transforms at each time."""
+    return local_to_world(scene, skeletal_local_pose(scene, clip, times, legacy_loop=legacy_loop))
