@@ -1,0 +1,250 @@
+"""Clips as time samples: skeletal clips in a SkelAnimation, frame clips as
+time-sampled mesh points and normals, points' transforms for both.
+
+Frame clips are written as time-sampled ``points`` (and ``normals``) on the mesh, not
+as blend shapes: a frame stores absolute positions, so a sample is exactly the frame
+(no offsets summed in float32), it needs no skeleton (models without joints keep their
+vertex animation), and every USD consumer shows it, UsdSkel-aware or not. Blend shapes
+would store the same F × V offsets plus a weight track and still step only by the
+same duplicate samples.
+
+Within one timeline (the whole stage, or one variant) nothing of a clip leaks outside
+its range: the SkelAnimation holds rest samples at the start and end of every frame
+clip, the mesh holds rest points at the start and end of every skeletal clip, and
+points do the same for both. USD has no per-attribute STEP interpolation, so stepped
+values (every frame of a frame clip, and the bake's first-key jumps, which arrive as
+samples a fraction of a frame before the key) are held by a duplicate sample just
+before the next frame when ``usd_step_hold`` is on (the default). Its cost: one extra
+sample per frame of every stepped attribute, i.e. frame clips store twice their
+points/normals; turning it off halves that but makes frames blend linearly.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from pxr import Gf, Sdf, Usd, UsdGeom, UsdSkel, Vt
+
+from .. import anim
+from ..options import Options
+from ..report import Report
+from ..scene import FrameClip, Scene, SkeletalClip
+from ._skel import Rig
+from ._timeline import ClipPlacement, Timeline
+
+#: Hold samples sit this fraction of a frame interval before the next frame.
+HOLD_FRACTION = 1e-3
+
+
+@dataclass
+class Targets:
+    """The prims clips animate."""
+
+    mesh: UsdGeom.Mesh | None
+    points: list[UsdGeom.Xformable]
+    point_ops: list[UsdGeom.XformOp]
+    rest_points: np.ndarray  # (V, 3) scaled
+    rest_normals: np.ndarray  # (T·3, 3)
+    rest_point_matrices: np.ndarray  # (P, 4, 4) column-vector, scaled
+
+
+def _hold_offset(timeline: Timeline, p: ClipPlacement) -> float:
+    return timeline.frame_interval(p) * HOLD_FRACTION
+
+
+def _matrix(m: np.ndarray) -> Gf.Matrix4d:
+    return Gf.Matrix4d(np.ascontiguousarray(m.T).tolist())
+
+
+def _on_frame(times: np.ndarray, fps: float, duration: float) -> np.ndarray:
+    frames = times * fps
+    return (np.abs(frames - np.round(frames)) < 1e-6) | (np.abs(times - duration) < 1e-9)
+
+
+class SkeletalSamples:
+    """Collects SkelAnimation samples (time code → local TRS of the animated joints)."""
+
+    def __init__(self, scene: Scene, joints: np.ndarray, scale: float) -> None:
+        self.joints = joints
+        self.scale = scale
+        local = anim.rest_local_matrices(scene)[joints] if len(joints) else np.zeros((0, 4, 4))
+        self.rest_t = local[:, :3, 3] * scale
+        self.rest_q = (anim.euler_to_quat(np.array([scene.joints[j].rotation for j in joints]))
+                       if len(joints) else np.zeros((0, 4)))
+        self.samples: dict[float, tuple[np.ndarray, np.ndarray]] = {}
+
+    def add_rest(self, code: float) -> None:
+        self.samples.setdefault(code, (self.rest_t, self.rest_q))
+
+    def add_bake(self, bake: anim.SkeletalBake, codes: np.ndarray, keep: np.ndarray) -> None:
+        column = {int(j): c for c, j in enumerate(np.asarray(bake.joints).tolist())}
+        pick = np.array([column.get(int(j), -1) for j in self.joints], np.int64)
+        for i in np.nonzero(keep)[0]:
+            t = np.array(self.rest_t, copy=True)
+            q = np.array(self.rest_q, copy=True)
+            have = pick >= 0
+            t[have] = bake.translations[i][pick[have]] * self.scale
+            q[have] = bake.rotations[i][pick[have]]
+            self.samples[float(codes[i])] = (t, q)
+
+    def author(self, animation: UsdSkel.Animation) -> None:
+        tr = animation.CreateTranslationsAttr()
+        ro = animation.CreateRotationsAttr()
+        animation.CreateScalesAttr().Set(
+            Vt.Vec3hArray.FromNumpy(np.ones((len(self.joints), 3), np.float16)))
+        tr.Set(Vt.Vec3fArray.FromNumpy(self.rest_t.astype(np.float32)))
+        ro.Set(Vt.QuatfArray.FromNumpy(self.rest_q.astype(np.float32)))
+        for code in sorted(self.samples):
+            t, q = self.samples[code]
+            tr.Set(Vt.Vec3fArray.FromNumpy(np.ascontiguousarray(t, np.float32)), code)
+            ro.Set(Vt.QuatfArray.FromNumpy(np.ascontiguousarray(q, np.float32)), code)
+
+
+def author_clips(
+    stage: Usd.Stage,
+    scene: Scene,
+    timeline: Timeline,
+    placements: list[ClipPlacement],
+    targets: Targets,
+    *,
+    rig: Rig | None,
+    animation_path: Sdf.Path | None,
+    options: Options,
+    report: Report,
+    rest_mesh_defaults: bool = False,
+    rest_point_defaults: bool = False,
+) -> UsdSkel.Animation | None:
+    """Author the samples of ``placements`` (one timeline) on the current edit target.
+    ``rest_*_defaults`` also author the rest values as defaults there (inside a variant,
+    where the mesh's own defaults are left out because they would be stronger than the
+    variant's samples). Returns the SkelAnimation defined, if any."""
+    if rest_mesh_defaults and targets.mesh is not None:
+        from ._mesh import extent_of
+
+        targets.mesh.GetPointsAttr().Set(Vt.Vec3fArray.FromNumpy(targets.rest_points.astype(np.float32)))
+        targets.mesh.GetNormalsAttr().Set(Vt.Vec3fArray.FromNumpy(targets.rest_normals.astype(np.float32)))
+        targets.mesh.GetExtentAttr().Set(extent_of(targets.rest_points))
+    if rest_point_defaults:
+        for pi, op in enumerate(targets.point_ops):
+            op.Set(_matrix(targets.rest_point_matrices[pi]))
+    tcps = timeline.time_codes_per_second
+    scale = options.scale
+    skeletal = [p for p in placements if isinstance(p.clip, SkeletalClip)]
+    frames = [p for p in placements if isinstance(p.clip, FrameClip)]
+    animated = np.asarray(anim.animated_joints(scene), np.int64) if scene.joints else np.zeros(0, np.int64)
+    skel_samples = SkeletalSamples(scene, animated, scale) if (
+        rig is not None and skeletal and len(animated)) else None
+    point_samples: dict[float, np.ndarray] = {}
+    mesh_samples: dict[float, tuple[int, int]] = {}  # code → (frame clip slot, frame) or (-1, -1)
+
+    for p in skeletal:
+        clip = p.clip
+        assert isinstance(clip, SkeletalClip)
+        if p.frame_count == 0:
+            report.warn("usd-empty-clip", f"skeletal clip {clip.name!r} has no frames")
+        bake = anim.bake_skeletal(scene, clip, legacy_loop=options.legacy_loop, report=report)
+        times = np.asarray(bake.times, np.float64)
+        codes = p.start + times * tcps
+        keep = np.ones(len(times), bool) if options.usd_step_hold else _on_frame(times, p.fps, bake.duration)
+        if skel_samples is not None:
+            skel_samples.add_bake(bake, codes, keep)
+        if targets.points:
+            mats = scaled_points(np.asarray(bake.point_matrices), scale)
+            for i in np.nonzero(keep)[0]:
+                point_samples[float(codes[i])] = mats[i]
+        for code in (p.start, p.end):
+            mesh_samples.setdefault(float(code), (-1, -1))
+
+    for slot, p in enumerate(frames):
+        clip = p.clip
+        assert isinstance(clip, FrameClip)
+        if p.frame_count == 0 or clip.positions.shape[0] == 0:
+            report.warn("usd-empty-clip", f"frame clip {clip.name!r} has no frames; written as rest")
+            for code in (p.start, p.end):
+                mesh_samples.setdefault(float(code), (-1, -1))
+            continue
+        bake = anim.bake_frame_clip(scene, clip, legacy_loop=options.legacy_loop, report=report)
+        codes = p.start + np.asarray(bake.times, np.float64) * tcps
+        shown = np.asarray(bake.frames, np.int64)
+        hold = _hold_offset(timeline, p)
+        mats = scaled_points(np.asarray(bake.point_matrices), scale) if targets.points else None
+        for i, code in enumerate(codes.tolist()):
+            mesh_samples[code] = (slot, int(shown[i]))
+            if mats is not None:
+                point_samples[code] = mats[i]
+            if options.usd_step_hold and i + 1 < len(codes):
+                mesh_samples[codes[i + 1] - hold] = (slot, int(shown[i]))
+                if mats is not None:
+                    point_samples[codes[i + 1] - hold] = mats[i]
+        if skel_samples is not None:
+            skel_samples.add_rest(float(p.start))
+            skel_samples.add_rest(float(p.end))
+
+    # Points rest at the bounds of clips that do not move them.
+    if targets.points:
+        for p in placements:
+            for code in (float(p.start), float(p.end)):
+                point_samples.setdefault(code, targets.rest_point_matrices)
+
+    animation = None
+    if skel_samples is not None and animation_path is not None and rig is not None:
+        animation = UsdSkel.Animation.Define(stage, animation_path)
+        animation.CreateJointsAttr().Set(Vt.TokenArray([rig.paths[int(rig.slot_of_joint[j])]
+                                                          for j in animated.tolist()]))
+        skel_samples.author(animation)
+    if frames and targets.mesh is not None:
+        _author_mesh_samples(scene, frames, mesh_samples, targets, scale)
+    if targets.points and point_samples:
+        codes = sorted(point_samples)
+        for pi, op in enumerate(targets.point_ops):
+            for code in codes:
+                op.Set(_matrix(point_samples[code][pi]), code)
+    return animation
+
+
+def scaled_points(matrices: np.ndarray, scale: float) -> np.ndarray:
+    out = np.array(matrices, dtype=np.float64, copy=True)
+    out[..., :3, 3] *= scale
+    return out
+
+
+def _author_mesh_samples(
+    scene: Scene,
+    frames: list[ClipPlacement],
+    samples: dict[float, tuple[int, int]],
+    targets: Targets,
+    scale: float,
+) -> None:
+    mesh = targets.mesh
+    assert mesh is not None
+    points_attr = mesh.GetPointsAttr()
+    normals_attr = mesh.GetNormalsAttr()
+    extent_attr = mesh.GetExtentAttr()
+    rest_points = Vt.Vec3fArray.FromNumpy(targets.rest_points.astype(np.float32))
+    rest_normals = Vt.Vec3fArray.FromNumpy(targets.rest_normals.astype(np.float32))
+    from ._mesh import extent_of
+
+    rest_extent = extent_of(targets.rest_points)
+    cache: dict[tuple[int, int], tuple[Vt.Vec3fArray, Vt.Vec3fArray, Vt.Vec3fArray]] = {}
+    corners = scene.triangles.reshape(-1)
+    for code in sorted(samples):
+        key = samples[code]
+        if key[0] < 0:
+            points_attr.Set(rest_points, code)
+            normals_attr.Set(rest_normals, code)
+            extent_attr.Set(rest_extent, code)
+            continue
+        if key not in cache:
+            clip = frames[key[0]].clip
+            assert isinstance(clip, FrameClip)
+            pos = np.asarray(clip.positions[key[1]], np.float64) * scale
+            vn = np.asarray(anim.frame_vertex_normals(scene, clip, key[1]), np.float64)
+            cache.clear()  # one frame at a time bounds memory; samples come in order
+            cache[key] = (Vt.Vec3fArray.FromNumpy(pos.astype(np.float32)),
+                          Vt.Vec3fArray.FromNumpy(vn[corners].astype(np.float32)),
+                          extent_of(pos))
+        pts, nrm, ext = cache[key]
+        points_attr.Set(pts, code)
+        normals_attr.Set(nrm, code)
+        extent_attr.Set(ext, code)

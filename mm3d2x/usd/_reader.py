@@ -1,0 +1,3 @@
+"""USD → scene (placeholder)."""
+def read_scene(source, *, options, report, base_dir=None):
+    raise NotImplementedError
