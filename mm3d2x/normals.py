@@ -1,0 +1,253 @@
+"""Normals as the reference program computes them (spec §7, §8).
+
+The program works in single precision throughout: flat normals from the plane
+equation of the f32 vertex coordinates, angle-limited sums accumulated in f32 in
+triangle order. The same order and precision are used here so that the corner normals
+match the triangle-normals section the program writes, bit for bit.
+
+One deliberate difference (spec §13 #45): zero-area faces have no flat normal. The
+program propagates NaN from them; here they are given the normalised sum of the
+flat normals of the faces sharing one of their vertices (``+Z`` when there is none)
+and they contribute nothing to the smoothing of other faces.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .scene import Scene
+
+#: The program's value of π (used for the degree → radian conversion of limits).
+PROGRAM_PI = 3.1415926
+_DEG = PROGRAM_PI / 180.0
+#: Angle limit (degrees) of faces that belong to no group.
+UNGROUPED_ANGLE = 45.0
+#: Smallest group angle limit (degrees) the program uses.
+MIN_GROUP_ANGLE = 0.5
+#: Dot products at or above this count as angle 0 (guards acos against rounding).
+_DOT_ONE = np.float32(0.99999)
+#: Grouped faces fall back to the flat normal when the smoothed sum is this short.
+_MIN_SUM = np.float32(1e-4)
+#: Upper bound of (corner, neighbour) pairs processed at once.
+_PAIR_BUDGET = 1 << 22
+_PLUS_Z = np.array([0.0, 0.0, 1.0], dtype=np.float32)
+
+
+@dataclass
+class CornerNormals:
+    """Per-corner normals of every triangle, ``(T, 3, 3)`` float64.
+
+    ``vn``: angle-limited smoothing (what the program stores and exports);
+    ``final``: ``vn`` blended with the flat normal by group smoothness (what the
+    editor draws). ``flat`` (T, 3) are the face normals used, ``degenerate`` (T,)
+    marks zero-area faces.
+    """
+
+    vn: np.ndarray
+    final: np.ndarray
+    flat: np.ndarray
+    degenerate: np.ndarray
+
+
+def _plane_normals32(p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Unit normals (…, 3) f32 of corner coordinates ``p`` (…, 3, 3) f32 and the
+    mask of faces whose normal is undefined."""
+    x1, y1, z1 = p[..., 0, 0], p[..., 0, 1], p[..., 0, 2]
+    x2, y2, z2 = p[..., 1, 0], p[..., 1, 1], p[..., 1, 2]
+    x3, y3, z3 = p[..., 2, 0], p[..., 2, 1], p[..., 2, 2]
+    a = y1 * (z2 - z3) + y2 * (z3 - z1) + y3 * (z1 - z2)
+    b = z1 * (x2 - x3) + z2 * (x3 - x1) + z3 * (x1 - x2)
+    c = x1 * (y2 - y3) + x2 * (y3 - y1) + x3 * (y1 - y2)
+    length = np.sqrt(a * a + b * b + c * c)
+    bad = ~(np.isfinite(length) & (length > 0))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        n = np.stack([a / length, b / length, c / length], axis=-1)
+    bad |= ~np.isfinite(n).all(axis=-1)
+    return n.astype(np.float32, copy=False), bad
+
+
+def _as_arrays(positions: np.ndarray, triangles: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    p32 = np.asarray(positions, dtype=np.float64).astype(np.float32)
+    tris = np.asarray(triangles, dtype=np.int64).reshape(-1, 3)
+    return p32, tris
+
+
+def _flat32(positions: np.ndarray, triangles: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Flat normals (T, 3) f32 with zero-area faces given a neighbour normal."""
+    p32, tris = _as_arrays(positions, triangles)
+    if tris.shape[0] == 0:
+        return np.zeros((0, 3), np.float32), np.zeros(0, bool)
+    flat, bad = _plane_normals32(p32[tris])
+    if bad.any():
+        good = ~bad
+        # Sum of the valid flat normals at every vertex, then over the bad face's corners.
+        per_vertex = np.zeros((p32.shape[0], 3), np.float64)
+        np.add.at(per_vertex, tris[good].ravel(), np.repeat(flat[good], 3, axis=0))
+        around = per_vertex[tris[bad]].sum(axis=1)
+        length = np.linalg.norm(around, axis=1, keepdims=True)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            unit = np.where(length > 1e-12, around / length, _PLUS_Z)
+        flat[bad] = unit.astype(np.float32)
+    return flat, bad
+
+
+def face_normals(positions: np.ndarray, triangles: np.ndarray) -> np.ndarray:
+    """(T, 3) unit face normals ``(p2−p1)×(p3−p1)``, computed as the program does:
+    plane-equation form on f32 coordinates, in f32.
+
+    Zero-area faces get the normalised sum of the normals of the faces sharing a
+    vertex with them, or ``+Z`` when there is none (spec §13 #45), so the result is
+    always finite.
+    """
+    return _flat32(positions, triangles)[0].astype(np.float64)
+
+
+def degenerate_faces(positions: np.ndarray, triangles: np.ndarray) -> np.ndarray:
+    """(T,) True where a face has zero area (in f32) and thus no normal of its own."""
+    return _flat32(positions, triangles)[1]
+
+
+def _angle_limits(scene: Scene, tri_group: np.ndarray) -> np.ndarray:
+    """Per-triangle angle limit in radians, rounded as the program rounds it."""
+    angles = np.array([g.smooth_angle for g in scene.groups] + [0], dtype=np.float64)
+    grouped = tri_group >= 0
+    limit = np.full(tri_group.shape[0], UNGROUPED_ANGLE * _DEG, dtype=np.float64)
+    deg = np.maximum(angles[tri_group[grouped]].astype(np.float32), np.float32(MIN_GROUP_ANGLE))
+    # The program keeps the grouped limit in a float; the ungrouped one stays double.
+    limit[grouped] = (deg.astype(np.float64) * _DEG).astype(np.float32)
+    return limit
+
+
+def _smoothed_sums(
+    tris: np.ndarray, vertex_count: int, flat: np.ndarray, bad: np.ndarray, limit: np.ndarray
+) -> np.ndarray:
+    """(3T, 3) f32 sums over every corner of the flat normals of the corners sharing
+    its vertex whose angle to the corner's own face is within the face's limit,
+    accumulated in the program's order (triangle order)."""
+    corner_vertex = tris.ravel()
+    corners = corner_vertex.shape[0]
+    order = np.argsort(corner_vertex, kind="stable")
+    counts = np.bincount(corner_vertex, minlength=vertex_count)
+    starts = np.cumsum(counts) - counts
+    k_sorted = counts[corner_vertex[order]]
+    start_sorted = starts[corner_vertex[order]]
+    acc = np.zeros((3, corners), np.float32)
+    fx, fy, fz = (np.ascontiguousarray(flat[:, i]) for i in range(3))
+    contributes = ~bad
+    # Chunk the targets so that their (corner, neighbour) pairs stay within budget.
+    cum = np.cumsum(k_sorted)
+    cuts = np.searchsorted(cum, np.arange(1, int(cum[-1]) // _PAIR_BUDGET + 1) * _PAIR_BUDGET, side="right")
+    bounds = np.unique(np.concatenate([[0], cuts, [corners]]))
+    for i0, i1 in zip(bounds[:-1], bounds[1:], strict=True):
+        kt = k_sorted[i0:i1]
+        total = int(kt.sum())
+        first = np.cumsum(kt) - kt
+        rank = np.arange(total) - np.repeat(first, kt)
+        target = order[np.repeat(np.arange(i0, i1), kt)]
+        neighbour = order[np.repeat(start_sorted[i0:i1], kt) + rank]
+        tt, nt = target // 3, neighbour // 3
+        dot = fx[tt] * fx[nt] + fy[tt] * fy[nt] + fz[tt] * fz[nt]
+        angle = np.zeros(total, np.float32)
+        below = dot < _DOT_ONE
+        with np.errstate(invalid="ignore"):
+            angle[below] = np.abs(np.arccos(dot[below].astype(np.float64))).astype(np.float32)
+        take = (angle.astype(np.float64) <= limit[tt]) & contributes[nt]
+        tgt, src = target[take], nt[take]
+        # ufunc.at adds in index order: the program's sequential f32 accumulation.
+        np.add.at(acc[0], tgt, fx[src])
+        np.add.at(acc[1], tgt, fy[src])
+        np.add.at(acc[2], tgt, fz[src])
+    return acc.T
+
+
+def corner_normals(scene: Scene) -> CornerNormals:
+    """Corner normals of the scene's rest mesh (spec §8.3).
+
+    Every corner averages the flat normals of all corners sharing its vertex index
+    (any group) whose angle to its own face is within the face's limit —
+    ``max(group angle, 0.5)°`` for grouped faces (the last group wins), 45° for
+    ungrouped ones. Grouped faces fall back to their flat normal when the sum is
+    shorter than 1e-4. ``final`` then blends with the flat normal by the group's
+    smoothness/255 (0 = flat); ungrouped faces keep ``vn``.
+    """
+    p32, tris = _as_arrays(scene.positions, scene.triangles)
+    t_count = tris.shape[0]
+    if t_count == 0:
+        empty = np.zeros((0, 3, 3), np.float64)
+        return CornerNormals(empty, empty.copy(), np.zeros((0, 3)), np.zeros(0, bool))
+    flat, bad = _flat32(p32, tris)
+    tri_group = scene.triangle_groups()
+    limit = _angle_limits(scene, tri_group)
+    sums = _smoothed_sums(tris, p32.shape[0], flat, bad, limit).reshape(t_count, 3, 3)
+    length = np.sqrt(sums[..., 0] * sums[..., 0] + sums[..., 1] * sums[..., 1] + sums[..., 2] * sums[..., 2])
+    grouped = tri_group >= 0
+    flat_c = np.broadcast_to(flat[:, None, :], sums.shape)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        vn32 = sums / length[..., None]
+    # Grouped: the program's 1e-4 fallback. Ungrouped: only an empty sum (possible
+    # for a zero-area face) needs one; the program would give NaN there.
+    fallback = np.where(grouped[:, None], length < _MIN_SUM, ~(length > 0))
+    fallback |= ~np.isfinite(vn32).all(axis=-1)
+    vn32 = np.where(fallback[..., None], flat_c, vn32)
+    vn = vn32.astype(np.float64)
+    final = _blend(scene, vn, flat.astype(np.float64), tri_group)
+    return CornerNormals(vn=vn, final=final, flat=flat.astype(np.float64), degenerate=bad)
+
+
+def _blend(scene: Scene, vn: np.ndarray, flat: np.ndarray, tri_group: np.ndarray) -> np.ndarray:
+    """``normalise(flat + (vn − flat)·s/255)`` per grouped face, ``flat`` for s = 0."""
+    final = vn.copy()
+    grouped = tri_group >= 0
+    if not grouped.any():
+        return final
+    smooth = np.array([g.smoothness for g in scene.groups], dtype=np.float64)[tri_group[grouped]]
+    f = flat[grouped][:, None, :]
+    mixed = f + (vn[grouped] - f) * (smooth / 255.0)[:, None, None]
+    length = np.linalg.norm(mixed, axis=-1, keepdims=True)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        mixed = np.where(length > 0, mixed / length, f)
+    mixed = np.where((smooth == 0)[:, None, None], f, mixed)
+    final[grouped] = mixed
+    return final
+
+
+def frame_vertex_normals(positions: np.ndarray, triangles: np.ndarray) -> np.ndarray:
+    """Per-vertex normals of one pose (V, 3) or of many frames (F, V, 3), as the
+    program computes them in frame-animation mode (spec §7): the normalised,
+    unweighted sum of the flat normals of every face using the vertex.
+
+    Zero-area faces contribute nothing; a vertex whose sum is zero gets ``+Z``; a
+    vertex no face uses gets (0, 0, 0), like the program.
+    """
+    pos = np.asarray(positions)
+    single = pos.ndim == 2
+    frames = pos[None] if single else pos
+    tris = np.asarray(triangles, dtype=np.int64).reshape(-1, 3)
+    f_count, v_count = frames.shape[0], frames.shape[1]
+    out = np.zeros((f_count, v_count, 3), np.float64)
+    if tris.shape[0] == 0 or v_count == 0:
+        return out[0] if single else out
+    used = np.bincount(tris.ravel(), minlength=v_count) > 0
+    per_frame = max(1, _PAIR_BUDGET // max(1, 3 * tris.shape[0]))
+    corner_vertex = tris.ravel()
+    for f0 in range(0, f_count, per_frame):
+        chunk = frames[f0 : f0 + per_frame].astype(np.float32)
+        n = chunk.shape[0]
+        flat, bad = _plane_normals32(chunk[:, tris])  # (n, T, 3)
+        flat[bad] = 0.0
+        acc = np.zeros((n * v_count, 3), np.float32)
+        target = (np.arange(n)[:, None] * v_count + corner_vertex[None, :]).ravel()
+        values = np.repeat(flat, 3, axis=1).reshape(-1, 3)
+        for axis in range(3):
+            np.add.at(acc[:, axis], target, values[:, axis])
+        acc = acc.reshape(n, v_count, 3)
+        length = np.sqrt(acc[..., 0] * acc[..., 0] + acc[..., 1] * acc[..., 1] + acc[..., 2] * acc[..., 2])
+        with np.errstate(divide="ignore", invalid="ignore"):
+            unit = (acc / length[..., None]).astype(np.float64)
+        empty = ~(length > 0) | ~np.isfinite(unit).all(axis=-1)
+        unit[empty] = _PLUS_Z
+        unit[:, ~used] = 0.0
+        out[f0 : f0 + n] = unit
+    return out[0] if single else out
