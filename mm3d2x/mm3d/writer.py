@@ -21,9 +21,9 @@ from ..atomic import staged_output
 from ..report import Report
 from ..scene import Scene
 from ..textures import resolve_texture
-from . import layout as L
 from . import _write_mesh as mesh
 from . import _write_rig as rig
+from . import layout as L
 from ._write_base import Ctx, Section, UnwritableSceneError
 
 __all__ = ["UnwritableSceneError", "encode_mm3d", "write_mm3d"]
