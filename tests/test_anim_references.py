@@ -96,7 +96,7 @@ def signed_permutations() -> list[np.ndarray]:
     for perm in itertools.permutations(range(3)):
         for signs in itertools.product((1.0, -1.0), repeat=3):
             m = np.zeros((3, 3))
-            for row, (col, s) in enumerate(zip(perm, signs)):
+            for row, (col, s) in enumerate(zip(perm, signs, strict=True)):
                 m[row, col] = s
             mats.append(m)
     return mats
@@ -253,7 +253,7 @@ def test_iqe_poses_match_every_frame(iqe_case: tuple[str, Scene, Iqe]) -> None:
     joint_count = len(scene.joints)
     assert [a.name for a in iqe.animations] == [c.name for c in scene.skeletal_clips]
     worst = 0.0
-    for clip, ref in zip(scene.skeletal_clips, iqe.animations):
+    for clip, ref in zip(scene.skeletal_clips, iqe.animations, strict=True):
         assert len(ref.frames) == clip.frame_count
         fps = anim.clip_fps(clip)
         assert ref.framerate == pytest.approx(fps, rel=1e-6)
