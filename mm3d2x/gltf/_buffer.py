@@ -1,0 +1,157 @@
+"""The binary buffer of a glTF document and the accessors describing it."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+# glTF enums.
+ARRAY_BUFFER = 34962
+ELEMENT_ARRAY_BUFFER = 34963
+BYTE, UNSIGNED_BYTE, SHORT, UNSIGNED_SHORT, UNSIGNED_INT, FLOAT = (
+    5120, 5121, 5122, 5123, 5125, 5126)
+
+COMPONENT_OF_DTYPE = {
+    np.dtype(np.int8): BYTE,
+    np.dtype(np.uint8): UNSIGNED_BYTE,
+    np.dtype(np.int16): SHORT,
+    np.dtype(np.uint16): UNSIGNED_SHORT,
+    np.dtype(np.uint32): UNSIGNED_INT,
+    np.dtype(np.float32): FLOAT,
+}
+DTYPE_OF_COMPONENT = {v: k for k, v in COMPONENT_OF_DTYPE.items()}
+TYPE_OF_WIDTH = {1: "SCALAR", 2: "VEC2", 3: "VEC3", 4: "VEC4", 16: "MAT4"}
+WIDTH_OF_TYPE = {"SCALAR": 1, "VEC2": 2, "VEC3": 3, "VEC4": 4, "MAT2": 4, "MAT3": 9, "MAT4": 16}
+
+
+def smallest_index_dtype(max_value: int) -> np.dtype:
+    """Smallest unsigned type holding ``max_value`` while avoiding the type's
+    all-ones primitive-restart value."""
+    if max_value < 0xFF:
+        return np.dtype(np.uint8)
+    if max_value < 0xFFFF:
+        return np.dtype(np.uint16)
+    return np.dtype(np.uint32)
+
+
+class GltfBuilder:
+    """Collects JSON objects and one binary buffer; offsets 4-byte aligned.
+
+    Every ``add_*`` returns the index of the object it appended.
+    """
+
+    def __init__(self) -> None:
+        self.json: dict[str, list[dict[str, Any]]] = {
+            k: [] for k in ("bufferViews", "accessors", "images", "samplers", "textures",
+                            "materials", "meshes", "skins", "nodes", "animations")
+        }
+        self._chunks: list[bytes] = []
+        self._length = 0
+
+    # -- raw data -------------------------------------------------------------------
+
+    def add_view(self, data: bytes, *, target: int | None = None,
+                 byte_stride: int | None = None) -> int:
+        """Append ``data`` as a new bufferView."""
+        pad = (-self._length) % 4
+        if pad:
+            self._chunks.append(b"\x00" * pad)
+            self._length += pad
+        view: dict[str, Any] = {"buffer": 0, "byteOffset": self._length, "byteLength": len(data)}
+        if byte_stride is not None:
+            view["byteStride"] = byte_stride
+        if target is not None:
+            view["target"] = target
+        self._chunks.append(data)
+        self._length += len(data)
+        return _append(self.json["bufferViews"], view)
+
+    def blob(self) -> bytes:
+        """The whole binary buffer, padded to 4 bytes."""
+        pad = (-self._length) % 4
+        return b"".join(self._chunks) + b"\x00" * pad
+
+    # -- accessors ------------------------------------------------------------------
+
+    def add_accessor(
+        self,
+        array: np.ndarray,
+        *,
+        target: int | None = None,
+        min_max: bool = False,
+        normalized: bool = False,
+        type_: str | None = None,
+    ) -> int:
+        """Append an accessor (and a bufferView) for a (N,) or (N, k) array already of
+        the dtype to store; ``min_max`` records the exact bounds of the stored values."""
+        arr = np.ascontiguousarray(array)
+        if arr.dtype.byteorder == ">":
+            arr = arr.astype(arr.dtype.newbyteorder("<"))
+        width = 1 if arr.ndim == 1 else int(np.prod(arr.shape[1:]))
+        flat = arr.reshape(arr.shape[0], width)
+        gl_type = type_ or TYPE_OF_WIDTH[width]
+        stride = None
+        if target == ARRAY_BUFFER and flat.dtype.itemsize * width % 4:
+            raise ValueError("vertex attributes must be 4-byte aligned")
+        view = self.add_view(flat.tobytes(), target=target, byte_stride=stride)
+        acc: dict[str, Any] = {
+            "bufferView": view,
+            "componentType": COMPONENT_OF_DTYPE[flat.dtype],
+            "count": int(flat.shape[0]),
+            "type": gl_type,
+        }
+        if normalized:
+            acc["normalized"] = True
+        if min_max and flat.shape[0]:
+            acc["min"] = _json_numbers(flat.min(axis=0), flat.dtype)
+            acc["max"] = _json_numbers(flat.max(axis=0), flat.dtype)
+        return _append(self.json["accessors"], acc)
+
+    def add_sparse_accessor(self, dense: np.ndarray, *, type_: str = "SCALAR") -> int:
+        """Append a float accessor whose non-zero entries are stored sparsely (no
+        base bufferView: the rest is zero)."""
+        width = WIDTH_OF_TYPE[type_]
+        flat = np.ascontiguousarray(dense, dtype=np.float32).reshape(-1, width)
+        nonzero = np.flatnonzero(np.any(flat != 0, axis=1))
+        idx_dtype = smallest_index_dtype(int(nonzero.max()) + 1 if nonzero.size else 0)
+        indices_view = self.add_view(nonzero.astype(idx_dtype).tobytes())
+        values_view = self.add_view(flat[nonzero].tobytes())
+        acc: dict[str, Any] = {
+            "componentType": FLOAT,
+            "count": int(flat.shape[0]),
+            "type": type_,
+            "sparse": {
+                "count": int(nonzero.size),
+                "indices": {"bufferView": indices_view,
+                            "componentType": COMPONENT_OF_DTYPE[idx_dtype]},
+                "values": {"bufferView": values_view},
+            },
+        }
+        return _append(self.json["accessors"], acc)
+
+    def add(self, kind: str, obj: dict[str, Any]) -> int:
+        """Append a JSON object of the given top-level kind."""
+        return _append(self.json[kind], obj)
+
+
+def sparse_is_smaller(dense: np.ndarray, width: int = 1) -> bool:
+    """Whether a float array costs fewer bytes stored sparsely."""
+    flat = np.asarray(dense).reshape(-1, width)
+    nonzero = int(np.count_nonzero(np.any(flat != 0, axis=1)))
+    if nonzero == 0:
+        return True
+    idx = smallest_index_dtype(flat.shape[0]).itemsize
+    return nonzero * (idx + 4 * width) + 8 < flat.size * 4
+
+
+def _append(items: list[dict[str, Any]], obj: dict[str, Any]) -> int:
+    items.append(obj)
+    return len(items) - 1
+
+
+def _json_numbers(values: np.ndarray, dtype: np.dtype) -> list[float | int]:
+    if dtype.kind == "f":
+        # float32 → Python float is exact; JSON repr round-trips it.
+        return [float(v) for v in values]
+    return [int(v) for v in values]
