@@ -77,7 +77,7 @@ def collect_textures(scene: Scene, report: Report) -> dict[int, TextureFile]:
     names = prim_names(stems)
     return {
         index: TextureFile(f"{TEXTURE_FOLDER}/{name}{image.suffix}", image)
-        for (index, image), name in zip(loaded.items(), names)
+        for (index, image), name in zip(loaded.items(), names, strict=False)
     }
 
 
@@ -159,7 +159,7 @@ def author_materials(
     names = prim_names([m.name or "material" for m in scene.materials]
                        + ([default.name] if with_default else []))
     out: list[UsdShade.Material] = []
-    for index, (material, name) in enumerate(zip(scene.materials, names)):
+    for index, (material, name) in enumerate(zip(scene.materials, names, strict=False)):
         tex_index = material.texture
         file = None
         if material.shading == MaterialShading.TEXTURED and tex_index is not None:

@@ -78,7 +78,7 @@ def _author_subsets(
                        reserved=[UNGROUPED_SUBSET])
     order = np.argsort(owner, kind="stable")
     bounds = np.concatenate([[0], np.cumsum(counts)])
-    for gi, name in zip(used, names):
+    for gi, name in zip(used, names, strict=False):
         faces = order[bounds[gi + 1]: bounds[gi + 2]]
         subset = binding.CreateMaterialBindSubset(
             name, Vt.IntArray.FromNumpy(faces.astype(np.int32)), UsdGeom.Tokens.face)

@@ -92,6 +92,7 @@ def author_skeleton(stage: Usd.Stage, path: Sdf.Path, scene: Scene, rig: Rig) ->
     skel.GetPrim().SetCustomDataByKey("mm3d2x", {
         "jointNames": Vt.StringArray(original),
         "sceneJointIndices": Vt.IntArray.FromNumpy(rig.scene_joint.astype(np.int32)),
+        "sceneJointParents": Vt.IntArray([int(j.parent) for j in scene.joints]),
         "restRootJoint": REST_ROOT_NAME if rig.rest_root else "",
     })
     UsdSkel.BindingAPI.Apply(skel.GetPrim())

@@ -94,7 +94,7 @@ def layout_clips(
     placements: list[ClipPlacement] = []
     cursor = 0.0
     previous_fps: float | None = None
-    for index, ((cid, clip), fps) in enumerate(zip(clips, rates)):
+    for index, ((cid, clip), fps) in enumerate(zip(clips, rates, strict=False)):
         frame_count = max(int(clip.frame_count), 0)
         length = frame_count / fps * tcps
         if variants:

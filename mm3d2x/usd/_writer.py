@@ -129,7 +129,7 @@ def write_layer(
         if scene.points else np.zeros((0, 4, 4))
     point_prims = []
     point_ops = []
-    for pi, (point, name) in enumerate(zip(scene.points, point_names)):
+    for pi, (point, name) in enumerate(zip(scene.points, point_names, strict=False)):
         xf = UsdGeom.Xform.Define(stage, parent_path.AppendChild(name))
         xf.GetPrim().SetDisplayName(point.name)
         infl = scene.point_influences

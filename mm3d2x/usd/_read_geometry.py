@@ -1,0 +1,214 @@
+"""Reading meshes: triangulation, texture coordinates, material subsets, materials."""
+
+from __future__ import annotations
+
+import atexit
+import shutil
+import tempfile
+import zipfile
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+from pxr import Gf, Sdf, Usd, UsdGeom, UsdShade
+
+from ..report import Report
+from ..scene import Material, MaterialShading, Texture
+from ._materials import roughness_to_shininess
+
+
+def triangulate(counts: np.ndarray, indices: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Fan-triangulate polygons.
+
+    Returns (T, 3) face-corner indices (positions into ``indices``), (T,) source face of
+    each triangle, and the mask of faces kept (faces with < 3 corners are dropped).
+    """
+    counts = np.asarray(counts, np.int64)
+    starts = np.concatenate([[0], np.cumsum(counts)[:-1]]) if len(counts) else np.zeros(0, np.int64)
+    kept = counts >= 3
+    per_face = np.where(kept, counts - 2, 0)
+    face_of_tri = np.repeat(np.arange(len(counts)), per_face)
+    first_tri = np.concatenate([[0], np.cumsum(per_face)[:-1]]) if len(counts) else np.zeros(0, np.int64)
+    k = np.arange(int(per_face.sum())) - np.repeat(first_tri, per_face) + 1
+    base = starts[face_of_tri]
+    corners = np.stack([base, base + k, base + k + 1], axis=1)
+    return corners, face_of_tri, kept
+
+
+def _value_at(attr: Usd.Attribute, time: Usd.TimeCode):  # type: ignore[no-untyped-def]
+    value = attr.Get(time)
+    if value is None and attr.GetNumTimeSamples() > 0:
+        value = attr.Get(Usd.TimeCode.EarliestTime())
+    return value
+
+
+def corner_uvs(mesh: UsdGeom.Mesh, corners: np.ndarray, face_of_tri: np.ndarray,
+               vertex_of_corner: np.ndarray, report: Report) -> np.ndarray:
+    """(T, 3, 2) texture coordinates per triangle corner (zeros when the mesh has none)."""
+    api = UsdGeom.PrimvarsAPI(mesh)
+    primvar = api.GetPrimvar("st")
+    if not primvar or not primvar.HasValue():
+        primvar = next((pv for pv in api.GetPrimvars()
+                        if pv.GetTypeName() in (Sdf.ValueTypeNames.TexCoord2fArray,
+                                                Sdf.ValueTypeNames.Float2Array)
+                        and pv.HasValue()), None)
+    out = np.zeros((len(corners), 3, 2))
+    if primvar is None:
+        return out
+    values = primvar.ComputeFlattened(Usd.TimeCode.Default())
+    if values is None and primvar.GetAttr().GetNumTimeSamples():
+        values = primvar.ComputeFlattened(Usd.TimeCode.EarliestTime())
+    if values is None:
+        return out
+    data = np.asarray(values, np.float64).reshape(-1, 2)
+    interp = primvar.GetInterpolation()
+    if interp == UsdGeom.Tokens.faceVarying:
+        index = corners
+    elif interp in (UsdGeom.Tokens.vertex, UsdGeom.Tokens.varying):
+        index = vertex_of_corner[corners]
+    elif interp == UsdGeom.Tokens.uniform:
+        index = np.repeat(face_of_tri[:, None], 3, axis=1)
+    else:
+        index = np.zeros_like(corners)
+    if len(data) == 0 or index.size and index.max() >= len(data):
+        report.warn("usd-uv-size", f"{mesh.GetPath()}: texture coordinates do not match the mesh; dropped")
+        return out
+    return data[index]
+
+
+_extracted: list[Path] = []
+
+
+def _cleanup() -> None:
+    for folder in _extracted:
+        shutil.rmtree(folder, ignore_errors=True)
+
+
+atexit.register(_cleanup)
+
+
+def _resolve_asset(asset: Sdf.AssetPath | None, layer_path: Path) -> tuple[str, Path | None]:
+    """The stored text of a texture asset and a file on disk holding it (images inside
+    a usdz are copied out to a private folder, removed at exit)."""
+    if asset is None:
+        return "", None
+    stored = asset.path
+    resolved = asset.resolvedPath
+    if resolved and "[" in resolved and resolved.endswith("]"):
+        package, inner = resolved[:-1].split("[", 1)
+        try:
+            with zipfile.ZipFile(package) as zf:
+                folder = Path(tempfile.mkdtemp(prefix="mm3d2x-usdz-tex-"))
+                _extracted.append(folder)
+                target = folder / Path(inner).name
+                target.write_bytes(zf.read(inner))
+                return stored, target
+        except (OSError, KeyError, zipfile.BadZipFile):
+            return stored, None
+    if resolved and Path(resolved).is_file():
+        return stored, Path(resolved)
+    candidate = (layer_path.parent / stored).resolve() if stored else None
+    return stored, candidate if candidate is not None and candidate.is_file() else None
+
+
+def _input_value(shader: UsdShade.Shader, name: str):  # type: ignore[no-untyped-def]
+    inp = shader.GetInput(name)
+    if not inp:
+        return None, None
+    if inp.HasConnectedSource():
+        source = inp.GetConnectedSource()
+        return inp.Get(), UsdShade.Shader(source[0].GetPrim())
+    return inp.Get(), None
+
+
+@dataclass
+class MaterialReader:
+    """Turns bound USD materials into scene materials (each once)."""
+
+    layer_path: Path
+    report: Report
+    materials: list[Material] = field(default_factory=list)
+    textures: list[Texture] = field(default_factory=list)
+    _index: dict[str, int | None] = field(default_factory=dict)
+    _texture_index: dict[str, int] = field(default_factory=dict)
+
+    def index_of(self, material: UsdShade.Material | None) -> int | None:
+        """Scene material index of a bound material (None: the default material)."""
+        if material is None or not material.GetPrim().IsValid():
+            return None
+        key = str(material.GetPath())
+        if key not in self._index:
+            self._index[key] = self._convert(material)
+        return self._index[key]
+
+    def _texture(self, stored: str, resolved: Path | None) -> int:
+        key = stored or str(resolved)
+        if key not in self._texture_index:
+            self._texture_index[key] = len(self.textures)
+            self.textures.append(Texture(stored, resolved))
+            if resolved is None:
+                self.report.warn("usd-texture-missing", f"texture {stored!r} not found")
+        return self._texture_index[key]
+
+    def _convert(self, material: UsdShade.Material) -> int | None:
+        prim = material.GetPrim()
+        custom = prim.GetCustomDataByKey("mm3d2x")
+        surface = material.ComputeSurfaceSource()[0]
+        texture_shader = None
+        if surface and surface.GetIdAttr().Get() == "UsdPreviewSurface":
+            _, texture_shader = _input_value(surface, "diffuseColor")
+        tex_index = None
+        clamp_s = clamp_t = False
+        if texture_shader is not None and texture_shader.GetIdAttr().Get() == "UsdUVTexture":
+            file_input = texture_shader.GetInput("file")
+            stored, resolved = _resolve_asset(file_input.Get() if file_input else None, self.layer_path)
+            if stored:
+                if isinstance(custom, dict) and custom.get("texturePath"):
+                    stored = str(custom["texturePath"])
+                tex_index = self._texture(stored, resolved)
+            wrap_s, _ = _input_value(texture_shader, "wrapS")
+            wrap_t, _ = _input_value(texture_shader, "wrapT")
+            clamp_s, clamp_t = wrap_s == "clamp", wrap_t == "clamp"
+        if isinstance(custom, dict) and "diffuse" in custom:
+            if int(custom.get("index", 0)) < 0:
+                return None  # our shared default material
+            mat = Material(
+                name=str(custom.get("name", prim.GetName())),
+                ambient=np.array(custom["ambient"], np.float64),
+                diffuse=np.array(custom["diffuse"], np.float64),
+                specular=np.array(custom["specular"], np.float64),
+                emissive=np.array(custom["emissive"], np.float64),
+                shininess=float(custom["shininess"]),
+                shading=MaterialShading(int(custom["shading"])),
+                texture=tex_index,
+                clamp_s=bool(custom["clampS"]),
+                clamp_t=bool(custom["clampT"]),
+            )
+            if mat.shading == MaterialShading.TEXTURED and tex_index is None and custom.get("texturePath"):
+                mat.texture = self._texture(str(custom["texturePath"]), None)
+        else:
+            mat = self._from_preview_surface(prim, surface, tex_index, clamp_s, clamp_t)
+        self.materials.append(mat)
+        return len(self.materials) - 1
+
+    def _from_preview_surface(self, prim: Usd.Prim, surface: UsdShade.Shader | None,
+                              tex_index: int | None, clamp_s: bool, clamp_t: bool) -> Material:
+        mat = Material(name=prim.GetDisplayName() or prim.GetName())
+        if surface is None or surface.GetIdAttr().Get() != "UsdPreviewSurface":
+            self.report.info("usd-material-unsupported",
+                             f"{prim.GetPath()}: not a UsdPreviewSurface; default values used")
+            return mat
+        diffuse, _ = _input_value(surface, "diffuseColor")
+        emissive, _ = _input_value(surface, "emissiveColor")
+        roughness, _ = _input_value(surface, "roughness")
+        opacity, _ = _input_value(surface, "opacity")
+        alpha = float(opacity) if isinstance(opacity, (int, float)) else 1.0
+        if diffuse is not None:
+            mat.diffuse = np.array([*Gf.Vec3d(diffuse), alpha])
+        if emissive is not None:
+            mat.emissive = np.array([*Gf.Vec3d(emissive), 1.0])
+        mat.shininess = roughness_to_shininess(float(roughness) if roughness is not None else 0.5)
+        mat.shading = MaterialShading.TEXTURED if tex_index is not None else MaterialShading.BLANK
+        mat.texture = tex_index
+        mat.clamp_s, mat.clamp_t = clamp_s, clamp_t
+        return mat
