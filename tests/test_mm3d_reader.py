@@ -115,7 +115,7 @@ def test_section_table_is_consistent(folder: str) -> None:
     size = shared_sample(folder).stat().st_size
     sections = scene.source.sections
     assert sections[-1].name == "end of file" and sections[-1].offset == size
-    for a, b in zip(sections, sections[1:]):
+    for a, b in zip(sections, sections[1:], strict=False):
         assert a.offset + a.size == b.offset
     declared = scene.source.declared_counts
     assert declared["vertices"] == scene.vertex_count
@@ -149,7 +149,7 @@ def test_model_equal_test_tables() -> None:
     assert [(g.name, len(g.triangles), g.smoothness, g.material, g.smooth_angle)
             for g in scene.groups] == [("Group1", 12, 255, 0, 48), ("Group2", 12, 255, 1, 35),
                                        ("Group3", 12, 255, 2, 41)]
-    for m, name in zip(scene.materials, ["Red", "Green", "Blue"]):
+    for m, name in zip(scene.materials, ["Red", "Green", "Blue"], strict=True):
         assert m.name == name and m.shading == MaterialShading.BLANK
         assert m.texture is None and not m.clamp_s and not m.clamp_t
         assert m.shininess == 1.0 == m.emissive[3]  # the old writer's shininess bug
@@ -165,7 +165,7 @@ def test_model_equal_test_tables() -> None:
     assert [(j.name, j.parent) for j in joints] == [("Joint 1", -1), ("Joint 2", 0),
                                                    ("Joint 3", 1)]
     expected_t = [(47.99, 6.20, 0), (-42.60, -0.54, 0), (-43.68, 0.54, 0)]
-    for j, t in zip(joints, expected_t):
+    for j, t in zip(joints, expected_t, strict=True):
         assert j.translation == pytest.approx(t, abs=5e-3)
         assert np.all(j.rotation == 0)
     (point,) = scene.points
@@ -261,7 +261,7 @@ def test_resaved_file_background_names() -> None:
     assert scene.source.version == "1.7"
     original, _ = _read("mm3d_model_equal_test")
     assert np.array_equal(scene.positions, original.positions)
-    for a, b in zip(scene.frame_clips, original.frame_clips):
+    for a, b in zip(scene.frame_clips, original.frame_clips, strict=True):
         assert np.array_equal(a.positions, b.positions)
 
 
@@ -330,7 +330,8 @@ def test_texture_resolution(folder: str) -> None:
         assert tex.resolved.name == tex.path.split("\\")[-1]
     assert report.codes().count("texture-missing") == len(missing)
     assert (folder == "obj_spider") == bool(missing)
-    for mat, stored in zip(scene.materials, scene.editor.material_texture_indices):
+    for mat, stored in zip(scene.materials, scene.editor.material_texture_indices,
+                           strict=True):
         if mat.shading == MaterialShading.TEXTURED:
             assert mat.texture == stored and 0 <= mat.texture < len(scene.textures)
         else:

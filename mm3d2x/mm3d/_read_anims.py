@@ -10,7 +10,7 @@ import numpy as np
 from ..scene import FrameClip, JointKeys, KeyTrack, Point, SkeletalClip
 from . import layout as L
 from ._read_records import Elements
-from ._read_stream import ReadContext
+from ._read_stream import U32, ReadContext, Span
 from ._read_table import Entry
 
 _FPS_FRAMES = struct.Struct("<fI")
@@ -30,25 +30,44 @@ def read_skeletal(ctx: ReadContext, entry: Entry, joint_count: int) -> list[Skel
         if frame_count > span.remaining // 4:
             raise ctx.truncated(f"animation {name!r} claims {frame_count} frames, more "
                                 f"than its {span.remaining} remaining bytes can hold", count_at)
-        blocks = []
-        for frame in range(frame_count):
-            k = span.u32("keyframe count")
-            blocks.append((frame, span.array(L.KEYFRAME_DTYPE, k, "keyframe")))
+        frame_keys, chunks = _keyframe_blocks(ctx, span, frame_count)
         el.done()
         clip = SkeletalClip(name=name, fps=float(fps), frame_count=frame_count,
                             loop=bool(flags & L.ANIM_LOOP_BIT))
-        clip.keys = _joint_keys(ctx, blocks, joint_count, name, el.start)
+        clip.keys = _joint_keys(ctx, frame_keys, chunks, joint_count, name, el.start)
         clips.append(clip)
     return clips
 
 
-def _joint_keys(ctx: ReadContext, blocks: list[tuple[int, np.ndarray]], joint_count: int,
+def _keyframe_blocks(ctx: ReadContext, span: Span, frame_count: int
+                     ) -> tuple[list[int], list[bytes]]:
+    """Keyframe count of every frame and the bytes of its records (bounds checked)."""
+    data = ctx.data
+    size = L.KEYFRAME_DTYPE.itemsize
+    counts, chunks = [], []
+    pos, end = span.pos, span.end
+    for _ in range(frame_count):
+        if pos + 4 > end:
+            span.pos = pos
+            span.need(4, "keyframe count")
+        k = U32.unpack_from(data, pos)[0]
+        pos += 4
+        if k * size > end - pos:
+            span.pos = pos
+            span.need(k * size, f"{k} × keyframe")
+        counts.append(k)
+        chunks.append(data[pos : pos + k * size])
+        pos += k * size
+    span.pos = pos
+    return counts, chunks
+
+
+def _joint_keys(ctx: ReadContext, counts: list[int], chunks: list[bytes], joint_count: int,
                 name: str, offset: int) -> dict[int, JointKeys]:
-    if not blocks:
+    recs = np.frombuffer(b"".join(chunks), dtype=L.KEYFRAME_DTYPE)
+    if recs.size == 0:
         return {}
-    recs = np.concatenate([b for _, b in blocks])
-    frames = np.repeat(np.array([f for f, _ in blocks], dtype=np.int64),
-                       [b.size for _, b in blocks])
+    frames = np.repeat(np.arange(len(counts), dtype=np.int64), counts)
     joint = recs["joint"].astype(np.int64)
     translation = (recs["kind"] != 0).astype(np.int64)  # 0 rotation, anything else moves
     values = recs["value"].astype(np.float64)
@@ -60,12 +79,16 @@ def _joint_keys(ctx: ReadContext, blocks: list[tuple[int, np.ndarray]], joint_co
     # Sort by (joint, kind, frame, record order); the last record of each key wins.
     order = idx[np.lexsort((idx, frames[idx], translation[idx], joint[idx]))]
     j, t, f = joint[order], translation[order], frames[order]
-    last = np.r_[(j[1:] != j[:-1]) | (t[1:] != t[:-1]) | (f[1:] != f[:-1]), True]
+    last = np.ones(j.size, dtype=bool)
+    last[:-1] = (j[1:] != j[:-1]) | (t[1:] != t[:-1]) | (f[1:] != f[:-1])
     order, j, t, f = order[last], j[last], t[last], f[last]
     keys: dict[int, JointKeys] = {}
-    bounds = np.flatnonzero(np.r_[True, (j[1:] != j[:-1]) | (t[1:] != t[:-1]), True])
-    for a, b in zip(bounds[:-1], bounds[1:]):
-        track = KeyTrack(frames=f[a:b].copy(), values=values[order[a:b]])
+    change = np.ones(j.size + 1, dtype=bool)
+    change[1:-1] = (j[1:] != j[:-1]) | (t[1:] != t[:-1])
+    bounds = np.flatnonzero(change).tolist()
+    track_values = values[order]
+    for a, b in zip(bounds[:-1], bounds[1:], strict=True):
+        track = KeyTrack(frames=f[a:b], values=track_values[a:b])
         jk = keys.setdefault(int(j[a]), JointKeys())
         if t[a]:
             jk.translation = track

@@ -53,8 +53,10 @@ def _resolve_plain(out: Influences, joint_count: int, obj: np.ndarray, joint: np
     order = np.lexsort((first, obj[first]))
     first, last = first[order], last[order]
     owners = obj[first]
-    run_start = np.flatnonzero(np.r_[True, owners[1:] != owners[:-1]])
-    run_len = np.diff(np.r_[run_start, owners.size])
+    new_owner = np.ones(owners.size, dtype=bool)
+    new_owner[1:] = owners[1:] != owners[:-1]
+    run_start = np.flatnonzero(new_owner)
+    run_len = np.diff(np.append(run_start, owners.size))
     slot = np.arange(owners.size) - np.repeat(run_start, run_len)
     kept = slot < MAX_INFLUENCES
     o, s = owners[kept], slot[kept]
@@ -69,7 +71,8 @@ def _replay(out: Influences, obj: np.ndarray, joint: np.ndarray, kind: np.ndarra
     """Record-by-record replay of the program's add rule for objects with remainders."""
     dropped = 0
     lists: dict[int, list[list]] = {}
-    for o, j, k, w in zip(obj.tolist(), joint.tolist(), kind.tolist(), weight.tolist()):
+    for o, j, k, w in zip(obj.tolist(), joint.tolist(), kind.tolist(), weight.tolist(),
+                              strict=True):
         entries = lists.setdefault(o, [])
         for e in entries:
             if e[0] == j:

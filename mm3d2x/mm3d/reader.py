@@ -136,7 +136,8 @@ def _decode(ctx: ReadContext, base_dir: Path | None, texture_dirs: Sequence[Path
         scene.joints, editor.joint_flags = read_joints(ctx, e)
     _read_points(ctx, scene, at(L.POINTS))
     if e := at(L.SMOOTHNESS_ANGLES):
-        for group, angle in zip(scene.groups, read_smooth_angles(ctx, e, len(scene.groups))):
+        angles = read_smooth_angles(ctx, e, len(scene.groups))
+        for group, angle in zip(scene.groups, angles, strict=True):
             group.smooth_angle = int(angle)
     _read_influences(ctx, scene, sec)
     if e := at(L.TEXTURE_PROJECTIONS):
