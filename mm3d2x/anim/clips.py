@@ -83,8 +83,9 @@ def wrap_skeletal_frames(frames: np.ndarray, frame_count: int, loop: bool) -> np
 
 
 def snap_frames(frames: np.ndarray) -> np.ndarray:
-    """Times f/fps come back from ``t·fps`` one rounding step off f; snap them so
-    keys switch exactly at their frame (tolerance 1e-9 frames, far below δ)."""
+    """Times f/fps come back from ``t·fps`` a rounding step off f; snap them so keys
+    switch exactly at their frame (within 1e-9 frames, far below the bake's δ and
+    far above float64 rounding for any realistic frame number)."""
     f = np.asarray(frames, dtype=np.float64)
     r = np.round(f)
-    return np.where(np.abs(f - r) <= 1e-9 * np.maximum(1.0, np.abs(f)), r, f)
+    return np.where(np.abs(f - r) <= 1e-9, r, f)
