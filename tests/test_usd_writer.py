@@ -35,7 +35,8 @@ from mm3d2x.usd import write_scene
 
 def _grid(nx: int, ny: int) -> tuple[np.ndarray, np.ndarray]:
     xs, ys = np.meshgrid(np.arange(nx, dtype=np.float64), np.arange(ny, dtype=np.float64))
-    pos = np.stack([xs.ravel() - (nx - 1) / 2, ys.ravel(), np.zeros(nx * ny)], axis=1)
+    bumps = 0.25 * ((xs + ys) % 2).ravel()  # not flat, so smoothing matters
+    pos = np.stack([xs.ravel() - (nx - 1) / 2, ys.ravel(), bumps], axis=1)
     idx = np.arange(nx * ny).reshape(ny, nx)
     a, b, c, d = idx[:-1, :-1].ravel(), idx[:-1, 1:].ravel(), idx[1:, :-1].ravel(), idx[1:, 1:].ravel()
     tris = np.concatenate([np.stack([a, b, d], 1), np.stack([a, d, c], 1)])
@@ -50,7 +51,7 @@ def write_png(path: Path, alpha: bool) -> Path:
     return path
 
 
-def rigged_scene(texture_dir: Path | None = None) -> Scene:
+def rigged_scene(texture_dir: Path | None = None, *, blended_point: bool = False) -> Scene:
     """A 4×6 vertex strip on a 3-joint chain plus a second root, two groups (one
     textured), ungrouped faces, unweighted vertices, two skeletal clips (looping at 24
     fps; non-looping at 30 fps with a first key at frame 3), a frame clip, two points."""
@@ -75,7 +76,9 @@ def rigged_scene(texture_dir: Path | None = None) -> Scene:
     infl.weights[:2, :] = 0.0
     point_infl = Influences.empty(2)
     point_infl.joints[0, 0], point_infl.weights[0, 0] = 2, 1.0
-    point_infl.joints[1, :2], point_infl.weights[1, :2] = [1, 2], [0.5, 0.5]
+    point_infl.joints[1, 0], point_infl.weights[1, 0] = 1, 1.0
+    if blended_point:  # a point following two joints (baked, no exact attachment)
+        point_infl.joints[1, 1], point_infl.weights[1, 1] = 2, 1.0
 
     walk = SkeletalClip("walk", fps=24.0, frame_count=8, loop=True, keys={
         1: JointKeys(rotation=KeyTrack(np.array([0, 4]), np.array([[0, 0, 0.0], [0, 0, 0.8]]))),
@@ -121,3 +124,305 @@ def static_scene() -> Scene:
     return Scene(name="static", positions=pos, triangles=tris, uvs=np.zeros((len(tris), 3, 2)),
                  groups=[Group("g", np.arange(4))],
                  frame_clips=[FrameClip("grow", fps=12.5, frame_count=4, loop=True, positions=frames)])
+
+
+def write(scene: Scene, path: Path, **options: object) -> tuple[Usd.Stage, Report]:
+    """Write ``scene`` with the given options and open the result."""
+    report = Report()
+    write_scene(scene, path, options=Options.from_kwargs(**options), report=report)
+    return Usd.Stage.Open(str(path)), report
+
+
+# -- usd-core's own validators ---------------------------------------------------------
+
+#: Validator warnings accepted on our output, each with why. (None are expected today:
+#: the set is empty, so any warning fails the test until it is understood and listed.)
+ACCEPTED_WARNINGS: dict[str, str] = {}
+
+
+def validate(stage: Usd.Stage) -> tuple[list[str], list[str]]:
+    """Run every registered validator; (errors, warnings) as "validator: message"."""
+    registry = UsdValidation.ValidationRegistry()
+    validators = registry.GetOrLoadAllValidators()
+    assert len(validators) >= 25, "usd-core 26.11 registers about 30 validators"
+    context = UsdValidation.ValidationContext(validators)
+    errors, warnings = [], []
+    for issue in context.Validate(stage):
+        text = f"{issue.GetValidator().GetMetadata().name}: {issue.GetMessage()}"
+        if issue.GetType() == UsdValidation.ValidationErrorType.Error:
+            errors.append(text)
+        elif issue.GetType() == UsdValidation.ValidationErrorType.Warn:
+            name = issue.GetValidator().GetMetadata().name
+            if name not in ACCEPTED_WARNINGS:
+                warnings.append(text)
+    return errors, warnings
+
+
+def test_validators_catch_a_known_defect() -> None:
+    """The harness can fail: a foreign file with a token-typed varname is flagged."""
+    from conftest import FOREIGN_SAMPLES, require
+
+    path = FOREIGN_SAMPLES / "CesiumMan_usdwg.usdz"
+    require(path.is_file(), str(path))
+    errors, _ = validate(Usd.Stage.Open(str(path)))
+    assert any("ShaderSdrCompliance" in e and "varname" in e for e in errors)
+
+
+@pytest.mark.parametrize("layout", ["timeline", "variants"])
+def test_synthetic_scenes_validate(tmp_path: Path, layout: str) -> None:
+    for i, scene in enumerate([rigged_scene(tmp_path), static_scene()]):
+        stage, _ = write(scene, tmp_path / f"s{i}.usda", usd_clips=layout)
+        errors, warnings = validate(stage)
+        assert errors == [] and warnings == []
+
+
+def test_samples_validate(sample_path: Path, tmp_path: Path) -> None:
+    scene, _ = mm3d2x.read(sample_path)
+    for layout in ("timeline", "variants"):
+        stage, _ = write(scene, tmp_path / f"out_{layout}.usdc", usd_clips=layout)
+        errors, warnings = validate(stage)
+        assert errors == [] and warnings == [], (errors, warnings)
+
+
+# -- stage and rig ---------------------------------------------------------------------
+
+def test_stage_metadata_and_layout(tmp_path: Path) -> None:
+    scene = rigged_scene(tmp_path)
+    stage, _ = write(scene, tmp_path / "m.usda", meters_per_unit=0.01)
+    assert UsdGeom.GetStageUpAxis(stage) == "Y"
+    assert UsdGeom.GetStageMetersPerUnit(stage) == pytest.approx(0.01)
+    root = stage.GetDefaultPrim()
+    assert root.GetPath() == "/test_model" and root.GetDisplayName() == "test model"
+    assert root.IsA(UsdGeom.Xform)
+    assert stage.GetPrimAtPath("/test_model/Materials").IsA(UsdGeom.Scope)
+    skel_root = stage.GetPrimAtPath("/test_model/Rig")
+    assert skel_root.IsA(UsdSkel.Root) and skel_root.HasAPI(UsdSkel.BindingAPI)
+    # 24, 30 and 10 fps: LCM 120 time codes per second; clips end to end from 0.
+    assert stage.GetTimeCodesPerSecond() == 120
+    table = stage.GetRootLayer().customLayerData["mm3d2x"]["clips"]
+    assert stage.GetStartTimeCode() == 0
+    assert stage.GetEndTimeCode() == max(e["endTimeCode"] for e in table.values())
+    data = stage.GetRootLayer().customLayerData["mm3d2x"]
+    assert data["converterVersion"] == mm3d2x.__version__
+    assert (data["sourceFormat"], data["sourceVersion"]) == ("mm3d", "1.7")
+    pairs = [tuple(data["metadata"][k]) for k in sorted(data["metadata"])]
+    assert pairs == [("author", "me"), ("note", "a"), ("note", "b")]
+
+
+def test_clip_table_layout(tmp_path: Path) -> None:
+    scene = rigged_scene(tmp_path)
+    stage, _ = write(scene, tmp_path / "m.usda")
+    table = stage.GetRootLayer().customLayerData["mm3d2x"]["clips"]
+    assert sorted(table) == ["frame_0", "skeletal_0", "skeletal_1"]
+    walk, wave, bounce = table["skeletal_0"], table["skeletal_1"], table["frame_0"]
+    assert (walk["name"], walk["kind"], walk["fps"], walk["loop"], walk["effectiveLoop"]) == \
+        ("walk", "skeletal", 24.0, True, True)
+    # endTimeCode is the sample at T = N / fps, inclusive.
+    assert walk["startTimeCode"] == 0 and walk["endTimeCode"] == 8 / 24 * 120
+    assert wave["endTimeCode"] - wave["startTimeCode"] == 6 / 30 * 120
+    assert bounce["kind"] == "frame" and bounce["endTimeCode"] - bounce["startTimeCode"] == 3 / 10 * 120
+    ranges = sorted((e["startTimeCode"], e["endTimeCode"], e["fps"]) for e in table.values())
+    for (s0, e0, f0), (s1, _, f1) in zip(ranges, ranges[1:]):
+        assert s1 - e0 >= 120 / min(f0, f1) - 1e-9, "gap of at least one frame"
+        assert float(s1).is_integer()
+
+
+def test_fractional_fps_uses_1000_time_codes(tmp_path: Path) -> None:
+    stage, _ = write(static_scene(), tmp_path / "s.usda")
+    assert stage.GetTimeCodesPerSecond() == 1000
+    entry = stage.GetRootLayer().customLayerData["mm3d2x"]["clips"]["frame_0"]
+    assert entry["endTimeCode"] - entry["startTimeCode"] == pytest.approx(4 / 12.5 * 1000)
+
+
+def test_clip_selection_writes_only_chosen(tmp_path: Path) -> None:
+    stage, _ = write(rigged_scene(tmp_path), tmp_path / "m.usda", clips=["wave", "frame:bounce"])
+    table = stage.GetRootLayer().customLayerData["mm3d2x"]["clips"]
+    assert sorted(table) == ["frame_0", "skeletal_1"]
+    assert table["skeletal_1"]["startTimeCode"] == 0
+
+
+def test_skeleton_joints_bind_and_rest(tmp_path: Path) -> None:
+    scene = rigged_scene(tmp_path)
+    stage, _ = write(scene, tmp_path / "m.usda", scale=2.0)
+    skel = UsdSkel.Skeleton(stage.GetPrimAtPath("/test_model/Rig/Skeleton"))
+    joints = [str(j) for j in skel.GetJointsAttr().Get()]
+    # Parents first: every joint's parent path appears before it.
+    for i, path in enumerate(joints):
+        if "/" in path:
+            assert path.rsplit("/", 1)[0] in joints[:i]
+    custom = skel.GetPrim().GetCustomDataByKey("mm3d2x")
+    order = list(custom["sceneJointIndices"])
+    assert order[0] == -1 and joints[0] == custom["restRootJoint"]  # extra rest root
+    assert sorted(order[1:]) == [0, 1, 2, 3]
+    assert [custom["jointNames"][i] for i in range(1, 5)] == [scene.joints[j].name for j in order[1:]]
+    bind = np.array(skel.GetBindTransformsAttr().Get())
+    rest = np.array(skel.GetRestTransformsAttr().Get())
+    slot = {j: i for i, j in enumerate(order)}
+    # Row-vector matrices: translation in the last row. "tip" rests at world
+    # Rz(0.2)·(0, 2, 0) + (0, 2, 0), scaled by 2; its local translation is (0, 2, 0)·2.
+    tip = slot[2]
+    expected = np.array([-np.sin(0.2) * 2, 2 + np.cos(0.2) * 2, 0.0]) * 2
+    assert np.allclose(bind[tip][3, :3], expected)
+    assert np.allclose(rest[tip][3, :3], [0.0, 4.0, 0.0])
+    # Rest rotation about +X by 0.1: row-vector form has sin in row 1, column 2.
+    assert rest[tip][1, 2] == pytest.approx(np.sin(0.1))
+    assert np.allclose(bind[0], np.eye(4)) and np.allclose(rest[0], np.eye(4))
+
+
+def test_skin_primvars(tmp_path: Path) -> None:
+    scene = rigged_scene(tmp_path)
+    stage, _ = write(scene, tmp_path / "m.usda")
+    mesh = stage.GetPrimAtPath("/test_model/Rig/Mesh")
+    binding = UsdSkel.BindingAPI(mesh)
+    assert mesh.HasAPI(UsdSkel.BindingAPI)
+    assert binding.GetSkeletonRel().GetTargets() == ["/test_model/Rig/Skeleton"]
+    idx_pv, w_pv = binding.GetJointIndicesPrimvar(), binding.GetJointWeightsPrimvar()
+    assert idx_pv.GetInterpolation() == "vertex" and idx_pv.GetElementSize() == 2
+    weights = np.array(w_pv.Get()).reshape(-1, 2)
+    indices = np.array(idx_pv.Get()).reshape(-1, 2)
+    assert np.allclose(weights.sum(axis=1), 1.0)
+    # Rows 1 and 3 of the strip: 0.6 / (0.6 + 0.3) on the first joint.
+    odd = scene.positions[:, 1].astype(int) % 2 == 1
+    assert np.allclose(weights[odd, 0], 2 / 3) and np.allclose(weights[~odd, 0], 1.0)
+    # The two unweighted vertices ride the never-animated rest root (slot 0).
+    assert (indices[:2, 0] == 0).all() and np.allclose(weights[:2, 0], 1.0)
+    assert (indices[2:, 0] != 0).all()
+    assert np.allclose(np.array(binding.GetGeomBindTransformAttr().Get()), np.eye(4))
+
+
+def test_mesh_topology_uvs_normals_subsets(tmp_path: Path) -> None:
+    from mm3d2x.normals import corner_normals
+
+    scene = rigged_scene(tmp_path)
+    for mode in ("final", "vn"):
+        stage, _ = write(scene, tmp_path / f"m_{mode}.usda", normals=mode)
+        mesh = UsdGeom.Mesh(stage.GetPrimAtPath("/test_model/Rig/Mesh"))
+        assert list(mesh.GetFaceVertexIndicesAttr().Get()) == scene.triangles.ravel().tolist()
+        assert set(mesh.GetFaceVertexCountsAttr().Get()) == {3}
+        assert mesh.GetSubdivisionSchemeAttr().Get() == "none"
+        st = UsdGeom.PrimvarsAPI(mesh).GetPrimvar("st")
+        assert st.GetInterpolation() == "faceVarying"
+        assert np.allclose(np.array(st.Get()), scene.uvs.reshape(-1, 2), atol=1e-7)  # no flip
+        assert mesh.GetNormalsInterpolation() == "faceVarying"
+        expected = getattr(corner_normals(scene), mode).reshape(-1, 3)
+        assert np.allclose(np.array(mesh.GetNormalsAttr().Get()), expected, atol=1e-6)
+        extent = np.array(mesh.GetExtentAttr().Get())
+        assert np.allclose(extent, [scene.positions.min(0), scene.positions.max(0)])
+    # "body" is half smoothed, so the two normal modes differ there.
+    assert not np.allclose(corner_normals(scene).vn, corner_normals(scene).final)
+    subsets = UsdShade.MaterialBindingAPI(mesh.GetPrim()).GetMaterialBindSubsets()
+    by_name = {s.GetPrim().GetName(): s for s in subsets}
+    assert sorted(by_name) == ["body", "head", "ungrouped"]  # the empty group has none
+    assert list(by_name["body"].GetIndicesAttr().Get()) == list(range(10))
+    assert list(by_name["ungrouped"].GetIndicesAttr().Get()) == list(range(20, 30))
+    bound = {n: UsdShade.MaterialBindingAPI(s.GetPrim()).ComputeBoundMaterial()[0].GetPath().name
+             for n, s in by_name.items()}
+    assert bound == {"body": "red", "head": "skin_tex", "ungrouped": "default"}
+    assert UsdGeom.Subset.GetFamilyType(mesh, "materialBind") == "partition"
+    assert mesh.GetPrim().HasAPI(UsdShade.MaterialBindingAPI)
+
+
+def test_names_sanitised_unique_and_kept(tmp_path: Path) -> None:
+    scene = rigged_scene(tmp_path)
+    scene.groups[0].name = "1 body"
+    scene.groups[1].name = "1 body"
+    stage, _ = write(scene, tmp_path / "m.usda")
+    subsets = [p for p in stage.GetPrimAtPath("/test_model/Rig/Mesh").GetChildren()]
+    names = [p.GetName() for p in subsets]
+    assert len(set(names)) == len(names)
+    assert all(Usd.Prim.IsValid(p) and p.GetName()[0] == "_" for p in subsets[:2])
+    assert [p.GetDisplayName() for p in subsets[:2]] == ["1 body", "1 body"]
+    points = [stage.GetPrimAtPath(f"/test_model/Rig/{n}") for n in ("tag", "tag_1")]
+    assert all(p.IsA(UsdGeom.Xform) and p.GetDisplayName() == "tag" for p in points)
+
+
+# -- materials and textures ------------------------------------------------------------
+
+def _surface(stage: Usd.Stage, name: str) -> UsdShade.Shader:
+    mat = UsdShade.Material(stage.GetPrimAtPath(f"/test_model/Materials/{name}"))
+    return mat.ComputeSurfaceSource()[0]
+
+
+def test_preview_surface_values(tmp_path: Path) -> None:
+    stage, _ = write(rigged_scene(tmp_path), tmp_path / "m.usda")
+    red = _surface(stage, "red")
+    assert red.GetIdAttr().Get() == "UsdPreviewSurface"
+    assert np.allclose(red.GetInput("diffuseColor").Get(), [0.9, 0.1, 0.1])
+    assert red.GetInput("roughness").Get() == pytest.approx(np.sqrt(2 / 42), rel=1e-6)
+    assert red.GetInput("metallic").Get() == 0 and red.GetInput("useSpecularWorkflow").Get() == 0
+    assert red.GetInput("opacity").Get() == 1 and not red.GetInput("opacity").HasConnectedSource()
+    custom = stage.GetPrimAtPath("/test_model/Materials/red").GetCustomDataByKey("mm3d2x")
+    assert custom["shininess"] == 40 and tuple(custom["diffuse"]) == pytest.approx((0.9, 0.1, 0.1, 1.0))
+
+
+def test_texture_network_and_files(tmp_path: Path) -> None:
+    out = tmp_path / "out"
+    out.mkdir()
+    stage, _ = write(rigged_scene(tmp_path), out / "m.usdc")
+    surface = _surface(stage, "skin_tex")
+    tex_source = surface.GetInput("diffuseColor").GetConnectedSource()[0]
+    tex = UsdShade.Shader(tex_source.GetPrim())
+    assert tex.GetIdAttr().Get() == "UsdUVTexture"
+    assert tex.GetInput("file").Get().path == "./textures/skin.png"
+    assert (tex.GetInput("wrapS").Get(), tex.GetInput("wrapT").Get()) == ("clamp", "repeat")
+    reader = UsdShade.Shader(tex.GetInput("st").GetConnectedSource()[0].GetPrim())
+    assert reader.GetIdAttr().Get() == "UsdPrimvarReader_float2"
+    assert reader.GetInput("varname").Get() == "st"
+    # The image has alpha 128 everywhere: its alpha drives opacity.
+    assert surface.GetInput("opacity").GetConnectedSource()[0].GetPrim() == tex.GetPrim()
+    assert (out / "textures" / "skin.png").read_bytes() == (tmp_path / "skin.png").read_bytes()
+
+
+def test_opaque_texture_leaves_opacity(tmp_path: Path) -> None:
+    scene = rigged_scene(tmp_path)
+    write_png(tmp_path / "skin.png", alpha=False)
+    stage, _ = write(scene, tmp_path / "m.usda")
+    assert not _surface(stage, "skin_tex").GetInput("opacity").HasConnectedSource()
+
+
+def test_non_png_texture_reencoded(tmp_path: Path) -> None:
+    from PIL import Image
+
+    scene = rigged_scene(tmp_path)
+    Image.new("RGB", (2, 2), (1, 2, 3)).save(tmp_path / "skin.tga")
+    scene.textures[0].resolved = tmp_path / "skin.tga"
+    out = tmp_path / "o"
+    out.mkdir()
+    stage, _ = write(scene, out / "m.usda")
+    tex = UsdShade.Shader(_surface(stage, "skin_tex").GetInput("diffuseColor")
+                          .GetConnectedSource()[0].GetPrim())
+    assert tex.GetInput("file").Get().path == "./textures/skin.png"
+    with Image.open(out / "textures" / "skin.png") as img:
+        assert img.format == "PNG" and img.getpixel((0, 0))[:3] == (1, 2, 3)
+
+
+def test_missing_texture_warns_and_untextured(tmp_path: Path) -> None:
+    scene = rigged_scene(tmp_path)
+    scene.textures[0].resolved = None
+    stage, report = write(scene, tmp_path / "m.usda")
+    assert report.has("usd-texture-missing")
+    surface = _surface(stage, "skin_tex")
+    assert not surface.GetInput("diffuseColor").HasConnectedSource()
+    assert not (tmp_path / "textures").exists()
+
+
+def test_output_is_all_or_nothing(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    from mm3d2x.usd import _writer
+
+    out = tmp_path / "o"
+    out.mkdir()
+
+    def boom(*args: object, **kwargs: object) -> None:
+        raise mm3d2x.MM3DError("simulated failure after the textures were written")
+
+    monkeypatch.setattr(_writer._clips, "author_clips", boom)
+    with pytest.raises(mm3d2x.MM3DError):
+        write(rigged_scene(tmp_path), out / "m.usda")
+    assert list(out.iterdir()) == []
+
+
+def test_unknown_clip_selector_is_a_usage_error(tmp_path: Path) -> None:
+    from mm3d2x.report import UsageError
+
+    with pytest.raises(UsageError):
+        write(rigged_scene(tmp_path), tmp_path / "m.usda", clips=["nope"])

@@ -93,7 +93,8 @@ def write_layer(
         target.write_bytes(tex.image.data)
     scope_path = root_path.AppendChild(MATERIALS_NAME)
     UsdGeom.Scope.Define(stage, scope_path)
-    has_mesh = scene.triangle_count > 0
+    # Vertices without faces are kept too (frame clips and weights index them).
+    has_mesh = scene.vertex_count > 0
     materials, default_material = _materials.author_materials(
         stage, scope_path, scene, textures, with_default=has_mesh)
 
