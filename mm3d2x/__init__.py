@@ -10,13 +10,33 @@ from __future__ import annotations
 from .anim import vertex_positions
 from .api import convert, read, write
 from .options import Options
-from .report import MM3DError, Report, ReportEntry
+from .report import (
+    BadMagicError,
+    CorruptDataError,
+    FormatError,
+    InputError,
+    MM3DError,
+    OutputError,
+    Report,
+    ReportEntry,
+    TruncatedError,
+    UnsupportedVersionError,
+    UsageError,
+)
 from .scene import Scene
 
 __version__ = "0.1.0"
 
 __all__ = [
+    "BadMagicError",
+    "CorruptDataError",
+    "FormatError",
+    "InputError",
     "MM3DError",
+    "OutputError",
+    "TruncatedError",
+    "UnsupportedVersionError",
+    "UsageError",
     "Options",
     "Report",
     "ReportEntry",

@@ -74,6 +74,10 @@ class CorruptDataError(FormatError):
     """Values that cannot be interpreted (bad offsets, indices, sizes)."""
 
 
+class InputError(MM3DError):
+    """The input cannot be read at all (missing file, permissions)."""
+
+
 class UsageError(MM3DError):
     """Bad options or arguments from the caller."""
 

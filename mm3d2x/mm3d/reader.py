@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..report import CorruptDataError, MM3DError, Report, UsageError
+from ..report import CorruptDataError, InputError, MM3DError, Report
 from ..scene import EditorData, Influences, Scene, SourceInfo, Texture
 from ..textures import resolve_texture
 from . import layout as L
@@ -67,7 +67,7 @@ def read_mm3d(
         try:
             data = path.read_bytes()
         except OSError as exc:
-            raise UsageError(f"cannot read the file: {exc.strerror or exc}",
+            raise InputError(f"cannot read the file: {exc.strerror or exc}",
                              file=str(path)) from None
         if base_dir is None:
             base_dir = path.parent
