@@ -5,12 +5,15 @@ exception. Expected outcomes follow the spec's §13 recommendations and §6.1 ru
 from __future__ import annotations
 
 import math
+import os
 import struct
+import subprocess
 import time
 import tracemalloc
+from pathlib import Path
 
 import pytest
-from conftest import SAMPLE_FILES, shared_sample
+from conftest import SAMPLE_FILES, mm3d_program, shared_sample
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -450,6 +453,56 @@ def test_remainder_rule_is_order_dependent() -> None:
     scene, _ = _weights([influence(0, 0, 0, custom, 120), influence(0, 0, 1, custom, -50),
                          influence(0, 0, 2, rem, 20)])
     assert scene.vertex_influences.weights[0, :3] == pytest.approx([1.2, -0.5, 0.2])
+
+
+def test_remainder_rule_matches_the_program(tmp_path: Path) -> None:
+    """The same cases through the real program: its IQE export lists each vertex's
+    positive weights divided by the sum of all its weights."""
+    exe = mm3d_program()
+    rem, custom = 2, 0
+    cases = [
+        [(0, rem, 50), (1, custom, 30)],
+        [(1, custom, 30), (0, rem, 50)],
+        [(0, rem, 50), (1, custom, 100)],
+        [(1, custom, 100), (0, rem, 50)],
+        [(0, rem, 10), (1, rem, 10), (2, custom, 40)],
+        [(0, custom, 120), (1, custom, -50), (2, rem, 20)],
+        [(0, 1, 40), (1, rem, 0), (2, 7, 30), (1, custom, 10), (2, rem, 5)],
+    ]
+    records = [influence(0, v, j, k, w) for v, case in enumerate(cases) for j, k, w in case]
+    n = len(cases)
+    # One triangle per vertex, each vertex at its own place so the export can be matched.
+    data = build(type_b(0x0001, [vertex(v, v * v, 0) for v in range(n)]),
+                 type_b(0x0021, [triangle(v, v, v) for v in range(n)]),
+                 type_a(0x0101, [group(b"g", list(range(n)), material=0)]),
+                 type_a(0x0161, [material(b"m")]),
+                 type_b(0x0041, [joint(b"a", -1), joint(b"b", 0), joint(b"c", 1)]),
+                 type_b(0x0146, records))
+    model = tmp_path / "rem.mm3d"
+    model.write_bytes(data)
+    subprocess.run([exe, "--convert", "iqe", str(model)], check=True, timeout=120,
+                   capture_output=True, env={**os.environ, "QT_QPA_PLATFORM": "offscreen"})
+    blends = []
+    for line in (tmp_path / "rem.iqe").read_text().splitlines():
+        parts = line.split()
+        if parts[:1] == ["vp"]:
+            blends.append({"pos": [float(x) for x in parts[1:4]]})
+        elif parts[:1] == ["vb"]:
+            blends[-1].update({int(j): float(w) for j, w in zip(parts[1::2], parts[2::2],
+                                                               strict=True)})
+    scene, _ = read(data)
+    vi = scene.vertex_influences
+    seen = set()
+    for blend in blends:
+        v = int(round(blend.pop("pos")[1]))  # Y-up x becomes the exported y
+        seen.add(v)
+        used = vi.joints[v] >= 0
+        total = vi.weights[v][used].sum()
+        mine = {int(j): w / total for j, w in zip(vi.joints[v][used], vi.weights[v][used],
+                                                  strict=True) if w > 0}
+        assert mine.keys() == blend.keys(), (v, blend)
+        assert all(abs(mine[j] - blend[j]) < 1e-6 for j in mine), (v, mine, blend)
+    assert seen == set(range(n))
 
 
 def test_four_influence_limit_and_overwrite() -> None:

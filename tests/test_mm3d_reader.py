@@ -4,8 +4,10 @@ the program's OBJ export beside each sample (rest geometry and per-corner UVs)."
 
 from __future__ import annotations
 
+import gzip
 import math
 import re
+import struct
 from pathlib import Path
 
 import numpy as np
@@ -377,6 +379,86 @@ def test_teleporter_frame_clip_and_point() -> None:
     assert scene.point_influences.joints.shape == (1, 4)
     assert (scene.point_influences.joints == -1).all()
     assert np.isfinite(clip.point_positions).all()
+
+
+def _md3_frames(path: Path) -> tuple[np.ndarray, np.ndarray]:
+    """Vertex positions (frames, all surfaces' vertices, 3) and tag origins (frames,
+    tags, 3) of an MD3 file (vertices are int16 in 1/64 units)."""
+    data = path.read_bytes()
+    if path.suffix == ".gz":
+        data = gzip.decompress(data)
+    assert data[:4] == b"IDP3"
+    _, frames, tags, surfaces, _, _, tags_at, surfaces_at, _ = struct.unpack_from("<9i", data, 72)
+    tag = np.frombuffer(data, dtype=[("name", "S64"), ("origin", "<f4", 3),
+                                     ("axis", "<f4", (3, 3))], count=frames * tags,
+                        offset=tags_at)
+    verts = []
+    at = surfaces_at
+    for _ in range(surfaces):
+        _, s_frames, _, nv, _, _, _, _, xyz_at, end = struct.unpack_from("<10i", data, at + 68)
+        assert s_frames == frames
+        xyz = np.frombuffer(data, "<i2", s_frames * nv * 4, at + xyz_at).reshape(frames, nv, 4)
+        verts.append(xyz[..., :3] / 64.0)
+        at += end
+    return np.concatenate(verts, axis=1), tag["origin"].reshape(frames, tags, 3)
+
+
+@pytest.mark.parametrize("folder", ["md3_teleporter", "md2_faerie", "mm3d_model_equal_test"])
+def test_frame_clips_match_md3_export(folder: str) -> None:
+    """Every MD3 frame is one frame of the frame clips, in order. The exporter maps
+    axes (x, y, z) → (z, x, y), quantises to 1/64 and splits vertices at UV seams, so
+    each MD3 vertex must lie within 1.5/64 of some vertex of the same frame."""
+    scene, _ = _read(folder)
+    name = SAMPLE_FILES[folder].rsplit(".", 1)[0] + ".md3"
+    md3_verts, md3_tags = _md3_frames(sample_export(folder, name))
+    ours = np.concatenate([c.positions for c in scene.frame_clips])[..., [2, 0, 1]]
+    assert md3_verts.shape[0] == ours.shape[0] == sum(c.frame_count for c in scene.frame_clips)
+    for f in range(ours.shape[0]):
+        gap = np.abs(md3_verts[f][:, None, :] - ours[f][None]).max(axis=-1).min(axis=1)
+        assert gap.max() <= 1.5 / 64 + 1e-6, f
+    if scene.points:
+        points = np.concatenate([c.point_positions for c in scene.frame_clips])[..., [2, 0, 1]]
+        assert md3_tags.shape == points.shape
+        scale = np.abs(scene.positions).max()
+        assert np.abs(md3_tags - points).max() < 1e-5 * scale
+
+
+def _iqe_blends(text: str) -> tuple[np.ndarray, list[dict[int, float]]]:
+    positions: list[list[float]] = []
+    blends: list[dict[int, float]] = []
+    for line in text.splitlines():
+        parts = line.split()
+        if parts[:1] == ["vp"]:
+            positions.append([float(x) for x in parts[1:4]])
+            blends.append({})
+        elif parts[:1] == ["vb"]:
+            blends[-1] = {int(j): float(w) for j, w in zip(parts[1::2], parts[2::2],
+                                                           strict=True)}
+    return np.array(positions), blends
+
+
+@pytest.mark.parametrize("folder, name", [("ms3d_bird", "Bird.iqe"),
+                                          ("cal3d_cally", "cally.iqe"),
+                                          ("mm3d_model_equal_test", "model_equal_test.iqe")])
+def test_influences_match_iqe_blends(folder: str, name: str) -> None:
+    """The program's IQE export lists each (seam-split) vertex's blend: joints with
+    positive weight, normalised by the sum. Y-up becomes Z-up as (x, y, z) → (z, x, y)."""
+    scene, _ = _read(folder)
+    vp, vb = _iqe_blends(read_text_maybe_gz(sample_export(folder, name)))
+    ours = scene.positions[:, [2, 0, 1]]
+    vi = scene.vertex_influences
+    total = np.where(vi.joints >= 0, vi.weights, 0).sum(axis=1)
+    for i in range(len(vp)):
+        candidates = np.flatnonzero(np.abs(ours - vp[i]).max(axis=1) < 1e-4 * (
+            1 + np.abs(vp[i]).max()))
+        assert candidates.size, i
+        matches = []
+        for c in candidates:
+            mine = {int(j): w / total[c] for j, w in zip(vi.joints[c], vi.weights[c],
+                                                        strict=True) if j >= 0 and w > 1e-5}
+            matches.append(mine.keys() == vb[i].keys() and all(
+                abs(mine[j] - vb[i][j]) < 2e-6 for j in mine))
+        assert any(matches), (i, vb[i])
 
 
 def test_api_read_goes_through_reader() -> None:
