@@ -202,26 +202,32 @@ def _sparse_selection(
     keep = np.isin(candidates, wanted)
     keep |= np.isclose(candidates[:, None], wanted[None, :], rtol=0, atol=1e-12).any(axis=1)
 
-    for _ in range(_MAX_REFINE_PASSES):
+    def errors_at(rows: np.ndarray) -> np.ndarray:
         idx = np.flatnonzero(keep)
         played = interpolate_samples(candidates[idx],
                                      LocalPose(pose.translations[idx], pose.rotations[idx]),
-                                     check)
+                                     check[rows])
         approx = compose_hierarchy(parents, compose_matrix(played.translations,
                                                            played.rotations)) @ inv_bind
-        moved = np.einsum("njab,cb->njca", (approx - exact)[..., :3, :], corners)
-        error = np.linalg.norm(moved, axis=-1).max(axis=(1, 2))  # (frames,)
+        moved = np.einsum("njab,cb->njca", (approx - exact[rows])[..., :3, :], corners)
+        return np.linalg.norm(moved, axis=-1).max(axis=(1, 2))
+
+    error = errors_at(np.arange(check.shape[0]))
+    for _ in range(_MAX_REFINE_PASSES):
         bad = error > limit
         if not bad.any():
             break
         # Worst failing frame of each gap between kept samples becomes a sample.
-        gap = np.searchsorted(candidates[idx], check, side="right")
+        gap = np.searchsorted(candidates[keep], check, side="right")
         order = np.lexsort((-error, gap))
         first_of_gap = np.ones(order.shape[0], dtype=bool)
         first_of_gap[1:] = gap[order][1:] != gap[order][:-1]
         worst = order[first_of_gap]
         worst = worst[bad[worst]]
         keep[check_idx[worst]] = True
+        # Only frames of the gaps just split can change.
+        rows = np.flatnonzero(np.isin(gap, gap[worst]))
+        error[rows] = errors_at(rows)
     return keep
 
 

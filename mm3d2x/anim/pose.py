@@ -57,24 +57,26 @@ def pack_tracks(scene: Scene, clip: SkeletalClip, kind: str) -> PackedTracks:
         track = getattr(clip.keys[j], kind)
         if len(track) == 0:
             continue
-        f = np.asarray(track.frames, dtype=np.float64).reshape(-1)
-        v = np.asarray(track.values, dtype=np.float64).reshape(-1, 3)
-        order = np.argsort(f, kind="stable")
         joints.append(j)
-        frames.append(f[order])
-        values.append(v[order])
+        frames.append(track.frames)
+        values.append(track.values)
     if not joints:
         empty = np.zeros(0, dtype=np.int64)
         return PackedTracks(empty, empty, empty, np.zeros(0), np.zeros((0, 3)),
                             np.zeros((0, 4)) if kind == "rotation" else None)
     counts = np.array([len(f) for f in frames], dtype=np.int64)
     starts = np.concatenate([[0], np.cumsum(counts)[:-1]]).astype(np.int64)
-    all_values = np.concatenate(values)
+    all_frames = np.concatenate(frames).astype(np.float64)
+    all_values = np.concatenate(values).astype(np.float64).reshape(-1, 3)
+    track_of_key = np.repeat(np.arange(len(joints)), counts)
+    if np.any(np.diff(all_frames)[np.diff(track_of_key) == 0] < 0):
+        order = np.lexsort((all_frames, track_of_key))  # stored unsorted: sort per track
+        all_frames, all_values = all_frames[order], all_values[order]
     return PackedTracks(
         joints=np.array(joints, dtype=np.int64),
         starts=starts,
         counts=counts,
-        frames=np.concatenate(frames),
+        frames=all_frames,
         values=all_values,
         quats=euler_to_quat(all_values) if kind == "rotation" else None,
     )
