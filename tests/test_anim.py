@@ -247,6 +247,18 @@ def test_matrix_to_euler_formula_and_gimbal_lock() -> None:
     e = anim.matrix_to_euler(locked)
     assert e[2] == 0.0 and e[1] == pytest.approx(math.pi / 2)
     np.testing.assert_allclose(anim.euler_to_matrix(e), locked, atol=1e-7)
+    # The program's threshold snaps a pitch 1e-3 rad off 90°; the exact variant does not.
+    near = anim.euler_to_matrix(np.array([0.3, math.pi / 2 - 1e-3, 0.2]))
+    snapped = anim.matrix_to_euler(near)
+    assert snapped[1] == pytest.approx(math.pi / 2) and snapped[2] == 0.0
+    assert np.abs(anim.euler_to_matrix(snapped) - near).max() > 5e-4
+    np.testing.assert_allclose(anim.euler_to_matrix(anim.matrix_to_euler_exact(near)), near,
+                               atol=1e-12)
+    mats = anim.euler_to_matrix(rng.uniform(-3, 3, (200, 3)))
+    np.testing.assert_allclose(anim.euler_to_matrix(anim.matrix_to_euler_exact(mats)), mats,
+                               atol=1e-12)
+    np.testing.assert_allclose(anim.euler_to_matrix(anim.matrix_to_euler_exact(locked)), locked,
+                               atol=1e-12)
 
 
 def test_quat_multiply_and_compose_decompose() -> None:

@@ -111,6 +111,21 @@ def matrix_to_euler(matrices: np.ndarray) -> np.ndarray:
     return np.stack([rx, ry, rz], axis=-1)
 
 
+def matrix_to_euler_exact(matrices: np.ndarray) -> np.ndarray:
+    """(..., 3, 3) rotation → (..., 3) Euler radians with ``R = Rz·Ry·Rx`` reproduced to
+    rounding. Unlike :func:`matrix_to_euler` (the program's formula, which snaps any
+    pitch within ~4.5e-3 rad of ±90° onto ±90°), only a pitch of exactly ±90° (to
+    1e-12) takes the gimbal branch — for importers that must not lose rotations."""
+    m = _as_f64(matrices)
+    cp = np.hypot(m[..., 0, 0], m[..., 1, 0])
+    locked = cp < 1e-12
+    ry = np.arctan2(-m[..., 2, 0], cp)
+    rx = np.where(locked, np.arctan2(-m[..., 1, 2], m[..., 1, 1]),
+                  np.arctan2(m[..., 2, 1], m[..., 2, 2]))
+    rz = np.where(locked, 0.0, np.arctan2(m[..., 1, 0], m[..., 0, 0]))
+    return np.stack([rx, ry, rz], axis=-1)
+
+
 def quat_multiply(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Hamilton product a⊗b of (..., 4) quaternions (x, y, z, w)."""
     a, b = np.broadcast_arrays(_as_f64(a), _as_f64(b))
