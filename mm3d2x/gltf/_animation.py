@@ -155,6 +155,11 @@ class AnimationWriter:
             world = scaled(np.asarray(bake.point_matrices)[keep], self.scale)
             self._point_channels(samplers, channels, input_acc, world,
                                  np.arange(len(self.scene.points)), interpolation)
+        if not channels:
+            self.report.info("gltf.empty_clip",
+                             f"frame clip {clip.name!r} animates nothing (no mesh, no points); "
+                             "not written")
+            return
         extras = self._extras(plan.clip_id, clip, bake.fps, bake.frame_count, bake.loop)
         extras["target_offset"] = plan.offset
         extras["target_count"] = plan.count

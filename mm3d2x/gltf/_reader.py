@@ -48,6 +48,25 @@ _KNOWN_ATTRIBUTES = {"POSITION", "NORMAL", "TEXCOORD_0", "JOINTS_0", "WEIGHTS_0"
                      VERTEX_ID_ATTRIBUTE}
 
 
+def matrix_to_euler_exact(matrices: np.ndarray) -> np.ndarray:
+    """(..., 3, 3) rotation → Euler (``R = Rz·Ry·Rx``) that reproduces the matrix.
+
+    :func:`mm3d2x.anim.matrix_to_euler` is the program's formula, which treats pitches
+    within ~0.26° of ±90° as gimbal-locked and loses up to that much; here only a
+    truly locked matrix (cos pitch < 1e-12) takes the locked branch."""
+    m = np.asarray(matrices, np.float64)
+    euler = anim.matrix_to_euler(m)
+    sp = np.clip(-m[..., 2, 0], -1.0, 1.0)
+    cp = np.sqrt(np.clip(1.0 - sp * sp, 0.0, None))
+    near = (np.abs(sp) + 1e-5 > 1.0) & (cp > 1e-12)
+    if np.any(near):
+        rx = np.arctan2(m[..., 2, 1], m[..., 2, 2])
+        ry = np.arctan2(sp, cp)
+        rz = np.arctan2(m[..., 1, 0], m[..., 0, 0])
+        euler = np.where(near[..., None], np.stack([rx, ry, rz], axis=-1), euler)
+    return euler
+
+
 def read_gltf(source: Path | bytes, *, options: Options, report: Report,
               base_dir: Path | None) -> Scene:
     """Parse a glTF asset and translate it into a scene."""
@@ -257,6 +276,10 @@ class _SceneReader:
         return first
 
     def _joint_nodes(self) -> list[int]:
+        own = [i for i in range(len(self.nodes)) if self._role(i) == "joint"]
+        if own and all("index" in self._extras(self.nodes[j]) for j in own):
+            # The writer's joint nodes (a skin may be absent: no vertex weighted).
+            return sorted(own, key=lambda j: int(self._extras(self.nodes[j])["index"]))
         if self.skin_index is None:
             return []
         skin = self.doc.items("skins")[self.skin_index]
@@ -302,7 +325,7 @@ class _SceneReader:
         parent_world = np.where(self.joint_parent[:, None, None] >= 0,
                                 world[np.maximum(self.joint_parent, 0)], np.eye(4))
         local = anim.rigid_inverse(parent_world) @ world
-        euler = anim.matrix_to_euler(local[:, :3, :3])
+        euler = matrix_to_euler_exact(local[:, :3, :3])
         self.joint_rest_local = local
         joints = []
         for k, n in enumerate(self.joint_nodes):
@@ -345,9 +368,12 @@ class _SceneReader:
                 world_pos = pos @ world[:3, :3].T + world[:3, 3]
                 joints = np.full((count, 4), -1, np.int64)
                 weights = np.zeros((count, 4))
+                linear = np.broadcast_to(world[:3, :3], (count, 3, 3))
                 if skinned and "JOINTS_0" in attrs and "WEIGHTS_0" in attrs:
                     slots = self.doc.accessor(int(attrs["JOINTS_0"])).reshape(-1, 4)
                     weights = self.doc.accessor(int(attrs["WEIGHTS_0"])).reshape(-1, 4).copy()
+                    if not self.bind_in_node_space:
+                        world_pos, linear = self._bind_positions(pos, slots, weights, world)
                     joints = skin_slot_to_joint[np.clip(slots, 0, len(skin_slot_to_joint) - 1)]
                     weights[joints < 0] = 0.0
                     joints[weights <= 0] = -1
@@ -363,7 +389,8 @@ class _SceneReader:
                 targets = prim.get("targets") or []
                 if targets:
                     deltas = np.stack([
-                        self.doc.accessor(int(t["POSITION"])).reshape(-1, 3) @ world[:3, :3].T
+                        np.einsum("vab,vb->va", linear,
+                                  self.doc.accessor(int(t["POSITION"])).reshape(-1, 3))
                         if "POSITION" in t else np.zeros((count, 3)) for t in targets])
                 ids = (decode_vertex_ids(self.doc.accessor(int(attrs[VERTEX_ID_ATTRIBUTE])))
                        if VERTEX_ID_ATTRIBUTE in attrs and self.own else None)
@@ -389,6 +416,20 @@ class _SceneReader:
                              "normals are not stored in MM3D; they are recomputed")
         return self._assemble_geometry(scene, parts, material_map, defaults)
 
+    def _bind_positions(self, pos: np.ndarray, slots: np.ndarray, weights: np.ndarray,
+                        node_world: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Skinned vertices where the skin puts them at the rest pose, and the
+        per-vertex linear map (for morph deltas)."""
+        bm = self.bind_matrices
+        w = np.where((slots >= 0) & (slots < bm.shape[0]), np.maximum(weights, 0.0), 0.0)
+        total = w.sum(axis=1, keepdims=True)
+        w = np.where(total > 0, w / np.where(total > 0, total, 1.0), 0.0)
+        mats = np.einsum("vk,vkab->vab", w, bm[np.clip(slots, 0, bm.shape[0] - 1)])
+        none = total[:, 0] <= 0
+        mats[none] = node_world
+        out = np.einsum("vab,vb->va", mats[:, :3, :3], pos) + mats[:, :3, 3]
+        return out, mats[:, :3, :3]
+
     def _skin_slots(self) -> np.ndarray:
         if self.skin_index is None:
             return np.full(1, -1, np.int64)
@@ -399,21 +440,35 @@ class _SceneReader:
         return slots
 
     def _check_ibms(self, skin: dict[str, Any]) -> None:
-        if "inverseBindMatrices" not in skin:
-            return
-        ibm = self.doc.accessor(int(skin["inverseBindMatrices"])).reshape(-1, 4, 4)
-        ibm = np.swapaxes(ibm, -1, -2)
+        """Bind matrices ``world_j · IBM_j`` per skin slot: the transform each joint
+        applies to the mesh data at the rest pose. They agree (one common matrix) for
+        files whose inverse bind matrices match the node rest pose."""
+        joints = [int(j) for j in skin["joints"]]
+        if "inverseBindMatrices" in skin:
+            ibm = self.doc.accessor(int(skin["inverseBindMatrices"])).reshape(-1, 4, 4)
+            ibm = np.swapaxes(ibm, -1, -2)[: len(joints)]
+        else:
+            ibm = np.repeat(np.eye(4)[None], len(joints), axis=0)
+        self.bind_matrices = self.rest_world[joints] @ ibm
+        size = max(1.0, float(np.abs(self.rest_world[joints][:, :3, 3]).max(initial=0.0)))
+        spread = np.max(np.abs(self.bind_matrices - self.bind_matrices[:1]), axis=(1, 2))
+        if np.any(spread > 1e-4 * size):
+            self.report.warn("gltf.ibm_mismatch",
+                             f"{int((spread > 1e-4 * size).sum())} inverse bind matrice(s) "
+                             "disagree with the joints' rest transforms; the rest shape is "
+                             "the skin's rest-pose result, animation may differ slightly",
+                             section=f"skins[{self.skin_index}]")
         mesh_nodes = [i for i, n in enumerate(self.nodes)
                       if n.get("skin") == self.skin_index and "mesh" in n]
-        mesh_world = self.rest_world[mesh_nodes[0]] if mesh_nodes else np.eye(4)
-        joints = [int(j) for j in skin["joints"]]
-        expected = np.linalg.inv(self.rest_world[joints]) @ mesh_world
-        size = max(1.0, float(np.abs(self.rest_world[joints][:, :3, 3]).max(initial=0.0)))
-        bad = np.max(np.abs(expected - ibm), axis=(1, 2)) > 1e-4 * size
-        if bad.any():
-            self.report.warn("gltf.ibm_mismatch",
-                             f"{int(bad.sum())} inverse bind matrice(s) disagree with the "
-                             "joints' rest transforms; the node rest pose is used as bind pose",
+        # Files binding in the mesh node's own space (the common case) keep the node
+        # transform exactly; others follow the skin's rest-pose result.
+        self.bind_in_node_space = bool(np.all(spread <= 1e-4 * size)) and all(
+            np.max(np.abs(self.bind_matrices[0] - self.rest_world[m])) <= 1e-4 * size
+            for m in mesh_nodes)
+        if mesh_nodes and not self.bind_in_node_space:
+            self.report.info("gltf.bind_space",
+                             "the skin binds the mesh in a space other than its node's "
+                             "transform; rest geometry follows the skin, as renderers draw it",
                              section=f"skins[{self.skin_index}]")
 
     def _joint_ancestor(self, node: int) -> int:
@@ -539,7 +594,7 @@ class _SceneReader:
     def _points(self, joint_count: int) -> tuple[list[Point], Influences]:
         points, infl = [], Influences.empty(len(self.point_nodes))
         world = self.rest_world[self.point_nodes] if self.point_nodes else np.zeros((0, 4, 4))
-        euler = anim.matrix_to_euler(world[:, :3, :3]) if len(world) else np.zeros((0, 3))
+        euler = matrix_to_euler_exact(world[:, :3, :3]) if len(world) else np.zeros((0, 3))
         for k, n in enumerate(self.point_nodes):
             extras = self._extras(self.nodes[n])
             points.append(Point(str(extras.get("name", self.nodes[n].get("name", ""))),
@@ -623,7 +678,7 @@ class _SceneReader:
         fp = np.where(par[None, :, None, None] >= 0, fj[:, np.maximum(par, 0)], np.eye(4))
         posed_local = anim.rigid_inverse(fp) @ fj
         key = anim.rigid_inverse(self.joint_rest_local)[None] @ posed_local
-        rot = anim.matrix_to_euler(key[..., :3, :3])
+        rot = matrix_to_euler_exact(key[..., :3, :3])
         trans = key[..., :3, 3]
         size = max(1.0, float(np.abs(self.joint_rest_world[:, :3, 3]).max(initial=0.0)))
         moving = (np.abs(rot).max(axis=(0, 2)) > 1e-9) | (np.abs(trans).max(axis=(0, 2))
@@ -658,7 +713,7 @@ class _SceneReader:
         if self.point_nodes:
             local = trs_matrices(trs.translation, trs.rotation, trs.scale)
             world = world_matrices(local, self.parents, self.order)[:, self.point_nodes]
-            p_rot = anim.matrix_to_euler(world[..., :3, :3])
+            p_rot = matrix_to_euler_exact(world[..., :3, :3])
             p_pos = world[..., :3, 3].copy()
         else:
             p_rot = np.zeros((count, 0, 3))
