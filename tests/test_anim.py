@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 from mm3d2x import anim
-from mm3d2x.report import Report
+from mm3d2x.report import Report, UsageError
 from mm3d2x.scene import (
     FrameClip,
     InfluenceKind,
@@ -606,6 +606,10 @@ def test_frame_positions_normals_points() -> None:
     # A shared name means the skeletal clip (no joints: rest positions).
     np.testing.assert_array_equal(anim.vertex_positions(scene, "walk", 0.2), scene.positions)
     np.testing.assert_array_equal(anim.vertex_positions(scene, clip, 0.1), clip.positions[1])
+    with pytest.raises(UsageError, match="nope"):
+        anim.vertex_positions(scene, "frame:nope", 0.0)
+    with pytest.raises(UsageError, match="frame 3"):
+        anim.frame_vertex_normals(scene, clip, 3)
     normals = anim.frame_vertex_normals(scene, clip, 1)
     np.testing.assert_allclose(normals, [[0, 0, 1]] * 3, atol=1e-7)
     pts = anim.frame_point_matrices(scene, clip, 2)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..report import UsageError
 from ..scene import Clip, FrameClip, Scene
 from .frames import frame_index, frame_point_matrices, frame_positions
 from .pose import skeletal_world_matrices
@@ -13,9 +14,10 @@ from .skinning import pose_points, rest_point_matrices, skin_positions
 def _resolve(scene: Scene, clip: str | Clip) -> Clip:
     try:
         return scene.find_clip(clip)[1]
-    except KeyError:
+    except KeyError as exc:
         if isinstance(clip, str):
-            raise
+            known = ", ".join(cid for cid, _ in scene.clips()) or "none"
+            raise UsageError(f"no clip {clip!r} (clips: {known})") from exc
         return clip  # a clip object not stored in the scene is still usable
 
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..normals import frame_vertex_normals as normals_of
+from ..report import UsageError
 from ..scene import FrameClip, Scene
 from .clips import clip_fps, effective_loop
 from .rotations import euler_matrix4
@@ -42,7 +43,11 @@ def frame_index(
 
 def frame_positions(clip: FrameClip, frame: int) -> np.ndarray:
     """(V, 3) float64 vertex positions of one frame."""
-    return np.asarray(clip.positions[frame], dtype=np.float64)
+    count = int(np.shape(clip.positions)[0])
+    if not 0 <= int(frame) < count:
+        raise UsageError(f"frame {frame} is outside frame clip {clip.name!r} "
+                         f"({count} frames stored)")
+    return np.asarray(clip.positions[int(frame)], dtype=np.float64)
 
 
 def frame_vertex_normals(scene: Scene, clip: FrameClip, frame: int) -> np.ndarray:
