@@ -65,17 +65,20 @@ def skin_positions(scene: Scene, world: np.ndarray) -> np.ndarray:
         return out[0] if single else out
     joints, weights = effective_weights(scene.vertex_influences)
     weights = np.where(_valid_joints(joints, j_count), weights, 0.0)
-    moved = np.flatnonzero(weights.sum(axis=1) > 0.0)
-    if moved.size:
+    moved = weights.sum(axis=1) > 0.0
+    if moved.any():
         skin = skinning_matrices(scene, world)[..., :3, :]  # (n, J, 3, 4)
+        rows_all = None if moved.all() else np.flatnonzero(moved)
+        total = v_count if rows_all is None else rows_all.size
         block = max(1, _BLOCK_ELEMENTS // max(1, n * 12))
-        for lo in range(0, moved.size, block):
-            rows = moved[lo:lo + block]
+        for lo in range(0, total, block):
+            rows = (slice(lo, min(lo + block, total)) if rows_all is None
+                    else rows_all[lo:lo + block])
             jj = _gather_safe(joints[rows], j_count)
-            ww = weights[rows]
             # Blend the 3×4 matrices, then apply once: Σ wᵢ Mᵢ p = (Σ wᵢ Mᵢ) p.
-            blended = _blend_slots(skin, jj, ww)
-            out[:, rows] = np.einsum("nvab,vb->nva", blended[..., :3], rest[rows]) + blended[..., 3]
+            blended = _blend_slots(skin, jj, weights[rows])
+            p = rest[rows]
+            out[:, rows] = (blended[..., :3] @ p[None, :, :, None])[..., 0] + blended[..., 3]
     return out[0] if single else out
 
 
