@@ -34,6 +34,19 @@ def gf_matrix(m) -> np.ndarray:  # type: ignore[no-untyped-def]
     return np.array(m, np.float64).reshape(4, 4).T
 
 
+def matrix_to_euler_exact(matrices: np.ndarray) -> np.ndarray:
+    """(..., 3, 3) rotation → Euler (rx, ry, rz) with ``R = Rz·Ry·Rx``, accurate up to
+    ±90° pitch (the program's own formula snaps to gimbal lock within 1e-5, which
+    would lose near-vertical orientations read from a file)."""
+    m = np.asarray(matrices, np.float64)
+    cp = np.hypot(m[..., 2, 1], m[..., 2, 2])
+    locked = cp < 1e-12
+    rx = np.where(locked, np.arctan2(-m[..., 1, 2], m[..., 1, 1]), np.arctan2(m[..., 2, 1], m[..., 2, 2]))
+    ry = np.arctan2(-m[..., 2, 0], cp)
+    rz = np.where(locked, 0.0, np.arctan2(m[..., 1, 0], m[..., 0, 0]))
+    return np.stack([rx, ry, rz], axis=-1)
+
+
 def rigid_part(matrices: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Matrices with their scale removed (rotation orthonormalised), and the scales."""
     t, q, s = anim.decompose_matrix(matrices)
@@ -100,7 +113,7 @@ def read_skeleton(cache: UsdSkel.Cache, skeleton: UsdSkel.Skeleton, up_fix: np.n
                                 world[np.clip(parents_usd, 0, None)], np.eye(4))
         local_slot = anim.rigid_inverse(parent_world) @ world
     rest_local = local_slot[slot_of_scene]
-    rotations = anim.matrix_to_euler(rest_local[:, :3, :3])
+    rotations = matrix_to_euler_exact(rest_local[:, :3, :3])
     joints = [
         Joint(name=str(names[u]), parent=int(parent_scene[u]),
               rotation=rotations[j], translation=rest_local[j, :3, 3].copy())
@@ -135,7 +148,7 @@ def keys_from_transforms(joints: list[Joint], parents: np.ndarray, rest_local: n
                             world[:, np.clip(parents, 0, None)], np.eye(4))
     local = anim.rigid_inverse(parent_world) @ world
     key = anim.rigid_inverse(rest_local)[None] @ local
-    euler = anim.matrix_to_euler(key[..., :3, :3])
+    euler = matrix_to_euler_exact(key[..., :3, :3])
     trans = key[..., :3, 3]
     frames = np.arange(n, dtype=np.int64)
     keys: dict[int, JointKeys] = {}

@@ -43,6 +43,7 @@ from ._read_skel import (
     SkeletonData,
     gf_matrix,
     keys_from_transforms,
+    matrix_to_euler_exact,
     model_joint_transforms,
     read_influences,
     read_skeleton,
@@ -311,7 +312,7 @@ class _StageReader:
         for i, (_, prim, custom) in enumerate(found):
             world = self._prim_world(prim, xcache)
             rotation = np.array(custom["rotation"], np.float64) if "rotation" in custom else \
-                anim.matrix_to_euler(world[:3, :3])
+                matrix_to_euler_exact(world[:3, :3])
             points.append(Point(str(custom.get("name", prim.GetName())), rotation, world[:3, 3].copy()))
             infl.joints[i] = np.asarray(custom["influenceJoints"], np.int64)[:4]
             infl.kinds[i] = np.asarray(custom.get("influenceKinds", [0] * 4), np.int64)[:4]
@@ -380,7 +381,7 @@ class _StageReader:
                     xc = UsdGeom.XformCache(Usd.TimeCode(c))
                     for pi, prim in enumerate(point_prims):
                         world = self._prim_world(prim, xc)
-                        rot[f, pi] = anim.matrix_to_euler(world[:3, :3])
+                        rot[f, pi] = matrix_to_euler_exact(world[:3, :3])
                         pos[f, pi] = world[:3, 3]
                 scene.frame_clips.append(FrameClip(name, fps, count, loop,
                                                    positions.astype(np.float32), rot, pos))
