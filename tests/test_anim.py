@@ -709,3 +709,35 @@ def test_sparse_bake_stays_within_tolerance_at_every_frame(loop: bool) -> None:
     # A coarser tolerance keeps fewer samples.
     coarse = anim.bake_skeletal(scene, clip, sparse=True, tolerance=1e-2)
     assert len(coarse.times) <= len(sparse.times)
+
+
+def test_group_corner_normals_follow_a_rigid_pose() -> None:
+    """A mesh bound to one joint and turned rigidly: the skinned corner normals equal
+    the normals recomputed from the posed vertices (smoothing is rotation invariant)."""
+    from mm3d2x.normals import corner_normals
+    from mm3d2x.scene import Group
+
+    rng = np.random.default_rng(5)
+    scene = one_joint_scene()
+    # A closed, bumpy octahedron: two groups with different smoothing angles.
+    base = np.array([[1, 0, 0], [-1, 0, 0], [0, 1, 0], [0, -1, 0], [0, 0, 1], [0, 0, -1]], float)
+    scene.positions = base * rng.uniform(0.8, 1.2, (6, 1))
+    scene.triangles = np.array([[0, 2, 4], [2, 1, 4], [1, 3, 4], [3, 0, 4],
+                                [2, 0, 5], [1, 2, 5], [3, 1, 5], [0, 3, 5]])
+    scene.groups = [Group("top", np.arange(4), smoothness=255, smooth_angle=80),
+                    Group("bottom", np.arange(4, 8), smoothness=128, smooth_angle=30)]
+    inf = Influences.empty(6)
+    inf.joints[:, 0] = 0
+    inf.weights[:, 0] = 0.6
+    scene.vertex_influences = inf
+    clip = SkeletalClip("turn", fps=10, frame_count=4, keys={
+        0: JointKeys(rotation=track([0, 3], [[0.3, -0.7, 1.1], [1.0, 0.2, -0.4]]),
+                     translation=track([0], [[0.5, 2.0, -1.0]]))})
+    world = anim.skeletal_world_matrices(scene, clip, np.array([0.17]))[0]
+    rest_normals = corner_normals(scene).final
+    turned = anim.skin_corner_normals(scene, world, rest_normals)
+    posed = Scene(positions=anim.skin_positions(scene, world), triangles=scene.triangles,
+                  groups=scene.groups)
+    np.testing.assert_allclose(turned, corner_normals(posed).final, atol=2e-6)  # float32 flats
+    rot = world[0, :3, :3]
+    np.testing.assert_allclose(turned, rest_normals @ rot.T, atol=1e-12)
