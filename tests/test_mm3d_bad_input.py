@@ -285,6 +285,26 @@ def test_uniform_bit_decides_layout() -> None:
     assert report.has("element-size-larger")
 
 
+def test_uniform_bit_on_a_variable_section() -> None:
+    """Meta stored as Type B: one size for every element, no size words; each element
+    is read by its fields and the rest up to the common size skipped."""
+    elements = [b"a\0b\0", b"key\0value\0"]
+    size = 12
+    body = struct.pack("<HII", 0, 2, size) + b"".join(e.ljust(size, b"\0") for e in elements)
+    scene, _ = read(build((0x8000 | 0x1001, body)))
+    assert scene.metadata == [("a", "b"), ("key", "value")]
+    body = struct.pack("<HII", 0, 2, 4) + b"".join(elements)
+    fails(build((0x8000 | 0x1001, body)), CorruptDataError)
+
+
+def test_point_influences_summing_to_zero_warn() -> None:
+    pts = type_b(0x0061, [point(b"p")])
+    infl = type_b(0x0146, [influence(2, 0, 0, 0, 50), influence(2, 0, 1, 0, -50)])
+    scene, report = read(build(TRI_VERTS, TWO_JOINTS, pts, infl))
+    assert scene.point_influences.weights[0, :2].tolist() == [0.5, -0.5]
+    assert report.has("point-influence-sum-nonpositive")
+
+
 def test_element_size_larger_skipped_smaller_refused() -> None:
     recs = [vertex(1, 2, 3) + b"\xAA\xBB", vertex(4, 5, 6) + b"\xCC\xDD"]
     scene, report = read(build(type_b(0x0001, recs)))
@@ -527,10 +547,13 @@ def test_influence_records_out_of_range_ignored() -> None:
 # -- values --------------------------------------------------------------------------
 
 
+@pytest.mark.filterwarnings("error")
 def test_nan_floats_are_accepted() -> None:
     nan = float("nan")
-    scene, _ = read(build(type_b(0x0001, [vertex(nan, math.inf, 1)])))
+    signalling = struct.pack("<H", 0) + struct.pack("<I", 0x7F800001) + struct.pack("<2f", 1, 2)
+    scene, _ = read(build(type_b(0x0001, [vertex(nan, math.inf, 1), signalling])))
     assert math.isnan(scene.positions[0, 0]) and scene.positions[0, 1] == math.inf
+    assert math.isnan(scene.positions[1, 0]) and scene.positions[1, 1:].tolist() == [1, 2]
 
 
 def test_invalid_utf8_names_fall_back_to_cp1252() -> None:
@@ -662,6 +685,7 @@ def seed() -> bytes:
     return shared_sample("mm3d_model_equal_test").read_bytes()
 
 
+@pytest.mark.filterwarnings("error")
 @settings(max_examples=300, deadline=None,
           suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture])
 @given(st.lists(st.tuples(st.integers(0, 15088), st.integers(0, 255)), min_size=1,
@@ -676,6 +700,7 @@ def test_random_mutations(seed: bytes, data_edits: list[tuple[int, int]],
     outcome(bytes(data))
 
 
+@pytest.mark.filterwarnings("error")
 @settings(max_examples=150, deadline=None,
           suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(st.binary(max_size=64), st.integers(0, 15089))

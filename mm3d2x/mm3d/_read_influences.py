@@ -134,7 +134,15 @@ def from_weighted(ctx: ReadContext, recs: Records, vertex_count: int, point_coun
                      f"{what} or joint that does not exist; ignored", offset)
         results.append(resolve(ctx, count, joint_count, index[valid], joint[valid],
                                kind[valid], weight[valid], what, offset))
-    return results[0], results[1]
+    points = results[1]
+    listed = points.joints >= 0
+    total = np.where(listed, points.weights, 0.0).sum(axis=1)
+    unusable = listed.any(axis=1) & ~(total > 0)
+    if unusable.any():
+        ctx.warn("point-influence-sum-nonpositive", f"{int(unusable.sum())} points have "
+                 "influence weights summing to zero or less (the program moves them to "
+                 "the origin when animated)", offset)
+    return results[0], points
 
 
 def from_joint_vertices(ctx: ReadContext, vertex: np.ndarray, joint: np.ndarray,

@@ -76,7 +76,9 @@ def read_mm3d(
     ctx = ReadContext(data=data, file=report.file or (str(path) if path else None),
                       report=report)
     try:
-        scene = _decode(ctx, base_dir, texture_dirs)
+        # Signalling NaNs and the like are data here, not numerical accidents.
+        with np.errstate(all="ignore"):
+            scene = _decode(ctx, base_dir, texture_dirs)
     except MM3DError:
         raise
     except (MemoryError, RecursionError) as exc:
