@@ -375,6 +375,24 @@ def test_four_billion_vertices_in_a_kilobyte() -> None:
     assert err.section == "vertices" and "4294967295" in str(err)
 
 
+def test_many_empty_frames_stay_compact() -> None:
+    """100 000 frames without keys (400 KB): decoded in bounded memory and time."""
+    frames = 100_000
+    body = (struct.pack("<H", 0) + b"a\0" + struct.pack("<fI", 30, frames)
+            + b"\0" * (4 * frames))
+    data = build(TWO_JOINTS, type_a(0x0301, [body]))
+    tracemalloc.start()
+    start = time.perf_counter()
+    try:
+        scene, _ = read(data)
+        _, peak = tracemalloc.get_traced_memory()
+    finally:
+        tracemalloc.stop()
+    assert scene.skeletal_clips[0].frame_count == frames and scene.skeletal_clips[0].keys == {}
+    assert peak < 4 * len(data)
+    assert time.perf_counter() - start < 2.0
+
+
 # -- indices -------------------------------------------------------------------------
 
 

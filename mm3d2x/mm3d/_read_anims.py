@@ -4,6 +4,7 @@
 from __future__ import annotations
 
 import struct
+from array import array
 
 import numpy as np
 
@@ -40,11 +41,13 @@ def read_skeletal(ctx: ReadContext, entry: Entry, joint_count: int) -> list[Skel
 
 
 def _keyframe_blocks(ctx: ReadContext, span: Span, frame_count: int
-                     ) -> tuple[list[int], list[bytes]]:
-    """Keyframe count of every frame and the bytes of its records (bounds checked)."""
+                     ) -> tuple[array, list[bytes]]:
+    """Keyframe count of every frame (compact: frames may be many and empty) and the
+    bytes of the non-empty frames' records, bounds checked."""
     data = ctx.data
     size = L.KEYFRAME_DTYPE.itemsize
-    counts, chunks = [], []
+    counts = array("I")
+    chunks = []
     pos, end = span.pos, span.end
     for _ in range(frame_count):
         if pos + 4 > end:
@@ -52,22 +55,24 @@ def _keyframe_blocks(ctx: ReadContext, span: Span, frame_count: int
             span.need(4, "keyframe count")
         k = U32.unpack_from(data, pos)[0]
         pos += 4
-        if k * size > end - pos:
-            span.pos = pos
-            span.need(k * size, f"{k} × keyframe")
         counts.append(k)
-        chunks.append(data[pos : pos + k * size])
-        pos += k * size
+        if k:
+            if k * size > end - pos:
+                span.pos = pos
+                span.need(k * size, f"{k} × keyframe")
+            chunks.append(data[pos : pos + k * size])
+            pos += k * size
     span.pos = pos
     return counts, chunks
 
 
-def _joint_keys(ctx: ReadContext, counts: list[int], chunks: list[bytes], joint_count: int,
+def _joint_keys(ctx: ReadContext, counts: array, chunks: list[bytes], joint_count: int,
                 name: str, offset: int) -> dict[int, JointKeys]:
     recs = np.frombuffer(b"".join(chunks), dtype=L.KEYFRAME_DTYPE)
     if recs.size == 0:
         return {}
-    frames = np.repeat(np.arange(len(counts), dtype=np.int64), counts)
+    per_frame = np.frombuffer(counts, dtype=np.uint32)
+    frames = np.repeat(np.arange(per_frame.size, dtype=np.int64), per_frame)
     joint = recs["joint"].astype(np.int64)
     translation = (recs["kind"] != 0).astype(np.int64)  # 0 rotation, anything else moves
     values = recs["value"].astype(np.float64)
