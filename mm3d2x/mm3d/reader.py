@@ -40,7 +40,14 @@ from ._read_fixed import (
 from ._read_influences import from_joint_vertices, from_weighted
 from ._read_records import read_records
 from ._read_stream import ReadContext
-from ._read_table import Table, declared_counts, raw_sections, read_table, section_infos
+from ._read_table import (
+    Entry,
+    Table,
+    declared_counts,
+    raw_sections,
+    read_table,
+    section_infos,
+)
 
 __all__ = ["read_mm3d"]
 
@@ -103,7 +110,7 @@ def _decode(ctx: ReadContext, base_dir: Path | None, texture_dirs: Sequence[Path
                               sections=section_infos(ctx, table),
                               declared_counts=declared_counts(ctx, table))
 
-    def at(code: int):  # type: ignore[no-untyped-def]
+    def at(code: int) -> Entry | None:
         entry = sec.get(code)
         if entry is not None:
             ctx.section = entry.name
@@ -163,11 +170,14 @@ def _decode(ctx: ReadContext, base_dir: Path | None, texture_dirs: Sequence[Path
 def _textures(ctx: ReadContext, paths: list[str], base_dir: Path | None,
               texture_dirs: Sequence[Path], offset: int) -> list[Texture]:
     textures = []
+    looked_up: dict[str, Path | None] = {}  # old writers repeat paths
     for i, stored in enumerate(paths):
-        try:
-            found = resolve_texture(stored, base_dir, texture_dirs)
-        except (OSError, ValueError):
-            found = None  # a stored path the file system cannot even look up
+        if stored not in looked_up:
+            try:
+                looked_up[stored] = resolve_texture(stored, base_dir, texture_dirs)
+            except (OSError, ValueError):
+                looked_up[stored] = None  # a path the file system cannot even look up
+        found = looked_up[stored]
         if found is None:
             ctx.warn("texture-missing", f"texture {i} {stored!r} not found", offset)
         textures.append(Texture(path=stored, resolved=found))
@@ -183,7 +193,7 @@ def _warn_shared_triangles(ctx: ReadContext, scene: Scene) -> None:
                  "group; each group draws them", None)
 
 
-def _read_points(ctx: ReadContext, scene: Scene, entry) -> None:  # type: ignore[no-untyped-def]
+def _read_points(ctx: ReadContext, scene: Scene, entry: Entry | None) -> None:
     editor = scene.editor
     if entry is None:
         return
@@ -191,7 +201,7 @@ def _read_points(ctx: ReadContext, scene: Scene, entry) -> None:  # type: ignore
         read_points(ctx, entry, len(scene.joints))
 
 
-def _read_influences(ctx: ReadContext, scene: Scene, sec: dict) -> None:  # type: ignore[type-arg]
+def _read_influences(ctx: ReadContext, scene: Scene, sec: dict[int, Entry]) -> None:
     vertex_count, point_count = scene.vertex_count, len(scene.points)
     joint_count = len(scene.joints)
     scene.vertex_influences = Influences.empty(vertex_count)
