@@ -164,10 +164,12 @@ def node_worlds(data: GltfData, animation: int | None, t: float
     return [resolve(i) for i in range(len(g.nodes))], weights
 
 
-def posed_primitives(data: GltfData, animation: int | None, t: float
+def posed_primitives(data: GltfData, animation: int | None, t: float, *,
+                     default_weights: bool = True
                      ) -> list[tuple[int, int, np.ndarray, dict[str, np.ndarray]]]:
     """(node, primitive, posed positions, attributes) of every drawn primitive:
-    morph targets, then skinning (world_j · IBM_j), else the node transform."""
+    morph targets, then skinning (world_j · IBM_j), else the node transform.
+    ``default_weights=False`` gives the base shape where no animation sets weights."""
     g = data.g
     world, weights = node_worlds(data, animation, t)
     out = []
@@ -175,7 +177,9 @@ def posed_primitives(data: GltfData, animation: int | None, t: float
         if node.mesh is None:
             continue
         mesh = g.meshes[node.mesh]
-        w = weights.get(ni, np.array(getattr(node, "weights", None) or mesh.weights or [], float))
+        fallback = (getattr(node, "weights", None) or mesh.weights or []) if default_weights \
+            else []
+        w = weights.get(ni, np.array(fallback, float))
         for pi, prim in enumerate(mesh.primitives):
             attrs = {k: data.accessor(v) for k, v in prim.attributes.__dict__.items()
                      if v is not None}

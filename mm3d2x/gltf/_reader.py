@@ -10,6 +10,7 @@ from typing import Any
 import numpy as np
 
 from .. import anim
+from ..naming import file_safe_name
 from ..options import Options
 from ..report import MM3DError, Report
 from ..scene import (
@@ -195,8 +196,12 @@ class _SceneReader:
                 textures.append(Texture(stored, resolved))
             else:
                 embedded += 1
-                name = str(img.get("name") or f"image_{i}")
-                textures.append(Texture(name, None))
+                suffix = {"image/png": ".png", "image/jpeg": ".jpg"}.get(
+                    str(img.get("mimeType")), "")
+                stem = file_safe_name(str(img.get("name") or ""), f"image_{i}")
+                if suffix and not stem.lower().endswith(suffix):
+                    stem += suffix
+                textures.append(Texture(stem, None))
             index_of[i] = len(textures) - 1
         if embedded:
             self.report.info("gltf.embedded_images",
@@ -731,8 +736,12 @@ class _SceneReader:
         if used:
             self.report.info("gltf.extensions_ignored",
                              "extensions not interpreted: " + ", ".join(sorted(used)))
-        instanced = [i for i, n in enumerate(self.nodes) if "mesh" in n and n.get("weights")]
-        if instanced:
+        meshes = self.doc.items("meshes")
+        weighted = [i for i, n in enumerate(self.nodes) if "mesh" in n and self.reachable[i]
+                    and any(float(w) != 0 for w in (n.get("weights")
+                                                    or meshes[int(n["mesh"])].get("weights")
+                                                    or []))]
+        if weighted and not self.own:
             self.report.info("gltf.default_weights",
                              "node morph weights of the rest pose ignored (base shape used)")
         if self.doc.items("skins") and len(self.doc.items("skins")) > 1 and self.skin_index is None:
