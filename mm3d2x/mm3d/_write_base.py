@@ -31,10 +31,19 @@ class UnwritableSceneError(MM3DError):
 
 @dataclass
 class Section:
-    """One section: table type word and everything stored at its offset."""
+    """One section: table type word and the pieces stored at its offset, in order
+    (kept apart so that large arrays are copied only once, into the file)."""
 
     type_word: int
-    payload: bytes
+    parts: list[bytes | memoryview]
+
+    @property
+    def size(self) -> int:
+        return sum(p.nbytes if isinstance(p, memoryview) else len(p) for p in self.parts)
+
+    @property
+    def payload(self) -> bytes:
+        return b"".join(self.parts)
 
 
 @dataclass
@@ -152,13 +161,22 @@ def indices(ctx: Ctx, values: np.ndarray, bound: int, what: str, section: str,
     return arr
 
 
-def type_a(code: int, elements: list[bytes]) -> Section:
-    """Type A: flags, count, then every element preceded by its u32 size."""
-    parts = [_HEADER_A.pack(0, len(elements))]
+def byte_view(array: np.ndarray, dtype: str | np.dtype | None = None) -> memoryview:
+    """The bytes of an array (converted to ``dtype`` first) without copying them."""
+    flat = np.ascontiguousarray(array, dtype).reshape(-1)
+    return memoryview(flat.view(np.uint8))
+
+
+def type_a(code: int, elements: list[bytes | tuple[bytes | memoryview, ...]]) -> Section:
+    """Type A: flags, count, then every element preceded by its u32 size. An element
+    may be given as a tuple of pieces."""
+    parts: list[bytes | memoryview] = [_HEADER_A.pack(0, len(elements))]
     for el in elements:
-        parts.append(_U32.pack(len(el)))
-        parts.append(el)
-    return Section(code, b"".join(parts))
+        pieces = el if isinstance(el, tuple) else (el,)
+        size = sum(p.nbytes if isinstance(p, memoryview) else len(p) for p in pieces)
+        parts.append(_U32.pack(size))
+        parts.extend(pieces)
+    return Section(code, parts)
 
 
 def type_b(code: int, records: np.ndarray) -> Section:
@@ -166,7 +184,7 @@ def type_b(code: int, records: np.ndarray) -> Section:
     size = L.ELEMENT_SIZES[code]
     assert records.dtype.itemsize == size
     head = _HEADER_B.pack(0, records.shape[0], size)
-    return Section(code | L.UNIFORM_BIT, head + records.tobytes())
+    return Section(code | L.UNIFORM_BIT, [head, byte_view(records)])
 
 
 def u32(value: int) -> bytes:

@@ -14,6 +14,7 @@ from ._write_base import (
     Ctx,
     Section,
     asciiz,
+    byte_view,
     f32,
     fixed_names,
     flags,
@@ -44,10 +45,12 @@ def influence_table(ctx: Ctx, infl: Influences, count: int, what: str, joint_cou
     if ((kinds < 0) | (kinds > 2))[used].any():
         raise ctx.fail(sec, f"{what} influence kind must be 0 (custom), 1 (automatic) or "
                             "2 (remainder)")
-    for row in np.flatnonzero(used.sum(axis=1) > 1):
-        js = joints[row][used[row]]
-        if np.unique(js).size != js.size:
-            raise ctx.fail(sec, f"{what} {row} lists joint {int(js[0])} twice")
+    # A joint listed twice for one object (empty slots made distinct negatives).
+    ordered = np.sort(np.where(used, joints, -1 - np.arange(MAX_INFLUENCES)), axis=1)
+    twice = (ordered[:, 1:] == ordered[:, :-1]).any(axis=1)
+    if twice.any():
+        row = int(np.flatnonzero(twice)[0])
+        raise ctx.fail(sec, f"{what} {row} lists a joint twice: {joints[row].tolist()}")
     return Influences(joints=joints, kinds=kinds, weights=np.asarray(infl.weights, np.float64))
 
 
@@ -243,8 +246,9 @@ def frame_animations(ctx: Ctx, scene: Scene) -> list[Section]:
         what = f"frame animation {i} ({clip.name!r})"
         n, head, tail = _clip_head(ctx, clip, what, sec)
         pos = _fit_frames(ctx, clip.positions, n, v, np.zeros(3, np.float32), what, sec)
-        data = pos.astype("<f4") if pos.dtype == np.float32 else f32(ctx, pos, what, sec)
-        elements.append(head + tail + np.ascontiguousarray(data, "<f4").tobytes())
+        data = pos if pos.dtype == np.float32 else f32(ctx, pos, what, sec)
+        # Large vertex data goes out as a view: joined once, with the whole file.
+        elements.append((head + tail, byte_view(data, "<f4")))
     return [type_a(L.FRAME_ANIMS, elements)]
 
 
@@ -280,5 +284,5 @@ def unknown_sections(ctx: Ctx, scene: Scene) -> list[Section]:
         if code in L.SECTION_NAMES:
             raise ctx.fail("unknown sections", f"section {i} has the known code 0x{code:04X} "
                                                "and cannot be kept opaque")
-        out.append(Section(word | L.DIRTY_BIT, bytes(raw.data)))
+        out.append(Section(word | L.DIRTY_BIT, [bytes(raw.data)]))
     return out

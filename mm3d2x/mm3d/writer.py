@@ -98,12 +98,12 @@ def _assemble(ctx: Ctx, sections: list[Section]) -> bytes:
         if offset > _OFFSET_LIMIT:
             break
         table += s.type_word.to_bytes(2, "little") + offset.to_bytes(4, "little")
-        offset += len(s.payload)
+        offset += s.size
     if offset > _OFFSET_LIMIT:
         raise ctx.fail("header", f"the file would be {offset} bytes; offsets are 32-bit")
     table += L.END_OF_FILE.to_bytes(2, "little") + offset.to_bytes(4, "little")
     header = L.MAGIC + bytes([L.WRITE_VERSION[0], L.WRITE_VERSION[1], 0, entries])
-    return b"".join([header, bytes(table), *(s.payload for s in sections)])
+    return b"".join([header, bytes(table), *(p for s in sections for p in s.parts)])
 
 
 def _texture_paths(ctx: Ctx, scene: Scene, base_dir: Path | None) -> list[str]:
