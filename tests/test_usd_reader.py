@@ -7,10 +7,10 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import FOREIGN_SAMPLES, require
 from pxr import Gf, Sdf, Usd, UsdGeom, UsdSkel, Vt
 
 import mm3d2x
-from conftest import FOREIGN_SAMPLES, require
 from mm3d2x import anim
 from mm3d2x.options import Options
 from mm3d2x.report import FormatError, Report

@@ -10,6 +10,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 from hypothesis import HealthCheck, assume, given, settings
+from strategies import assert_scenes_equal, scenes
+from test_usd_writer import rigged_scene, static_scene
 
 import mm3d2x
 from mm3d2x import anim
@@ -17,8 +19,6 @@ from mm3d2x.options import Options
 from mm3d2x.report import Report
 from mm3d2x.scene import Scene
 from mm3d2x.usd import read_scene, write_scene
-from strategies import assert_scenes_equal, scenes
-from test_usd_writer import rigged_scene, static_scene
 
 #: Fields compared separately below (their representation may change on the way).
 NOT_COMPARED_AS_IS = (

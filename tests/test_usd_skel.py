@@ -8,11 +8,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 from pxr import Usd, UsdGeom, UsdSkel
+from test_usd_writer import rigged_scene, static_scene, write
 
 import mm3d2x
 from mm3d2x import anim
 from mm3d2x.scene import Scene
-from test_usd_writer import rigged_scene, static_scene, write
 
 #: Allowed deviation, as a fraction of the rest bounding-box diagonal.
 RELATIVE_TOLERANCE = 1e-5

@@ -9,14 +9,13 @@ import pytest
 from pxr import Usd, UsdGeom, UsdShade, UsdSkel, UsdValidation
 
 import mm3d2x
-from mm3d2x import anim
 from mm3d2x.options import Options
 from mm3d2x.report import Report
 from mm3d2x.scene import (
     FrameClip,
     Group,
-    Influences,
     InfluenceKind,
+    Influences,
     Joint,
     JointKeys,
     KeyTrack,
@@ -29,7 +28,6 @@ from mm3d2x.scene import (
     Texture,
 )
 from mm3d2x.usd import write_scene
-
 
 # -- synthetic scenes (shared with the other USD tests) --------------------------------
 
@@ -222,7 +220,7 @@ def test_clip_table_layout(tmp_path: Path) -> None:
     assert wave["endTimeCode"] - wave["startTimeCode"] == 6 / 30 * 120
     assert bounce["kind"] == "frame" and bounce["endTimeCode"] - bounce["startTimeCode"] == 3 / 10 * 120
     ranges = sorted((e["startTimeCode"], e["endTimeCode"], e["fps"]) for e in table.values())
-    for (s0, e0, f0), (s1, _, f1) in zip(ranges, ranges[1:]):
+    for (_s0, e0, f0), (s1, _, f1) in zip(ranges, ranges[1:], strict=False):
         assert s1 - e0 >= 120 / min(f0, f1) - 1e-9, "gap of at least one frame"
         assert float(s1).is_integer()
 

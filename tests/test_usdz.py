@@ -9,12 +9,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 from pxr import Usd, UsdGeom, UsdShade, UsdSkel
+from test_usd_writer import rigged_scene, static_scene, validate
 
 import mm3d2x
 from mm3d2x.options import Options
 from mm3d2x.report import Report
 from mm3d2x.usd import read_scene, write_scene
-from test_usd_writer import rigged_scene, static_scene, validate
 
 #: Prim types ARKit's Quick Look renders.
 ARKIT_PRIM_TYPES = {"Xform", "Scope", "Mesh", "GeomSubset", "Material", "Shader", "NodeGraph",
