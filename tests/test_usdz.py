@@ -170,13 +170,14 @@ def test_failed_package_leaves_nothing(tmp_path: Path, monkeypatch: pytest.Monke
     assert list(out.iterdir()) == []
 
 
-def test_usdz_reads_back(tmp_path: Path) -> None:
+@pytest.mark.parametrize(("arkit", "layout"), [(False, "timeline"), (True, "variants")])
+def test_usdz_reads_back(tmp_path: Path, arkit: bool, layout: str) -> None:
     from test_usd_roundtrip import assert_same_model
 
     scene = rigged_scene(tmp_path)
     path = tmp_path / "m.usdz"
-    write_usdz(scene, path)
-    back = read_scene(path, options=Options(), report=Report())
+    write_usdz(scene, path, arkit=arkit, usd_clips=layout)
+    back = read_scene(path.read_bytes(), options=Options(), report=Report())
     assert_same_model(scene, back)
     (texture,) = back.textures
     assert texture.resolved is not None

@@ -21,7 +21,7 @@ from pxr import Gf, Sdf, Usd, UsdShade
 
 from ..images import ExportImage, load_export_image
 from ..report import MM3DError, Report
-from ..scene import Material, MaterialShading, Scene
+from ..scene import Material, MaterialShading, Scene, default_material
 from ._names import prim_names
 
 TEXTURE_FOLDER = "textures"
@@ -153,8 +153,6 @@ def author_materials(
     with_default: bool,
 ) -> tuple[list[UsdShade.Material], UsdShade.Material | None]:
     """Every scene material (index order) and, when asked, the default material."""
-    from ..scene import default_material
-
     default = default_material()
     names = prim_names([m.name or "material" for m in scene.materials]
                        + ([default.name] if with_default else []))

@@ -11,6 +11,10 @@ Stage layout (names sanitised to USD identifiers, originals kept as displayName)
             <point>...       Xform per point, transform time-sampled
         (without joints, Mesh and the points sit directly under /<Model>)
 
+Points are Xforms whose transform is time-sampled with the model-space pose the
+animation module bakes (a point with one influence thus follows its joint exactly;
+joints are not prims, so a point cannot be parented to one); outside clips they rest.
+
 Stage metadata: upAxis Y, metersPerUnit, timeCodesPerSecond chosen so frames land on
 time codes, start/end time codes covering every clip. The root layer's
 customLayerData ``mm3d2x`` holds the clip table (``clips``), the metadata pairs
