@@ -12,7 +12,7 @@ compare with ``assert_scenes_equal(..., ignore=...)`` and a tolerance.
 from __future__ import annotations
 
 import dataclasses
-import math
+import numbers
 from collections.abc import Iterable
 from enum import Enum
 from pathlib import Path
@@ -110,20 +110,22 @@ def scene_differences(a: Any, b: Any, *, atol: float = 0.0, rtol: float = 0.0,
             for k in sorted(x):
                 walk(x[k], y[k], f"{path}[{k!r}]", key)
             return
-        if isinstance(x, float) and not isinstance(x, bool) and isinstance(y, (int, float)):
-            if not (math.isnan(x) and math.isnan(float(y))) and not close(
-                    np.array(x), np.array(float(y))):
+        if isinstance(x, Enum) or isinstance(y, Enum):
+            if x != y:
                 out.append(f"{path}: {x!r} vs {y!r}")
             return
-        if isinstance(x, Enum) or isinstance(y, Enum):
-            if int(x) != int(y):  # type: ignore[arg-type]
+        if isinstance(x, numbers.Real) and isinstance(y, numbers.Real):
+            # Numbers by value (a numpy scalar equals the same Python number).
+            if isinstance(x, (bool, np.bool_)) != isinstance(y, (bool, np.bool_)):
+                out.append(f"{path}: {x!r} vs {y!r}")
+            elif not close(np.array(float(x)), np.array(float(y))):
                 out.append(f"{path}: {x!r} vs {y!r}")
             return
         if isinstance(x, Path) or isinstance(y, Path):
             if (x is None) != (y is None) or (x is not None and Path(x) != Path(y)):
                 out.append(f"{path}: {x!r} vs {y!r}")
             return
-        if x != y or type(x) is not type(y) and not (isinstance(x, int) and isinstance(y, int)):
+        if type(x) is not type(y) or x != y:
             out.append(f"{path}: {x!r} vs {y!r}")
 
     walk(a, b, "", "")

@@ -446,3 +446,21 @@ def test_write_mm3d_writes_exactly_the_encoded_bytes(tmp_path: Path) -> None:
     write_mm3d(scene, target)
     assert target.read_bytes() == encode_mm3d(scene, base_dir=tmp_path)
     assert sorted(p.name for p in tmp_path.iterdir()) == ["m.mm3d"]
+
+
+def test_scene_comparison_sees_every_kind_of_difference() -> None:
+    a, b = _full_scene(), _full_scene()
+    assert_scenes_equal(a, b)
+    b.positions[1, 2] = np.nextafter(b.positions[1, 2], 1)
+    b.groups[0].smoothness = 8
+    b.editor.point_types = np.array([1])
+    b.skeletal_clips[0].keys[1].rotation.values[0, 0] = np.nan
+    b.textures[0].resolved = Path("x.png")
+    with pytest.raises(AssertionError) as info:
+        assert_scenes_equal(a, b)
+    text = str(info.value)
+    for field in ("positions", "groups[0].smoothness", "editor.point_types",
+                  "skeletal_clips[0].keys[1].rotation.values", "textures[0].resolved"):
+        assert field in text
+    assert_scenes_equal(a, b, atol=1e-9, ignore=("groups", "editor", "skeletal_clips",
+                                                  "textures.resolved"))
