@@ -5,6 +5,7 @@ the program's OBJ export beside each sample (rest geometry and per-corner UVs)."
 from __future__ import annotations
 
 import gzip
+import html
 import math
 import re
 import struct
@@ -244,6 +245,32 @@ def test_model_hidden_test_tables() -> None:
     non_default = (scene.uvs != np.array([[0, 1], [0, 0], [1, 0]])).any(axis=(1, 2))
     assert int(non_default.sum()) == 196
     assert scene.groups == [] and scene.materials == [] and scene.joints == []
+    assert report.warnings == []
+
+
+FORMAT_DOC = Path("/usr/share/doc/mm3d/html/olh_mm3dformat.html")
+
+
+def test_format_document_hex_dump() -> None:
+    """The example cube of the program's own format document (spec §12.4)."""
+    if not FORMAT_DOC.is_file():
+        pytest.skip("the program's format document is not installed")
+    page = FORMAT_DOC.read_text(encoding="utf-8", errors="replace")
+    text = html.unescape(re.sub(r"<[^>]+>", "", page))  # the dump is colour-coded
+    rows = re.findall(r"^\s*([0-9a-f]{7}): ((?:[0-9a-f]{4} ?){1,8})", text, re.M)
+    data = b"".join(bytes.fromhex(hexes.replace(" ", "")) for _, hexes in rows)
+    assert len(data) == 416 and data[:8] == b"MISFIT3D"
+    report = Report()
+    scene = read_mm3d(data, report=report)
+    assert scene.source.version == "1.1"
+    assert [(s.name, s.offset) for s in scene.source.sections] == [
+        ("vertices", 36), ("triangles", 158), ("groups", 336), ("end of file", 416)]
+    assert scene.vertex_count == 8 and scene.triangle_count == 12
+    assert int(((scene.editor.vertex_flags & 2) != 0).sum()) == 4
+    assert np.abs(scene.positions).tolist() == [[1.0] * 3] * 8  # a cube of side 2
+    (g,) = scene.groups
+    assert (g.name, g.triangles.tolist(), g.smoothness, g.material) == (
+        "group name", list(range(12)), 255, None)
     assert report.warnings == []
 
 
