@@ -434,6 +434,10 @@ def test_joint_parents() -> None:
 def test_joint_name_is_cut_at_39_bytes() -> None:
     scene, _ = read(build(type_b(0x0041, [joint(b"J" * 40, -1)])))
     assert scene.joints[0].name == "J" * 39
+    # A two-byte character split by the 39-byte limit is dropped whole.
+    name = b"J" * 38 + "é".encode()
+    scene, report = read(build(type_b(0x0041, [joint(name, -1)])))
+    assert scene.joints[0].name == "J" * 38 and report.warnings == []
 
 
 def test_joint_vertices_used_only_without_weighted_influences() -> None:

@@ -148,6 +148,7 @@ def test_model_equal_test_tables() -> None:
     # The external-texture count bug: says 3, holds nothing; stopped by the next offset.
     assert scene.source.declared_counts["textures"] == 3 and scene.textures == []
     assert report.has("texture-count-overstated")
+    assert report.has("frame-size-old-writer")  # declared 5857/2353, actual 5777/2321
     assert scene.metadata == [("key_1", "Value A"), ("key_2", "Value B")]
     assert [(g.name, len(g.triangles), g.smoothness, g.material, g.smooth_angle)
             for g in scene.groups] == [("Group1", 12, 255, 0, 48), ("Group2", 12, 255, 1, 35),

@@ -171,3 +171,52 @@ def test_resample_rate_follows_fps_option() -> None:
     scene, _ = read(foreign("handmade_skinned_quad.usda"), fps=12.0)
     clip = scene.skeletal_clips[0]
     assert clip.fps == 12.0 and clip.frame_count == 13  # time codes 0–24 at 24/s: 1 s
+
+
+def _rigid_stage(path: Path) -> None:
+    """A triangle bound rigidly (constant interpolation) to the second of two joints
+    through a mesh-local joint list (skel:joints), rotating 90° about +Y."""
+    stage = Usd.Stage.CreateNew(str(path))
+    UsdGeom.SetStageUpAxis(stage, UsdGeom.Tokens.y)
+    stage.SetTimeCodesPerSecond(10)
+    root = UsdSkel.Root.Define(stage, "/R")
+    stage.SetDefaultPrim(root.GetPrim())
+    skel = UsdSkel.Skeleton.Define(stage, "/R/Skel")
+    skel.CreateJointsAttr(["a", "a/b"])
+    bind = [Gf.Matrix4d(1), Gf.Matrix4d(1).SetTranslate(Gf.Vec3d(0, 1, 0))]
+    skel.CreateBindTransformsAttr(bind)
+    skel.CreateRestTransformsAttr(bind)
+    animation = UsdSkel.Animation.Define(stage, "/R/Skel/Anim")
+    animation.CreateJointsAttr(["a/b"])
+    animation.CreateTranslationsAttr([Gf.Vec3f(0, 1, 0)])
+    animation.CreateScalesAttr([Gf.Vec3h(1, 1, 1)])
+    rotations = animation.CreateRotationsAttr()
+    rotations.Set([Gf.Quatf(1, 0, 0, 0)], 0)
+    rotations.Set([Gf.Quatf(np.cos(np.pi / 4), 0, np.sin(np.pi / 4), 0)], 10)
+    UsdSkel.BindingAPI.Apply(skel.GetPrim()).CreateAnimationSourceRel().SetTargets([animation.GetPath()])
+    mesh = UsdGeom.Mesh.Define(stage, "/R/Tri")
+    mesh.CreatePointsAttr([Gf.Vec3f(1, 1, 0), Gf.Vec3f(0, 2, 0), Gf.Vec3f(0, 1, 1)])
+    mesh.CreateFaceVertexCountsAttr([3])
+    mesh.CreateFaceVertexIndicesAttr([0, 1, 2])
+    binding = UsdSkel.BindingAPI.Apply(mesh.GetPrim())
+    binding.CreateSkeletonRel().SetTargets([skel.GetPath()])
+    binding.CreateJointsAttr(["a/b"])  # local index 0 is the skeleton's joint 1
+    binding.CreateJointIndicesPrimvar(True, 1).Set([0])
+    binding.CreateJointWeightsPrimvar(True, 1).Set([1.0])
+    stage.GetRootLayer().Save()
+
+
+def test_rigid_binding_through_a_joint_subset(tmp_path: Path) -> None:
+    path = tmp_path / "rigid.usda"
+    _rigid_stage(path)
+    scene, _ = read(path)
+    assert (scene.vertex_influences.joints[:, 0] == 1).all()
+    assert np.allclose(scene.vertex_influences.weights[:, 0], 1.0)
+    clip = scene.skeletal_clips[0]
+    assert clip.frame_count == 31  # one second at 30 fps, both ends
+    stage = Usd.Stage.Open(str(path))
+    for f in (0, 12, 30):
+        expected = usdskel_world_points(stage, f / 30 * 10)
+        assert np.allclose(anim.vertex_positions(scene, clip, f / 30), expected, atol=1e-6)
+    # At the end the joint at (0, 1, 0) has turned 90° about +Y: (1, 1, 0) → (0, 1, −1).
+    assert np.allclose(anim.vertex_positions(scene, clip, 1.0)[0], [0.0, 1.0, -1.0], atol=1e-6)
