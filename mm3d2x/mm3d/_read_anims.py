@@ -107,6 +107,7 @@ def read_frame_clips(ctx: ReadContext, entry: Entry, vertex_count: int,
     """Frame clips: (F, V, 3) float32 positions; point poses start at the base pose."""
     clips = []
     budget = _POINT_POSE_BUDGET + 64 * len(ctx.data)
+    old_writer = False
     for el in Elements(ctx, entry):
         span = el.span
         flags = span.u16("animation flags")
@@ -126,6 +127,10 @@ def read_frame_clips(ctx: ReadContext, entry: Entry, vertex_count: int,
                                 f"{span.remaining} remaining bytes", count_at)
         flat = span.array("<f4", frames * vertex_count * 3, "vertex coordinate")
         # Writers up to 1.3.6 declared 4 bytes per frame too many: keep reading in sequence.
+        if frames and el.declared == span.pos - el.start + 4 * frames and not old_writer:
+            old_writer = True
+            ctx.info("frame-size-old-writer", "element sizes exceed the data by 4 bytes per "
+                     "frame (writers up to 1.3.6); read sequentially", el.size_at)
         el.done(tolerated_excess=4 * frames if frames else None)
         budget -= 48 * frames * len(points)
         if budget < 0:

@@ -72,8 +72,17 @@ class ReadContext:
             return raw.decode("cp1252", errors=_FALLBACK_ERRORS)
 
     def fixed_name(self, raw: bytes, offset: int, keep: int) -> str:
-        """A fixed-size name field: the first ``keep`` bytes, cut at the first NUL."""
-        return self.text(bytes(raw[:keep]).split(b"\0", 1)[0], offset)
+        """A fixed-size name field: the first ``keep`` bytes, cut at the first NUL.
+
+        A UTF-8 character split by the field's size limit is dropped, not mis-decoded.
+        """
+        name = bytes(raw[:keep]).split(b"\0", 1)[0]
+        try:
+            name.decode("utf-8")
+        except UnicodeDecodeError as exc:
+            if exc.end == len(name) and exc.reason == "unexpected end of data":
+                name = name[: exc.start]
+        return self.text(name, offset)
 
 
 class Span:
