@@ -240,8 +240,8 @@ def _track(draw: st.DrawFn, frame_count: int) -> KeyTrack:
 
 
 @st.composite
-def _skeletal_clip(draw: st.DrawFn, joint_count: int) -> SkeletalClip:
-    n = draw(st.integers(0, 6))
+def _skeletal_clip(draw: st.DrawFn, joint_count: int, allow_empty: bool) -> SkeletalClip:
+    n = draw(st.integers(0 if allow_empty else 1, 6))
     clip = SkeletalClip(name=draw(texts()), fps=draw(st.floats(0.5, 120, width=32)),
                         frame_count=n, loop=draw(st.booleans()))
     for j in draw(st.sets(st.integers(0, joint_count - 1), max_size=joint_count)):
@@ -256,7 +256,8 @@ def _skeletal_clip(draw: st.DrawFn, joint_count: int) -> SkeletalClip:
 def scenes(draw: st.DrawFn, *, with_skeleton: bool | None = None,
            with_frame_clips: bool | None = None, with_points: bool | None = None,
            with_materials: bool | None = None, with_editor: bool = True,
-           max_vertices: int = 10, max_triangles: int = 12) -> Scene:
+           allow_empty_clips: bool = True, max_vertices: int = 10,
+           max_triangles: int = 12) -> Scene:
     """A random valid scene (see the module docstring for its canonical form).
 
     Each ``with_*`` option forces that part on (``True``) or off (``False``);
@@ -266,6 +267,7 @@ def scenes(draw: st.DrawFn, *, with_skeleton: bool | None = None,
     textures and group materials. ``with_editor`` fills the editor-only data
     (flags, point types, projections, canvas images, an opaque section); without it
     the editor data is what a reader gives for a file without those sections.
+    ``allow_empty_clips=False`` gives every clip at least one frame.
     """
     skeleton = draw(_maybe(with_skeleton))
     frame_clips = draw(_maybe(with_frame_clips))
@@ -321,10 +323,11 @@ def scenes(draw: st.DrawFn, *, with_skeleton: bool | None = None,
     scene.vertex_influences = draw(_influences(v, joint_count))
     scene.point_influences = draw(_influences(p, joint_count))
     if skeleton:
-        scene.skeletal_clips = draw(st.lists(_skeletal_clip(joint_count), max_size=2))
+        scene.skeletal_clips = draw(st.lists(_skeletal_clip(joint_count, allow_empty_clips),
+                                             max_size=2))
     if frame_clips:
         for _ in range(draw(st.integers(1, 2))):
-            n = draw(st.integers(0, 3))
+            n = draw(st.integers(0 if allow_empty_clips else 1, 3))
             scene.frame_clips.append(FrameClip(
                 name=draw(texts()), fps=draw(st.floats(0.5, 60, width=32)), frame_count=n,
                 loop=draw(st.booleans()),

@@ -736,5 +736,5 @@ def test_all_samples_decode_without_warnings_but_the_known_ones() -> None:
                 "obj_spider": {"texture-missing"}}
     for folder in SAMPLE_FILES:
         _, report = read(shared_sample(folder).read_bytes())
-        codes = set(report.codes()) - {"texture-missing"}  # bytes: no base folder
+        codes = {e.code for e in report.warnings} - {"texture-missing"}  # no base folder
         assert codes == expected.get(folder, set()) - {"texture-missing"}, folder

@@ -220,3 +220,26 @@ def test_rigid_binding_through_a_joint_subset(tmp_path: Path) -> None:
         assert np.allclose(anim.vertex_positions(scene, clip, f / 30), expected, atol=1e-6)
     # At the end the joint at (0, 1, 0) has turned 90° about +Y: (1, 1, 0) → (0, 1, −1).
     assert np.allclose(anim.vertex_positions(scene, clip, 1.0)[0], [0.0, 1.0, -1.0], atol=1e-6)
+
+
+def test_unresolved_texture_found_in_texture_dir(tmp_path: Path) -> None:
+    """An asset USD cannot resolve is looked up like an MM3D texture (--texture-dir)."""
+    from test_usd_writer import static_scene, write_png
+
+    from mm3d2x.scene import Material, MaterialShading, Texture
+    from mm3d2x.usd import write_scene
+
+    scene = static_scene()
+    png = write_png(tmp_path / "wood.png", alpha=False)
+    scene.textures = [Texture("wood.png", png)]
+    scene.materials = [Material("m", shading=MaterialShading.TEXTURED, texture=0)]
+    scene.groups[0].material = 0
+    out = tmp_path / "out"
+    out.mkdir()
+    write_scene(scene, out / "s.usda", options=Options(), report=Report())
+    moved = tmp_path / "elsewhere"
+    (out / "textures").rename(moved)
+    lost, report = read(out / "s.usda")
+    assert lost.textures[0].resolved is None and report.has("usd-texture-missing")
+    found, _ = read(out / "s.usda", texture_dir=[moved])
+    assert found.textures[0].resolved == moved / "wood.png"

@@ -6,6 +6,7 @@ import atexit
 import shutil
 import tempfile
 import zipfile
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -14,6 +15,7 @@ from pxr import Gf, Sdf, Usd, UsdGeom, UsdShade
 
 from ..report import Report
 from ..scene import Material, MaterialShading, Texture
+from ..textures import resolve_texture
 from ._materials import roughness_to_shininess
 
 
@@ -87,9 +89,11 @@ def _cleanup() -> None:
 atexit.register(_cleanup)
 
 
-def _resolve_asset(asset: Sdf.AssetPath | None, layer_path: Path) -> tuple[str, Path | None]:
+def _resolve_asset(asset: Sdf.AssetPath | None, search_dir: Path,
+                   extra_dirs: Sequence[Path] = ()) -> tuple[str, Path | None]:
     """The stored text of a texture asset and a file on disk holding it (images inside
-    a usdz are copied out to a private folder, removed at exit)."""
+    a usdz are copied out to a private folder, removed at exit). Assets USD cannot
+    resolve are looked for like MM3D textures: ``search_dir``, then ``extra_dirs``."""
     if asset is None:
         return "", None
     stored = asset.path
@@ -107,8 +111,7 @@ def _resolve_asset(asset: Sdf.AssetPath | None, layer_path: Path) -> tuple[str, 
             return stored, None
     if resolved and Path(resolved).is_file():
         return stored, Path(resolved)
-    candidate = (layer_path.parent / stored).resolve() if stored else None
-    return stored, candidate if candidate is not None and candidate.is_file() else None
+    return stored, resolve_texture(stored, search_dir, extra_dirs)
 
 
 def _input_value(shader: UsdShade.Shader, name: str):  # type: ignore[no-untyped-def]
@@ -125,8 +128,9 @@ def _input_value(shader: UsdShade.Shader, name: str):  # type: ignore[no-untyped
 class MaterialReader:
     """Turns bound USD materials into scene materials (each once)."""
 
-    layer_path: Path
+    search_dir: Path
     report: Report
+    extra_dirs: Sequence[Path] = ()
     materials: list[Material] = field(default_factory=list)
     textures: list[Texture] = field(default_factory=list)
     _index: dict[str, int | None] = field(default_factory=dict)
@@ -161,7 +165,8 @@ class MaterialReader:
         clamp_s = clamp_t = False
         if texture_shader is not None and texture_shader.GetIdAttr().Get() == "UsdUVTexture":
             file_input = texture_shader.GetInput("file")
-            stored, resolved = _resolve_asset(file_input.Get() if file_input else None, self.layer_path)
+            stored, resolved = _resolve_asset(file_input.Get() if file_input else None,
+                                              self.search_dir, self.extra_dirs)
             if stored:
                 if isinstance(custom, dict) and custom.get("texturePath"):
                     stored = str(custom["texturePath"])

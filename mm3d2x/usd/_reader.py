@@ -123,7 +123,7 @@ class _StageReader:
             report.info("usd-z-up", "stage is Z-up; turned to Y-up")
         layer_data = stage.GetRootLayer().customLayerData.get("mm3d2x")
         self.own = layer_data if isinstance(layer_data, dict) and "clips" in layer_data else None
-        self.materials = MaterialReader(base_dir or path.parent, report)
+        self.materials = MaterialReader(base_dir or path.parent, report, options.texture_dir)
         self.predicate = Usd.TraverseInstanceProxies(Usd.PrimDefaultPredicate)
         stage.SetEditTarget(stage.GetSessionLayer())
 
@@ -180,6 +180,9 @@ class _StageReader:
                 to_model = self.up_fix @ gf_matrix(xcache.GetLocalToWorldTransform(prim))
                 if skel is not None:
                     self.report.info("usd-mesh-unskinned", f"{prim.GetPath()}: not skinned; stays at rest")
+            if self.own is None and mesh.GetPointsAttr().GetNumTimeSamples() > 1:
+                self.report.warn("usd-point-animation-dropped",
+                                 f"{prim.GetPath()}: time-sampled points dropped (first sample kept)")
             part = _MeshPart(mesh, to_model, offset, 0)
             pts = _points_of(part, Usd.TimeCode.Default(), self.scale)
             part.count = len(pts)
