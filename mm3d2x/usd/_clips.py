@@ -24,12 +24,13 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from pxr import Gf, Sdf, Usd, UsdGeom, UsdSkel, Vt
+from pxr import Sdf, Usd, UsdGeom, UsdSkel, Vt
 
 from .. import anim
 from ..options import Options
 from ..report import Report
 from ..scene import FrameClip, Scene, SkeletalClip
+from ._points import scaled_translations, to_gf_matrix
 from ._skel import Rig
 from ._timeline import ClipPlacement, Timeline
 
@@ -37,12 +38,15 @@ from ._timeline import ClipPlacement, Timeline
 HOLD_FRACTION = 1e-3
 
 
+#: Name of the variant set of the variant layout.
+VARIANT_SET = "clip"
+
+
 @dataclass
 class Targets:
     """The prims clips animate."""
 
     mesh: UsdGeom.Mesh | None
-    points: list[UsdGeom.Xformable]
     point_ops: list[UsdGeom.XformOp]
     rest_points: np.ndarray  # (V, 3) scaled
     rest_normals: np.ndarray  # (T·3, 3)
@@ -51,10 +55,6 @@ class Targets:
 
 def _hold_offset(timeline: Timeline, p: ClipPlacement) -> float:
     return timeline.frame_interval(p) * HOLD_FRACTION
-
-
-def _matrix(m: np.ndarray) -> Gf.Matrix4d:
-    return Gf.Matrix4d(np.ascontiguousarray(m.T).tolist())
 
 
 def _on_frame(times: np.ndarray, fps: float, duration: float) -> np.ndarray:
@@ -127,7 +127,7 @@ def author_clips(
         targets.mesh.GetExtentAttr().Set(extent_of(targets.rest_points))
     if rest_point_defaults:
         for pi, op in enumerate(targets.point_ops):
-            op.Set(_matrix(targets.rest_point_matrices[pi]))
+            op.Set(to_gf_matrix(targets.rest_point_matrices[pi]))
     tcps = timeline.time_codes_per_second
     scale = options.scale
     skeletal = [p for p in placements if isinstance(p.clip, SkeletalClip)]
@@ -149,8 +149,8 @@ def author_clips(
         keep = np.ones(len(times), bool) if options.usd_step_hold else _on_frame(times, p.fps, bake.duration)
         if skel_samples is not None:
             skel_samples.add_bake(bake, codes, keep)
-        if targets.points:
-            mats = scaled_points(np.asarray(bake.point_matrices), scale)
+        if targets.point_ops:
+            mats = scaled_translations(np.asarray(bake.point_matrices), scale)
             for i in np.nonzero(keep)[0]:
                 point_samples[float(codes[i])] = mats[i]
         for code in (p.start, p.end):
@@ -168,7 +168,7 @@ def author_clips(
         codes = p.start + np.asarray(bake.times, np.float64) * tcps
         shown = np.asarray(bake.frames, np.int64)
         hold = _hold_offset(timeline, p)
-        mats = scaled_points(np.asarray(bake.point_matrices), scale) if targets.points else None
+        mats = scaled_translations(np.asarray(bake.point_matrices), scale) if targets.point_ops else None
         for i, code in enumerate(codes.tolist()):
             mesh_samples[code] = (slot, int(shown[i]))
             if mats is not None:
@@ -182,7 +182,7 @@ def author_clips(
             skel_samples.add_rest(float(p.end))
 
     # Points rest at the bounds of clips that do not move them.
-    if targets.points:
+    if targets.point_ops:
         for p in placements:
             for code in (float(p.start), float(p.end)):
                 point_samples.setdefault(code, targets.rest_point_matrices)
@@ -195,18 +195,12 @@ def author_clips(
         skel_samples.author(animation)
     if frames and targets.mesh is not None:
         _author_mesh_samples(scene, frames, mesh_samples, targets, scale)
-    if targets.points and point_samples:
+    if targets.point_ops and point_samples:
         codes = sorted(point_samples)
         for pi, op in enumerate(targets.point_ops):
             for code in codes:
-                op.Set(_matrix(point_samples[code][pi]), code)
+                op.Set(to_gf_matrix(point_samples[code][pi]), code)
     return animation
-
-
-def scaled_points(matrices: np.ndarray, scale: float) -> np.ndarray:
-    out = np.array(matrices, dtype=np.float64, copy=True)
-    out[..., :3, 3] *= scale
-    return out
 
 
 def _author_mesh_samples(
@@ -248,3 +242,55 @@ def _author_mesh_samples(
         points_attr.Set(pts, code)
         normals_attr.Set(nrm, code)
         extent_attr.Set(ext, code)
+
+
+def _bind_animation(skeleton: UsdSkel.Skeleton | None, animation: UsdSkel.Animation | None) -> None:
+    if animation is not None and skeleton is not None:
+        UsdSkel.BindingAPI(skeleton.GetPrim()).CreateAnimationSourceRel().SetTargets(
+            [animation.GetPath()])
+
+
+def author_timeline(
+    stage: Usd.Stage,
+    scene: Scene,
+    timeline: Timeline,
+    targets: Targets,
+    *,
+    rig: Rig | None,
+    skeleton: UsdSkel.Skeleton | None,
+    owner: Usd.Prim,
+    animation_path: Sdf.Path,
+    options: Options,
+    report: Report,
+) -> None:
+    """Author every placed clip: all on the stage timeline with one bound SkelAnimation,
+    or (variant layout) each in its own variant of the set ``clip`` on ``owner``."""
+    if not timeline.placements:
+        return
+    if options.usd_clips != "variants":
+        animation = author_clips(stage, scene, timeline, timeline.placements, targets, rig=rig,
+                                 animation_path=animation_path, options=options, report=report)
+        _bind_animation(skeleton, animation)
+        return
+    # Defaults authored on the prims themselves would override the variants' samples
+    # (local opinions are stronger): the animated ones move into every variant.
+    moves_mesh = targets.mesh is not None and any(p.clip.kind == "frame" for p in timeline.placements)
+    if moves_mesh:
+        assert targets.mesh is not None
+        for attr in (targets.mesh.GetPointsAttr(), targets.mesh.GetNormalsAttr(),
+                     targets.mesh.GetExtentAttr()):
+            attr.ClearDefault()
+    for op in targets.point_ops:
+        op.GetAttr().ClearDefault()
+    vset = owner.GetVariantSets().AddVariantSet(VARIANT_SET)
+    for p in timeline.placements:
+        assert p.variant is not None
+        vset.AddVariant(p.variant)
+        vset.SetVariantSelection(p.variant)
+        with vset.GetVariantEditContext():
+            animation = author_clips(stage, scene, timeline, [p], targets, rig=rig,
+                                     animation_path=animation_path, options=options,
+                                     report=report, rest_mesh_defaults=moves_mesh,
+                                     rest_point_defaults=True)
+            _bind_animation(skeleton, animation)
+    vset.SetVariantSelection(timeline.placements[0].variant)

@@ -27,20 +27,19 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
-from pxr import Gf, Sdf, Usd, UsdGeom, UsdSkel, Vt
+from pxr import Sdf, Usd, UsdGeom, UsdSkel, Vt
 
-from .. import __version__, anim
+from .. import __version__
 from ..options import Options
 from ..report import OutputError, Report, UsageError
 from ..scene import Scene
-from . import _clips, _materials, _mesh, _skel, _timeline
+from . import _clips, _materials, _mesh, _points, _skel, _timeline
 from ._names import prim_name, prim_names
 
 SKELROOT_NAME = "Rig"
 SKELETON_NAME = "Skeleton"
 ANIMATION_NAME = "Animation"
 MATERIALS_NAME = "Materials"
-VARIANT_SET = "clip"
 RESERVED_CHILDREN = [SKELETON_NAME, ANIMATION_NAME, _mesh.MESH_NAME, MATERIALS_NAME, SKELROOT_NAME]
 
 
@@ -128,31 +127,10 @@ def write_layer(
         if skel is not None and rig is not None:
             _skel.bind_mesh(mesh, skel, scene, rig)
 
-    # Points.
-    point_names = prim_names([p.name or "point" for p in scene.points], reserved=RESERVED_CHILDREN)
-    rest_point_matrices = _clips.scaled_points(anim.rest_point_matrices(scene), options.scale) \
-        if scene.points else np.zeros((0, 4, 4))
-    point_prims = []
-    point_ops = []
-    for pi, (point, name) in enumerate(zip(scene.points, point_names, strict=False)):
-        xf = UsdGeom.Xform.Define(stage, parent_path.AppendChild(name))
-        xf.GetPrim().SetDisplayName(point.name)
-        infl = scene.point_influences
-        custom = {"index": pi, "name": point.name,
-                  "rotation": Gf.Vec3d(*map(float, point.rotation)),
-                  "position": Gf.Vec3d(*map(float, point.position))}
-        if pi < len(infl):
-            custom["influenceJoints"] = Vt.IntArray.FromNumpy(infl.joints[pi].astype(np.int32))
-            custom["influenceKinds"] = Vt.IntArray.FromNumpy(infl.kinds[pi].astype(np.int32))
-            custom["influenceWeights"] = Vt.DoubleArray.FromNumpy(infl.weights[pi].astype(np.float64))
-        xf.GetPrim().SetCustomDataByKey("mm3d2x", custom)
-        op = xf.AddTransformOp()
-        op.Set(_clips._matrix(rest_point_matrices[pi]))
-        point_prims.append(xf)
-        point_ops.append(op)
-
-    targets = _clips.Targets(mesh, point_prims, point_ops, rest_points,
-                             normals.reshape(-1, 3), rest_point_matrices)
+    point_ops, rest_point_matrices = _points.author_points(
+        stage, parent_path, scene, scale=options.scale, reserved=RESERVED_CHILDREN)
+    targets = _clips.Targets(mesh, point_ops, rest_points, normals.reshape(-1, 3),
+                             rest_point_matrices)
 
     # Clips.
     variants = options.usd_clips == "variants"
@@ -165,38 +143,10 @@ def write_layer(
     if timeline.placements:
         stage.SetStartTimeCode(timeline.start)
         stage.SetEndTimeCode(timeline.end)
-    owner = stage.GetPrimAtPath(parent_path)
-    if variants and timeline.placements:
-        # Defaults authored on the prims themselves would override the variants'
-        # samples (local opinions are stronger): move the animated ones into the variants.
-        moves_mesh = mesh is not None and any(p.clip.kind == "frame" for p in timeline.placements)
-        if moves_mesh:
-            for attr in (mesh.GetPointsAttr(), mesh.GetNormalsAttr(), mesh.GetExtentAttr()):
-                attr.ClearDefault()
-        for op in point_ops:
-            op.GetAttr().ClearDefault()
-        vset = owner.GetVariantSets().AddVariantSet(VARIANT_SET)
-        for p in timeline.placements:
-            assert p.variant is not None
-            vset.AddVariant(p.variant)
-            vset.SetVariantSelection(p.variant)
-            with vset.GetVariantEditContext():
-                animation = _clips.author_clips(
-                    stage, scene, timeline, [p], targets, rig=rig,
-                    animation_path=parent_path.AppendChild(ANIMATION_NAME),
-                    options=options, report=report,
-                    rest_mesh_defaults=moves_mesh, rest_point_defaults=True)
-                if animation is not None and skel is not None:
-                    UsdSkel.BindingAPI(skel.GetPrim()).CreateAnimationSourceRel().SetTargets(
-                        [animation.GetPath()])
-        vset.SetVariantSelection(timeline.placements[0].variant)
-    elif timeline.placements:
-        animation = _clips.author_clips(
-            stage, scene, timeline, timeline.placements, targets, rig=rig,
-            animation_path=parent_path.AppendChild(ANIMATION_NAME), options=options, report=report)
-        if animation is not None and skel is not None:
-            UsdSkel.BindingAPI(skel.GetPrim()).CreateAnimationSourceRel().SetTargets(
-                [animation.GetPath()])
+    _clips.author_timeline(stage, scene, timeline, targets, rig=rig, skeleton=skel,
+                           owner=stage.GetPrimAtPath(parent_path),
+                           animation_path=parent_path.AppendChild(ANIMATION_NAME),
+                           options=options, report=report)
 
     layer = stage.GetRootLayer()
     layer.customLayerData = {"mm3d2x": {
