@@ -31,7 +31,7 @@ _DOT_ONE = np.float32(0.99999)
 #: Grouped faces fall back to the flat normal when the smoothed sum is this short.
 _MIN_SUM = np.float32(1e-4)
 #: Upper bound of (corner, neighbour) pairs processed at once.
-_PAIR_BUDGET = 1 << 22
+_PAIR_BUDGET = 1 << 20
 _PLUS_Z = np.array([0.0, 0.0, 1.0], dtype=np.float32)
 
 
@@ -138,7 +138,8 @@ def _smoothed_sums(
     contributes = ~bad
     # Chunk the targets so that their (corner, neighbour) pairs stay within budget.
     cum = np.cumsum(k_sorted)
-    cuts = np.searchsorted(cum, np.arange(1, int(cum[-1]) // _PAIR_BUDGET + 1) * _PAIR_BUDGET, side="right")
+    marks = np.arange(1, int(cum[-1]) // _PAIR_BUDGET + 1) * _PAIR_BUDGET
+    cuts = np.searchsorted(cum, marks, side="right")
     bounds = np.unique(np.concatenate([[0], cuts, [corners]]))
     for i0, i1 in zip(bounds[:-1], bounds[1:], strict=True):
         kt = k_sorted[i0:i1]
@@ -181,7 +182,8 @@ def corner_normals(scene: Scene) -> CornerNormals:
     tri_group = scene.triangle_groups()
     limit = _angle_limits(scene, tri_group)
     sums = _smoothed_sums(tris, p32.shape[0], flat, bad, limit).reshape(t_count, 3, 3)
-    length = np.sqrt(sums[..., 0] * sums[..., 0] + sums[..., 1] * sums[..., 1] + sums[..., 2] * sums[..., 2])
+    sx, sy, sz = sums[..., 0], sums[..., 1], sums[..., 2]
+    length = np.sqrt(sx * sx + sy * sy + sz * sz)
     grouped = tri_group >= 0
     flat_c = np.broadcast_to(flat[:, None, :], sums.shape)
     with np.errstate(divide="ignore", invalid="ignore"):
@@ -243,7 +245,8 @@ def frame_vertex_normals(positions: np.ndarray, triangles: np.ndarray) -> np.nda
         for axis in range(3):
             np.add.at(acc[:, axis], target, values[:, axis])
         acc = acc.reshape(n, v_count, 3)
-        length = np.sqrt(acc[..., 0] * acc[..., 0] + acc[..., 1] * acc[..., 1] + acc[..., 2] * acc[..., 2])
+        ax, ay, az = acc[..., 0], acc[..., 1], acc[..., 2]
+        length = np.sqrt(ax * ax + ay * ay + az * az)
         with np.errstate(divide="ignore", invalid="ignore"):
             unit = (acc / length[..., None]).astype(np.float64)
         empty = ~(length > 0) | ~np.isfinite(unit).all(axis=-1)
