@@ -72,7 +72,8 @@ def utf8(ctx: Ctx, text: str, what: str, section: str) -> bytes:
     try:
         data = text.encode("utf-8")
     except UnicodeEncodeError as exc:
-        raise ctx.fail(section, f"{what} {text!r} cannot be encoded as UTF-8: {exc.reason}") from None
+        raise ctx.fail(section, f"{what} {text!r} cannot be encoded as UTF-8: "
+                                f"{exc.reason}") from None
     if b"\0" in data:
         raise ctx.fail(section, f"{what} {text!r} contains a NUL character")
     return data
