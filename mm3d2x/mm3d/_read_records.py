@@ -9,6 +9,7 @@ Layout follows the 0x8000 bit of the table entry, not the section code:
 
 from __future__ import annotations
 
+from collections.abc import Iterator
 from dataclasses import dataclass
 
 import numpy as np
@@ -117,6 +118,7 @@ class Elements:
         self.count = span.u32("element count")
         self.uniform_size: int | None = span.u32("element size") if entry.uniform else None
         self.span = span
+        self.oversized_warned = False
         if bound_count and self.count:
             # Every element needs at least its size word (Type A) or one byte (Type B).
             least = 4 if self.uniform_size is None else max(1, self.uniform_size)
@@ -124,7 +126,7 @@ class Elements:
                 raise ctx.truncated(f"count {self.count} cannot fit in the "
                                     f"{span.remaining} bytes of the section", count_at)
 
-    def __iter__(self):  # type: ignore[no-untyped-def]
+    def __iter__(self) -> Iterator[Element]:
         for index in range(self.count):
             yield self.next_element(index)
 
@@ -175,7 +177,9 @@ class Element:
             raise ctx.truncated(f"element {self.index} declares {self.declared} bytes, "
                                 f"running past the section end at {span.end}", self.size_at)
         span.skip_to(end)
-        if warn:
+        if warn and not self.owner.oversized_warned:
+            self.owner.oversized_warned = True  # once per section: files may have many
             ctx.warn("element-size-larger", f"element {self.index} declares {excess} bytes "
-                     "more than its fields; skipped", self.size_at)
+                     "more than its fields; skipped (and likewise for any later ones)",
+                     self.size_at)
         return excess
