@@ -9,9 +9,10 @@ would store the same F × V offsets plus a weight track and still step only by t
 same duplicate samples.
 
 Within one timeline (the whole stage, or one variant) nothing of a clip leaks outside
-its range: the SkelAnimation holds rest samples at the start and end of every frame
-clip, the mesh holds rest points at the start and end of every skeletal clip, and
-points do the same for both. USD has no per-attribute STEP interpolation, so stepped
+its range: the SkelAnimation holds rest samples at the start and end of every run of
+consecutive frame clips, the mesh holds rest points (and normals) at the start and end
+of every run of consecutive skeletal clips (two equal samples interpolate to rest in
+between, so one pair covers a whole run), and points rest at the bounds of every clip. USD has no per-attribute STEP interpolation, so stepped
 values (every frame of a frame clip, and the bake's first-key jumps, which arrive as
 samples a fraction of a frame before the key) are held by a duplicate sample just
 before the next frame when ``usd_step_hold`` is on (the default). Its cost: one extra
@@ -101,6 +102,22 @@ class SkeletalSamples:
             ro.Set(Vt.QuatfArray.FromNumpy(np.ascontiguousarray(q, np.float32)), code)
 
 
+def rest_runs(placements: list[ClipPlacement], at_rest) -> list[tuple[float, float]]:  # type: ignore[no-untyped-def]
+    """(first start, last end) of each run of time-consecutive placements for which
+    ``at_rest(placement)`` holds."""
+    runs: list[tuple[float, float]] = []
+    current: tuple[float, float] | None = None
+    for p in sorted(placements, key=lambda q: q.start):
+        if at_rest(p):
+            current = (current[0], float(p.end)) if current else (float(p.start), float(p.end))
+        elif current is not None:
+            runs.append(current)
+            current = None
+    if current is not None:
+        runs.append(current)
+    return runs
+
+
 def author_clips(
     stage: Usd.Stage,
     scene: Scene,
@@ -153,16 +170,12 @@ def author_clips(
             mats = scaled_translations(np.asarray(bake.point_matrices), scale)
             for i in np.nonzero(keep)[0]:
                 point_samples[float(codes[i])] = mats[i]
-        for code in (p.start, p.end):
-            mesh_samples.setdefault(float(code), (-1, -1))
 
     for slot, p in enumerate(frames):
         clip = p.clip
         assert isinstance(clip, FrameClip)
         if p.frame_count == 0 or clip.positions.shape[0] == 0:
             report.warn("usd-empty-clip", f"frame clip {clip.name!r} has no frames; written as rest")
-            for code in (p.start, p.end):
-                mesh_samples.setdefault(float(code), (-1, -1))
             continue
         bake = anim.bake_frame_clip(scene, clip, legacy_loop=options.legacy_loop, report=report)
         codes = p.start + np.asarray(bake.times, np.float64) * tcps
@@ -177,9 +190,17 @@ def author_clips(
                 mesh_samples[codes[i + 1] - hold] = (slot, int(shown[i]))
                 if mats is not None:
                     point_samples[codes[i + 1] - hold] = mats[i]
-        if skel_samples is not None:
-            skel_samples.add_rest(float(p.start))
-            skel_samples.add_rest(float(p.end))
+
+    # Rest samples bracket every run of consecutive clips that leave an attribute at
+    # rest (linear interpolation between two equal samples is that value).
+    moves_mesh = {id(p) for p in frames if p.frame_count and p.clip.positions.shape[0]}
+    for start, end in rest_runs(placements, lambda p: id(p) not in moves_mesh):
+        mesh_samples.setdefault(start, (-1, -1))
+        mesh_samples.setdefault(end, (-1, -1))
+    if skel_samples is not None:
+        for start, end in rest_runs(placements, lambda p: not isinstance(p.clip, SkeletalClip)):
+            skel_samples.add_rest(start)
+            skel_samples.add_rest(end)
 
     # Points rest at the bounds of clips that do not move them.
     if targets.point_ops:
