@@ -17,6 +17,7 @@ from conftest import SAMPLE_FILES, mm3d_program, shared_sample
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
+import mm3d2x
 from mm3d2x.mm3d.reader import read_mm3d
 from mm3d2x.report import (
     BadMagicError,
@@ -197,6 +198,18 @@ def test_wrong_magic_and_short_files() -> None:
     fails(b"", BadMagicError)
     fails(b"hello", BadMagicError)
     fails(good[:10], TruncatedError)  # the magic matches but the header is cut
+
+
+def test_errors_name_file_section_and_offset(tmp_path: Path) -> None:
+    code, body = TRI_VERTS
+    bad = build((code, body[:2] + struct.pack("<I", 9) + body[6:]))
+    path = tmp_path / "broken.mm3d"
+    path.write_bytes(bad)
+    with pytest.raises(TruncatedError) as info:
+        mm3d2x.read(path)
+    err = info.value
+    assert (err.file, err.section, err.offset) == (str(path), "vertices", 34)
+    assert str(err).startswith(f"{path}, section vertices, offset 34: ")
 
 
 def test_mm3d2020_magic() -> None:
