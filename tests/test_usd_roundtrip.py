@@ -10,6 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from hypothesis import HealthCheck, assume, given, settings
+from hypothesis import strategies as st
 from strategies import assert_scenes_equal, scenes
 from test_usd_writer import rigged_scene, static_scene
 
@@ -97,12 +98,13 @@ def test_roundtrip_from_bytes(tmp_path: Path) -> None:
 
 @settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture,
                                                                   HealthCheck.too_slow])
-@given(scene=scenes(with_editor=False))
-def test_random_scenes_roundtrip(tmp_path: Path, scene: Scene) -> None:
+@given(scene=scenes(with_editor=False), layout=st.sampled_from(["timeline", "variants"]),
+       suffix=st.sampled_from([".usdc", ".usda"]))
+def test_random_scenes_roundtrip(tmp_path: Path, scene: Scene, layout: str, suffix: str) -> None:
     # Points blended from several joints are covered by test_usd_skel's dedicated test;
     # anim.pose_points cannot evaluate them for several times at once yet.
     assume(not (scene.point_influences.count_per_object() > 1).any())
-    back, _ = roundtrip(scene, tmp_path / "r.usdc")
+    back, _ = roundtrip(scene, tmp_path / ("r" + suffix), usd_clips=layout)
     assert_same_model(scene, back)
 
 

@@ -6,7 +6,10 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from hypothesis import HealthCheck, assume, given, settings
+from hypothesis import strategies as st
 from pxr import Usd, UsdGeom, UsdShade, UsdSkel, UsdValidation
+from strategies import scenes
 
 import mm3d2x
 from mm3d2x.options import Options
@@ -172,6 +175,15 @@ def test_synthetic_scenes_validate(tmp_path: Path, layout: str) -> None:
         stage, _ = write(scene, tmp_path / f"s{i}.usda", usd_clips=layout)
         errors, warnings = validate(stage)
         assert errors == [] and warnings == []
+
+
+@settings(max_examples=30, deadline=None,
+          suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow])
+@given(scene=scenes(with_editor=False), layout=st.sampled_from(["timeline", "variants"]))
+def test_random_scenes_validate(tmp_path: Path, scene: Scene, layout: str) -> None:
+    assume(not (scene.point_influences.count_per_object() > 1).any())  # see test_usd_skel
+    stage, _ = write(scene, tmp_path / "r.usdc", usd_clips=layout)
+    assert validate(stage) == ([], [])
 
 
 def test_samples_validate(sample_path: Path, tmp_path: Path) -> None:
