@@ -259,7 +259,9 @@ def _assert_round_trip(src: Scene, back: Scene, tol_rel: float = 1e-5) -> None:
             np.testing.assert_allclose(getattr(b, key), getattr(a, key), atol=1e-6)
         assert b.shininess == pytest.approx(a.shininess, abs=1e-5)
         assert int(b.shading) == int(a.shading)
-        assert (b.clamp_s, b.clamp_t) == (a.clamp_s, a.clamp_t) or b.texture is None
+        assert (b.clamp_s, b.clamp_t) == (a.clamp_s, a.clamp_t)
+        if a.texture is not None and b.texture is not None:
+            assert back.textures[b.texture].path == src.textures[a.texture].path
     # Joint rest transforms, as matrices.
     if src.joints:
         np.testing.assert_allclose(anim.rest_local_matrices(back),
@@ -279,8 +281,8 @@ def _assert_round_trip(src: Scene, back: Scene, tol_rel: float = 1e-5) -> None:
         np.testing.assert_allclose(back.positions, src.positions[used], atol=1e-6 * diag)
     # Every clip at every frame.
     for _cid, clip in src.clips():
-        if clip.frame_count <= 0:
-            continue
+        if clip.frame_count <= 0 or (clip.kind == "skeletal" and not src.joints):
+            continue  # nothing to write (reported)
         other = _match_clip(back, clip)
         assert other.frame_count == clip.frame_count
         assert other.fps == pytest.approx(anim.clip_fps(clip))

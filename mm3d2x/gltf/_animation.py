@@ -110,9 +110,20 @@ class AnimationWriter:
             world = scaled(np.asarray(bake.point_matrices)[keep], self.scale)
             self._point_channels(samplers, channels, input_acc, world, animated_points,
                                  "LINEAR")
+        if not channels and self.layout.joint_nodes:
+            # A clip keying nothing still exists (and lasts T): hold the first joint
+            # at rest, since a glTF animation needs a channel.
+            joint = self.scene.joints[0]
+            n = times.shape[0]
+            rest_t = np.repeat(np.asarray(joint.translation, np.float64)[None] * self.scale, n, 0)
+            rest_q = np.repeat(anim.euler_to_quat(np.asarray(joint.rotation, np.float64))[None],
+                               n, 0)
+            self._channels(samplers, channels, input_acc, self.layout.joint_nodes[0], rest_t,
+                           rest_q, "LINEAR")
         if not channels:
             self.report.info("gltf.empty_clip",
-                             f"skeletal clip {clip.name!r} animates nothing; not written")
+                             f"skeletal clip {clip.name!r} animates nothing (no joints); "
+                             "not written")
             return
         self.b.add("animations", {
             "name": clip.name, "samplers": samplers, "channels": channels,
