@@ -24,7 +24,7 @@ def gltf_safe_name(name: str, fallback: str = "unnamed") -> str:
     """A glTF node/object name: control characters and ``[ ] . : / \\`` (separators in
     animation-binding paths) become ``_``; surrounding blanks are stripped; an empty
     result becomes ``fallback``."""
-    text = _GLTF_UNSAFE.sub("_", unicodedata.normalize("NFC", name)).strip()
+    text = _GLTF_UNSAFE.sub("_", unicodedata.normalize("NFC", name).strip())
     return text or fallback
 
 

@@ -613,3 +613,41 @@ def test_sample_texture_files_are_converted(tmp_path: Path) -> None:
     assert sorted(i["uri"] for i in tree["images"]) == ["telepad.jpg", "telepadparts.png"]
     jpg = SHARED_SAMPLES / "md3_teleporter" / "telepad.jpg"
     assert (tmp_path / "telepad.jpg").read_bytes() == jpg.read_bytes()
+
+
+# -- naming helpers (shared with the USD backend) ---------------------------------------
+
+def test_unique_names_keep_first_holder_and_skip_taken_suffixes() -> None:
+    from mm3d2x.naming import gltf_safe_name, unique_names
+
+    names = ["a", "a", "a_1", "", "x/y", "x_y", ""]
+    out = unique_names(names, gltf_safe_name)
+    assert out == ["a", "a_2", "a_1", "unnamed", "x_y", "x_y_1", "unnamed_1"]
+    assert len(set(out)) == len(out)
+    assert unique_names(["b", "b"], str.upper) == ["B", "B_1"]
+
+
+def test_usd_identifiers_are_valid() -> None:
+    from hypothesis import given, settings
+    from hypothesis import strategies as st
+    from pxr import Sdf
+
+    from mm3d2x.naming import unique_names, usd_identifier
+
+    @settings(max_examples=200, deadline=None, database=None)
+    @given(st.lists(st.text(max_size=12), max_size=6))
+    def check(names: list[str]) -> None:
+        out = unique_names(names, usd_identifier)
+        assert all(Sdf.Path.IsValidIdentifier(n) for n in out), out
+        assert len(set(out)) == len(out)
+
+    check()
+    assert usd_identifier("1é b") == "_1e_b"
+
+
+def test_gltf_safe_names_have_no_binding_separators() -> None:
+    from mm3d2x.naming import gltf_safe_name
+
+    assert gltf_safe_name(" joint.1/[a]:b\\c\n ") == "joint_1__a__b_c"
+    assert gltf_safe_name("   ", "fallback") == "fallback"
+    assert gltf_safe_name("ünïcode ok") == "ünïcode ok"
