@@ -243,3 +243,18 @@ def test_unresolved_texture_found_in_texture_dir(tmp_path: Path) -> None:
     assert lost.textures[0].resolved is None and report.has("usd-texture-missing")
     found, _ = read(out / "s.usda", texture_dir=[moved])
     assert found.textures[0].resolved == moved / "wood.png"
+
+
+def test_damaged_clip_table_is_a_format_error(tmp_path: Path) -> None:
+    from mm3d2x.usd import write_scene
+    from test_usd_writer import static_scene
+
+    path = tmp_path / "s.usda"
+    write_scene(static_scene(), path, options=Options(), report=Report())
+    layer = Sdf.Layer.FindOrOpen(str(path))
+    data = dict(layer.customLayerData)
+    data["mm3d2x"]["clips"]["frame_0"]["fps"] = "fast"
+    layer.customLayerData = data
+    layer.Save()
+    with pytest.raises(FormatError, match="s.usda"):
+        read(path)

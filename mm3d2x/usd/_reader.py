@@ -100,6 +100,17 @@ class _MeshPart:
     count: int
 
 
+@dataclass
+class _MeshRead:
+    part: _MeshPart
+    positions: np.ndarray
+    triangles: np.ndarray
+    uvs: np.ndarray
+    groups: list[tuple[int | None, Group]]
+    influences: Influences
+    group_table: dict | None
+
+
 def _points_of(part: _MeshPart, time: Usd.TimeCode, scale: float) -> np.ndarray:
     attr = part.mesh.GetPointsAttr()
     value = attr.Get(time)
@@ -158,72 +169,35 @@ class _StageReader:
     # -- geometry ----------------------------------------------------------------------
 
     def read(self) -> Scene:
-        cache, skeleton, skinned, root_prim = self._choose_skeleton()
+        """The whole scene (geometry, rig, materials, points, clips, metadata)."""
+        cache, skeleton, skinned, _ = self._choose_skeleton()
         xcache = UsdGeom.XformCache(Usd.TimeCode.Default())
         skel = (read_skeleton(cache, skeleton, self.up_fix, xcache, self.scale, self.report)
                 if skeleton is not None else None)
         self._own_material_order()
-        positions, triangles, uvs, groups, influences, parts = [], [], [], [], [], []
-        offset = 0
-        tri_offset = 0
-        mesh_group_table = None
-        for prim in self.stage.Traverse(self.predicate):
-            if not prim.IsA(UsdGeom.Mesh):
-                continue
-            mesh = UsdGeom.Mesh(prim)
-            if mesh.GetPurposeAttr().Get() == UsdGeom.Tokens.guide:
-                continue
-            query = skinned.get(str(prim.GetPath()))
-            if query is not None and skel is not None:
-                to_model = skel.to_model @ gf_matrix(query.GetGeomBindTransform(Usd.TimeCode.Default()))
-            else:
-                to_model = self.up_fix @ gf_matrix(xcache.GetLocalToWorldTransform(prim))
-                if skel is not None:
-                    self.report.info("usd-mesh-unskinned", f"{prim.GetPath()}: not skinned; stays at rest")
-            if self.own is None and mesh.GetPointsAttr().GetNumTimeSamples() > 1:
-                self.report.warn("usd-point-animation-dropped",
-                                 f"{prim.GetPath()}: time-sampled points dropped (first sample kept)")
-            part = _MeshPart(mesh, to_model, offset, 0)
-            pts = _points_of(part, Usd.TimeCode.Default(), self.scale)
-            part.count = len(pts)
-            counts = np.asarray(mesh.GetFaceVertexCountsAttr().Get() or [], np.int64)
-            indices = np.asarray(mesh.GetFaceVertexIndicesAttr().Get() or [], np.int64)
-            if counts.sum() != len(indices) or (len(indices) and (indices.min() < 0 or indices.max() >= len(pts))):
-                self.report.warn("usd-mesh-invalid", f"{prim.GetPath()}: inconsistent topology; mesh dropped")
-                continue
-            corners, face_of_tri, kept = triangulate(counts, indices)
-            if (~kept).any():
-                self.report.warn("usd-faces-dropped", f"{prim.GetPath()}: {int((~kept).sum())} faces with fewer than 3 corners dropped")
-            if (counts > 3).any():
-                self.report.info("usd-triangulated", f"{prim.GetPath()}: polygons fan-triangulated")
-            if mesh.GetOrientationAttr().Get() == UsdGeom.Tokens.leftHanded:
-                corners = corners[:, [0, 2, 1]]
-            if np.linalg.det(to_model[:3, :3]) < 0:
-                corners = corners[:, [0, 2, 1]]
-            tris = indices[corners]
-            uv = corner_uvs(mesh, corners, face_of_tri, indices, self.report)
-            own_groups = prim.GetCustomDataByKey("mm3d2x")
-            if isinstance(own_groups, dict) and "groups" in own_groups and mesh_group_table is None:
-                mesh_group_table = own_groups["groups"]
-            groups.extend(self._groups_of(mesh, face_of_tri, tri_offset, len(counts),
-                                          own=isinstance(own_groups, dict) and "groups" in own_groups))
-            if query is not None and skel is not None:
-                influences.append(read_influences(query, len(pts), skel, self.report))
-            else:
-                influences.append(Influences.empty(len(pts)))
-            positions.append(pts)
-            triangles.append(tris + offset)
-            uvs.append(uv)
-            parts.append(part)
-            offset += len(pts)
-            tri_offset += len(tris)
+        meshes = [m for m in (self._read_mesh(UsdGeom.Mesh(prim), skinned.get(str(prim.GetPath())),
+                                              skel, xcache)
+                              for prim in self.stage.Traverse(self.predicate) if prim.IsA(UsdGeom.Mesh))
+                  if m is not None]
         self._report_dropped()
         scene = Scene()
-        scene.positions = np.concatenate(positions) if positions else np.zeros((0, 3))
-        scene.triangles = np.concatenate(triangles).astype(np.int64) if triangles else np.zeros((0, 3), np.int64)
-        scene.uvs = np.concatenate(uvs) if uvs else np.zeros((0, 3, 2))
-        scene.vertex_influences = _concat_influences(influences)
-        scene.groups = self._final_groups(groups, mesh_group_table)
+        offset = tri_offset = 0
+        groups: list[tuple[int | None, Group]] = []
+        for m in meshes:
+            m.part.offset = offset
+            for own_index, group in m.groups:
+                group.triangles = group.triangles + tri_offset
+                groups.append((own_index, group))
+            m.triangles += offset
+            offset += m.part.count
+            tri_offset += len(m.triangles)
+        scene.positions = np.concatenate([m.positions for m in meshes]) if meshes else np.zeros((0, 3))
+        scene.triangles = (np.concatenate([m.triangles for m in meshes]).astype(np.int64)
+                           if meshes else np.zeros((0, 3), np.int64))
+        scene.uvs = np.concatenate([m.uvs for m in meshes]) if meshes else np.zeros((0, 3, 2))
+        scene.vertex_influences = _concat_influences([m.influences for m in meshes])
+        table = next((m.group_table for m in meshes if m.group_table is not None), None)
+        scene.groups = self._final_groups(groups, table)
         scene.materials = self.materials.materials
         scene.textures = self.materials.textures
         if skel is not None:
@@ -232,8 +206,54 @@ class _StageReader:
         scene.name = self._model_name()
         scene.metadata = self._metadata()
         scene.source = SourceInfo(format="usd", version=_usd_version(self.stage), path=self.path)
-        self._clips(scene, skel, skeleton, parts, point_prims)
+        self._clips(scene, skel, skeleton, [m.part for m in meshes], point_prims)
         return scene
+
+    def _read_mesh(self, mesh: UsdGeom.Mesh, query: UsdSkel.SkinningQuery | None,
+                   skel: SkeletonData | None, xcache: UsdGeom.XformCache) -> _MeshRead | None:
+        """One mesh in model space, triangulated, with its groups and influences."""
+        prim = mesh.GetPrim()
+        if mesh.GetPurposeAttr().Get() == UsdGeom.Tokens.guide:
+            return None
+        skinned = query is not None and skel is not None
+        if skinned:
+            to_model = skel.to_model @ gf_matrix(query.GetGeomBindTransform(Usd.TimeCode.Default()))
+        else:
+            to_model = self.up_fix @ gf_matrix(xcache.GetLocalToWorldTransform(prim))
+            if skel is not None:
+                self.report.info("usd-mesh-unskinned", f"{prim.GetPath()}: not skinned; stays at rest")
+        if self.own is None and mesh.GetPointsAttr().GetNumTimeSamples() > 1:
+            self.report.warn("usd-point-animation-dropped",
+                             f"{prim.GetPath()}: time-sampled points dropped (first sample kept)")
+        part = _MeshPart(mesh, to_model, 0, 0)
+        pts = _points_of(part, Usd.TimeCode.Default(), self.scale)
+        part.count = len(pts)
+        counts = np.asarray(mesh.GetFaceVertexCountsAttr().Get() or [], np.int64)
+        indices = np.asarray(mesh.GetFaceVertexIndicesAttr().Get() or [], np.int64)
+        if counts.sum() != len(indices) or (len(indices) and (indices.min() < 0 or indices.max() >= len(pts))):
+            self.report.warn("usd-mesh-invalid", f"{prim.GetPath()}: inconsistent topology; mesh dropped")
+            return None
+        corners, face_of_tri, kept = triangulate(counts, indices)
+        if (~kept).any():
+            self.report.warn("usd-faces-dropped",
+                             f"{prim.GetPath()}: {int((~kept).sum())} faces with fewer than 3 corners dropped")
+        if (counts > 3).any():
+            self.report.info("usd-triangulated", f"{prim.GetPath()}: polygons fan-triangulated")
+        # Our winding is counter-clockwise in a right-handed frame; flip otherwise.
+        if (mesh.GetOrientationAttr().Get() == UsdGeom.Tokens.leftHanded) != (np.linalg.det(to_model[:3, :3]) < 0):
+            corners = corners[:, [0, 2, 1]]
+        custom = prim.GetCustomDataByKey("mm3d2x")
+        table = custom["groups"] if isinstance(custom, dict) and "groups" in custom else None
+        return _MeshRead(
+            part=part,
+            positions=pts,
+            triangles=indices[corners],
+            uvs=corner_uvs(mesh, corners, face_of_tri, indices, self.report),
+            groups=self._groups_of(mesh, face_of_tri, 0, len(counts), own=table is not None),
+            influences=(read_influences(query, len(pts), skel, self.report) if skinned
+                        else Influences.empty(len(pts))),
+            group_table=table,
+        )
 
     def _own_material_order(self) -> None:
         """Convert our own materials first, in their original index order."""
@@ -435,4 +455,11 @@ def _usd_version(stage: Usd.Stage) -> str:
 
 def _read_path(path: Path, *, options: Options, report: Report, base_dir: Path | None) -> Scene:
     stage = _open(path)
-    return _StageReader(stage, path, options, report, base_dir).read()
+    try:
+        return _StageReader(stage, path, options, report, base_dir).read()
+    except Tf.ErrorException as exc:
+        raise FormatError(f"USD error while reading: {str(exc).strip().splitlines()[-1]}",
+                          file=str(path)) from exc
+    except (KeyError, TypeError, ValueError, IndexError) as exc:
+        # Malformed data in a place the reader relies on (e.g. a damaged clip table).
+        raise FormatError(f"unexpected content ({type(exc).__name__}: {exc})", file=str(path)) from exc

@@ -8,7 +8,7 @@ from __future__ import annotations
 import tempfile
 from pathlib import Path
 
-from pxr import Sdf, UsdUtils
+from pxr import Sdf, Tf, UsdUtils
 
 from ..atomic import staged_output
 from ..options import Options
@@ -23,13 +23,14 @@ def write_usdz(scene: Scene, path: Path, *, options: Options, report: Report) ->
 
     path = Path(path)
     with tempfile.TemporaryDirectory(prefix="mm3d2x-usdz-") as work:
-        layer = write_layer(scene, Path(work), prim_name(path.stem or "model") + ".usdc",
-                            options=options, report=report)
-        with staged_output(path) as staging:
-            out = staging.file(path.name)
-            if options.arkit:
-                ok = UsdUtils.CreateNewARKitUsdzPackage(Sdf.AssetPath(str(layer)), str(out))
-            else:
-                ok = UsdUtils.CreateNewUsdzPackage(Sdf.AssetPath(str(layer)), str(out))
-            if not ok or not out.is_file():
-                raise OutputError("packaging the usdz failed", file=str(path))
+        try:
+            layer = write_layer(scene, Path(work), prim_name(path.stem or "model") + ".usdc",
+                                options=options, report=report)
+            with staged_output(path) as staging:
+                out = staging.file(path.name)
+                package = (UsdUtils.CreateNewARKitUsdzPackage if options.arkit
+                           else UsdUtils.CreateNewUsdzPackage)
+                if not package(Sdf.AssetPath(str(layer)), str(out)) or not out.is_file():
+                    raise OutputError("packaging the usdz failed", file=str(path))
+        except Tf.ErrorException as exc:
+            raise OutputError(f"USD error: {str(exc).strip().splitlines()[-1]}", file=str(path)) from exc

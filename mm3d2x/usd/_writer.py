@@ -27,7 +27,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
-from pxr import Sdf, Usd, UsdGeom, UsdSkel, Vt
+from pxr import Sdf, Tf, Usd, UsdGeom, UsdSkel, Vt
 
 from .. import __version__
 from ..options import Options
@@ -175,4 +175,7 @@ def write_scene(scene: Scene, path: Path, *, options: Options, report: Report) -
         write_usdz(scene, path, options=options, report=report)
         return
     with staged_output(path) as staging:
-        write_layer(scene, staging.folder, path.name, options=options, report=report)
+        try:
+            write_layer(scene, staging.folder, path.name, options=options, report=report)
+        except Tf.ErrorException as exc:
+            raise OutputError(f"USD error: {str(exc).strip().splitlines()[-1]}", file=str(path)) from exc
