@@ -246,8 +246,9 @@ def test_unresolved_texture_found_in_texture_dir(tmp_path: Path) -> None:
 
 
 def test_damaged_clip_table_is_a_format_error(tmp_path: Path) -> None:
-    from mm3d2x.usd import write_scene
     from test_usd_writer import static_scene
+
+    from mm3d2x.usd import write_scene
 
     path = tmp_path / "s.usda"
     write_scene(static_scene(), path, options=Options(), report=Report())
