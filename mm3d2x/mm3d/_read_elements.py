@@ -61,7 +61,9 @@ def read_groups(ctx: ReadContext, entry: Entry, triangle_count: int) -> list[Sto
             i = int(np.flatnonzero(bad)[0])
             raise ctx.corrupt(f"group {el.index} ({name!r}) lists triangle {int(tris[i])} "
                               f"but there are only {triangle_count}", tris_at + 4 * i)
-        unique = np.unique(tris)
+        # The program writes ascending lists; only other writers need sorting.
+        ascending = tris.size < 2 or bool((tris[1:] > tris[:-1]).all())
+        unique = tris if ascending else np.unique(tris)
         if unique.size != tris.size:
             ctx.warn("group-duplicate-triangle", f"group {el.index} ({name!r}) lists a "
                      "triangle more than once; duplicates merged", tris_at)

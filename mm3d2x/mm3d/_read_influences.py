@@ -47,9 +47,14 @@ def _resolve_plain(out: Influences, joint_count: int, obj: np.ndarray, joint: np
     if obj.size == 0:
         return 0
     key = obj * max(joint_count, 1) + joint
-    _, first = np.unique(key, return_index=True)
-    _, last_rev = np.unique(key[::-1], return_index=True)
-    last = key.size - 1 - last_rev  # aligned with ``first``: both follow sorted keys
+    # One stable sort: each run of equal keys starts at its first record, ends at its last.
+    by_key = np.argsort(key, kind="stable")
+    sorted_key = key[by_key]
+    run_start = np.ones(key.size, dtype=bool)
+    run_start[1:] = sorted_key[1:] != sorted_key[:-1]
+    starts = np.flatnonzero(run_start)
+    ends = np.append(starts[1:], key.size) - 1
+    first, last = by_key[starts], by_key[ends]
     order = np.lexsort((first, obj[first]))
     first, last = first[order], last[order]
     owners = obj[first]
