@@ -114,8 +114,7 @@ def test_sample_arkit_rules(sample_path: Path, tmp_path: Path) -> None:
     path = tmp_path / "m.usdz"
     write_usdz(scene, path, arkit=True)
     assert arkit_violations(path) == []
-    errors, _ = validate(Usd.Stage.Open(str(path)))
-    assert errors == []
+    assert validate(Usd.Stage.Open(str(path))) == ([], [])
 
 
 def test_rule_checks_can_fail(tmp_path: Path) -> None:
