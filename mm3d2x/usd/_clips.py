@@ -12,12 +12,15 @@ Within one timeline (the whole stage, or one variant) nothing of a clip leaks ou
 its range: the SkelAnimation holds rest samples at the start and end of every run of
 consecutive frame clips, the mesh holds rest points (and normals) at the start and end
 of every run of consecutive skeletal clips (two equal samples interpolate to rest in
-between, so one pair covers a whole run), and points rest at the bounds of every clip. USD has no per-attribute STEP interpolation, so stepped
-values (every frame of a frame clip, and the bake's first-key jumps, which arrive as
-samples a fraction of a frame before the key) are held by a duplicate sample just
-before the next frame when ``usd_step_hold`` is on (the default). Its cost: one extra
-sample per frame of every stepped attribute, i.e. frame clips store twice their
-points/normals; turning it off halves that but makes frames blend linearly.
+between, so one pair covers a whole run), and points rest at the bounds of every clip.
+
+USD has no per-attribute STEP interpolation, so stepped values (every frame of a frame
+clip, and the bake's first-key jumps, which arrive as samples a fraction of a frame
+before the key) are held by a duplicate sample just before the next frame when
+``usd_step_hold`` is on (the default). Its cost: one extra sample per frame of every
+stepped attribute, i.e. frame clips store their points and normals twice (usdc
+deduplicates the identical arrays, usda does not); turning it off halves that but
+makes frames blend linearly into each other.
 """
 
 from __future__ import annotations
@@ -31,14 +34,13 @@ from .. import anim
 from ..options import Options
 from ..report import Report
 from ..scene import FrameClip, Scene, SkeletalClip
+from ._mesh import extent_of
 from ._points import scaled_translations, to_gf_matrix
 from ._skel import Rig
 from ._timeline import ClipPlacement, Timeline
 
 #: Hold samples sit this fraction of a frame interval before the next frame.
 HOLD_FRACTION = 1e-3
-
-
 #: Name of the variant set of the variant layout.
 VARIANT_SET = "clip"
 
@@ -137,8 +139,6 @@ def author_clips(
     where the mesh's own defaults are left out because they would be stronger than the
     variant's samples). Returns the SkelAnimation defined, if any."""
     if rest_mesh_defaults and targets.mesh is not None:
-        from ._mesh import extent_of
-
         targets.mesh.GetPointsAttr().Set(Vt.Vec3fArray.FromNumpy(targets.rest_points.astype(np.float32)))
         targets.mesh.GetNormalsAttr().Set(Vt.Vec3fArray.FromNumpy(targets.rest_normals.astype(np.float32)))
         targets.mesh.GetExtentAttr().Set(extent_of(targets.rest_points))
@@ -238,8 +238,6 @@ def _author_mesh_samples(
     extent_attr = mesh.GetExtentAttr()
     rest_points = Vt.Vec3fArray.FromNumpy(targets.rest_points.astype(np.float32))
     rest_normals = Vt.Vec3fArray.FromNumpy(targets.rest_normals.astype(np.float32))
-    from ._mesh import extent_of
-
     rest_extent = extent_of(targets.rest_points)
     cache: dict[tuple[int, int], tuple[Vt.Vec3fArray, Vt.Vec3fArray, Vt.Vec3fArray]] = {}
     corners = scene.triangles.reshape(-1)
