@@ -1,0 +1,100 @@
+"""State shared by the glTF reader's parts: the parsed asset, its node graph at rest, and
+whether the mm3d2x writer made it (then extras restore what glTF cannot hold)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .. import anim
+from ..options import Options
+from ..report import Report
+from ._document import GltfFile
+from ._nodes import node_order, node_parents, rest_trs, trs_matrices, world_matrices
+from ._skin import ROLE
+
+
+def matrix_to_euler_exact(matrices: np.ndarray) -> np.ndarray:
+    """(..., 3, 3) rotation → Euler (``R = Rz·Ry·Rx``) that reproduces the matrix.
+
+    :func:`mm3d2x.anim.matrix_to_euler` is the program's formula, which treats pitches
+    within ~0.26° of ±90° as gimbal-locked and loses up to that much; here only a
+    truly locked matrix (cos pitch < 1e-12) takes the locked branch."""
+    m = np.asarray(matrices, np.float64)
+    euler = anim.matrix_to_euler(m)
+    sp = np.clip(-m[..., 2, 0], -1.0, 1.0)
+    cp = np.sqrt(np.clip(1.0 - sp * sp, 0.0, None))
+    near = (np.abs(sp) + 1e-5 > 1.0) & (cp > 1e-12)
+    if np.any(near):
+        rx = np.arctan2(m[..., 2, 1], m[..., 2, 2])
+        ry = np.arctan2(sp, cp)
+        rz = np.arctan2(m[..., 1, 0], m[..., 0, 0])
+        euler = np.where(near[..., None], np.stack([rx, ry, rz], axis=-1), euler)
+    return euler
+
+
+class ReaderBase:
+    """The parsed asset and its rest node transforms."""
+
+    def __init__(self, doc: GltfFile, options: Options, report: Report) -> None:
+        self.doc = doc
+        self.options = options
+        self.report = report
+        self.tree = doc.tree
+        self.nodes = doc.items("nodes")
+        asset_extras = self.tree["asset"].get("extras") or {}
+        self.asset_extras = asset_extras if isinstance(asset_extras, dict) else {}
+        self.own = str(self.asset_extras.get("converter", "")).startswith("mm3d2x")
+        self.parents = node_parents(doc)
+        self.order = node_order(self.parents)
+        self.rest = rest_trs(doc)
+        self.rest_local = trs_matrices(self.rest.translation, self.rest.rotation,
+                                       self.rest.scale)
+        self.rest_world = world_matrices(self.rest_local, self.parents, self.order)
+        self.reachable = self._reachable_nodes()
+        #: Texture index → the path text the source stored (writer's extras).
+        self.texture_paths: dict[int, str] = {}
+
+    def _extras(self, obj: dict[str, Any]) -> dict[str, Any]:
+        extras = obj.get("extras")
+        return extras if isinstance(extras, dict) and self.own else {}
+
+    def _reachable_nodes(self) -> np.ndarray:
+        scenes = self.doc.items("scenes")
+        if scenes:
+            roots = scenes[int(self.tree.get("scene", 0))].get("nodes", [])
+        else:
+            roots = [i for i in range(len(self.nodes)) if self.parents[i] < 0]
+        mark = np.zeros(len(self.nodes), dtype=bool)
+        mark[np.asarray(roots, np.int64)] = True
+        for i in self.order:
+            if self.parents[i] >= 0 and mark[self.parents[i]]:
+                mark[i] = True
+        return mark
+
+    def _role(self, node: int) -> str | None:
+        return self._extras(self.nodes[node]).get(ROLE)
+
+    def _rigid_world(self, world: np.ndarray, what: str) -> np.ndarray:
+        """World matrices with scale removed (MM3D transforms are rigid)."""
+        t, q, s = anim.decompose_matrix(world)
+        if np.any(np.abs(s - 1.0) > 1e-4):
+            self.report.warn("gltf.scaled_joint",
+                             f"{what} carry scale; MM3D joints are rigid: scale dropped")
+        return anim.compose_matrix(t, q)
+
+    def _model_name(self) -> str:
+        if "model_name" in self.asset_extras and self.own:
+            return str(self.asset_extras["model_name"])
+        scenes = self.doc.items("scenes")
+        if scenes and scenes[int(self.tree.get("scene", 0))].get("name"):
+            return str(scenes[int(self.tree.get("scene", 0))]["name"])
+        return Path(self.doc.name).stem if self.doc.name != "<bytes>" else "model"
+
+    def _metadata(self) -> list[tuple[str, str]]:
+        if self.own and isinstance(self.asset_extras.get("mm3d_metadata"), list):
+            return [(str(k), str(v)) for k, v in self.asset_extras["mm3d_metadata"]]
+        asset = self.tree["asset"]
+        return [(f"gltf_{k}", str(asset[k])) for k in ("generator", "copyright") if k in asset]

@@ -1,0 +1,100 @@
+"""glTF images, textures and materials → scene textures and materials."""
+
+from __future__ import annotations
+
+import urllib.parse
+
+import numpy as np
+
+from ..naming import file_safe_name
+from ..scene import Material, MaterialShading, Texture
+from ..textures import resolve_texture
+from ._materials import CLAMP_TO_EDGE, DEFAULT_MATERIAL_EXTRA, shininess_from_roughness
+from ._read_base import ReaderBase
+
+
+class MaterialsPart(ReaderBase):
+    """Materials and their textures."""
+
+    def _textures(self) -> tuple[list[Texture], dict[int, int]]:
+        textures: list[Texture] = []
+        index_of: dict[int, int] = {}
+        embedded = 0
+        for i, img in enumerate(self.doc.items("images")):
+            uri = img.get("uri")
+            if isinstance(uri, str) and not uri.startswith("data:"):
+                stored = urllib.parse.unquote(uri)
+                resolved = resolve_texture(stored, self.doc.base_dir, self.options.texture_dir)
+                if resolved is None:
+                    self.report.warn("gltf.image_missing", f"image file {stored!r} not found",
+                                     section=f"images[{i}]")
+                textures.append(Texture(stored, resolved))
+            else:
+                embedded += 1
+                suffix = {"image/png": ".png", "image/jpeg": ".jpg"}.get(
+                    str(img.get("mimeType")), "")
+                stem = file_safe_name(str(img.get("name") or ""), f"image_{i}")
+                if suffix and not stem.lower().endswith(suffix):
+                    stem += suffix
+                textures.append(Texture(stem, None))
+            index_of[i] = len(textures) - 1
+        if embedded:
+            self.report.info("gltf.embedded_images",
+                             f"{embedded} embedded image(s): MM3D refers to image files, so "
+                             "these textures are kept by name only (not resolved)")
+        return textures, index_of
+
+    def _materials(self, texture_of_image: dict[int, int]
+                   ) -> tuple[list[Material], set[int], dict[int, int]]:
+        out: list[Material] = []
+        defaults: set[int] = set()
+        mapping: dict[int, int] = {}
+        textures = self.doc.items("textures")
+        samplers = self.doc.items("samplers")
+        for i, mat in enumerate(self.doc.items("materials")):
+            extras = self._extras(mat)
+            if extras.get(DEFAULT_MATERIAL_EXTRA):
+                defaults.add(i)
+                continue
+            pbr = mat.get("pbrMetallicRoughness", {})
+            m = Material(name=str(extras.get("name", mat.get("name", f"material_{i}"))))
+            base = np.asarray(pbr.get("baseColorFactor", [1, 1, 1, 1]), np.float64)
+            m.diffuse = base.copy()
+            m.emissive = np.array(list(mat.get("emissiveFactor", [0, 0, 0])) + [1.0])
+            m.shininess = shininess_from_roughness(pbr.get("roughnessFactor", 1.0))
+            m.shading = MaterialShading.BLANK
+            for key in ("ambient", "diffuse", "specular", "emissive"):
+                if key in extras and None not in extras[key]:
+                    setattr(m, key, np.asarray(extras[key], np.float64))
+            if extras.get("shininess") is not None:
+                m.shininess = float(extras["shininess"])
+            tex_ref = pbr.get("baseColorTexture")
+            if tex_ref is not None:
+                tex = textures[int(tex_ref["index"])]
+                if int(tex_ref.get("texCoord", 0)) != 0:
+                    self.report.info("gltf.texcoord_set",
+                                     f"material {m.name!r} uses TEXCOORD_{tex_ref['texCoord']}; "
+                                     "read with TEXCOORD_0", section=f"materials[{i}]")
+                source = tex.get("source")
+                if source is not None and int(source) in texture_of_image:
+                    m.texture = texture_of_image[int(source)]
+                    m.shading = MaterialShading.TEXTURED
+                    if "texture_path" in extras:
+                        self._restore_texture_path(m.texture, str(extras["texture_path"]))
+                if tex.get("sampler") is not None:
+                    sampler = samplers[int(tex["sampler"])]
+                    m.clamp_s = sampler.get("wrapS", 10497) == CLAMP_TO_EDGE
+                    m.clamp_t = sampler.get("wrapT", 10497) == CLAMP_TO_EDGE
+            elif "clamp_s" in extras:
+                m.clamp_s, m.clamp_t = bool(extras["clamp_s"]), bool(extras.get("clamp_t"))
+            if "shading" in extras:
+                m.shading = MaterialShading(int(extras["shading"]))
+                if m.shading != MaterialShading.TEXTURED:
+                    m.texture = None
+            mapping[i] = len(out)
+            out.append(m)
+        return out, defaults, mapping
+
+    def _restore_texture_path(self, texture: int, stored: str) -> None:
+        # The source's own path text; keep the file found beside the glTF, if any.
+        self.texture_paths[texture] = stored
