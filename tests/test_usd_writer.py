@@ -12,6 +12,7 @@ from pxr import Usd, UsdGeom, UsdShade, UsdSkel, UsdValidation
 from strategies import scenes
 
 import mm3d2x
+from mm3d2x import anim
 from mm3d2x.options import Options
 from mm3d2x.report import Report
 from mm3d2x.scene import (
@@ -436,3 +437,21 @@ def test_unknown_clip_selector_is_a_usage_error(tmp_path: Path) -> None:
 
     with pytest.raises(UsageError):
         write(rigged_scene(tmp_path), tmp_path / "m.usda", clips=["nope"])
+
+
+@pytest.mark.parametrize("legacy_loop", [True, False])
+def test_pre_17_clips_loop_as_their_authors_saw(tmp_path: Path, legacy_loop: bool) -> None:
+    from test_usd_skel import UsdSkelPoser
+
+    scene = rigged_scene(tmp_path)
+    scene.source = SourceInfo(format="mm3d", version="1.6")
+    scene.skeletal_clips[0].loop = False
+    stage, _ = write(scene, tmp_path / "m.usdc", legacy_loop=legacy_loop)
+    entry = stage.GetRootLayer().customLayerData["mm3d2x"]["clips"]["skeletal_0"]
+    assert entry["loop"] is False and entry["effectiveLoop"] is legacy_loop
+    # The end sample (at T) of a looping clip shows frame 0 again; otherwise the last pose.
+    end = UsdSkelPoser(stage).points(entry["endTimeCode"])
+    first = anim.vertex_positions(scene, "skeletal_0", 0.0)
+    last = anim.vertex_positions(scene, "skeletal_0", 7 / 24, legacy_loop=legacy_loop)
+    assert np.allclose(end, first if legacy_loop else last, atol=1e-5)
+    assert not np.allclose(first, last, atol=1e-3)
