@@ -64,6 +64,19 @@ def _selected_clips(scene: Scene, options: Options) -> list:
         raise UsageError(f"unknown clip selector: {exc.args[0]}") from exc
 
 
+def _report_not_written(scene: Scene, options: Options, report: Report) -> None:
+    editor = scene.editor
+    dropped = [what for what, present in (
+        ("texture projections", bool(editor.projections)),
+        ("canvas background images", bool(editor.canvas_backgrounds)),
+        ("unknown sections", bool(editor.unknown_sections)),
+    ) if present]
+    if dropped:
+        report.info("usd-editor-data-dropped", "editor-only data not written: " + ", ".join(dropped))
+    if options.arkit and options.usd_clips == "variants" and len(list(scene.clips())) > 1:
+        report.info("usd-arkit-variants", "Quick Look plays only the selected clip variant")
+
+
 def metadata_dictionary(scene: Scene) -> dict[str, Vt.StringArray]:
     """Ordered key/value pairs as {"0000": [key, value], …} (keys may repeat)."""
     return {f"{i:04d}": Vt.StringArray([str(k), str(v)]) for i, (k, v) in enumerate(scene.metadata)}
@@ -148,6 +161,7 @@ def write_layer(
                            animation_path=parent_path.AppendChild(ANIMATION_NAME),
                            options=options, report=report)
 
+    _report_not_written(scene, options, report)
     layer = stage.GetRootLayer()
     layer.customLayerData = {"mm3d2x": {
         "clips": _timeline.clip_table(timeline),
