@@ -395,11 +395,17 @@ def test_hypothesis_scenes_round_trip(tmp_path_factory: pytest.TempPathFactory) 
     from hypothesis import HealthCheck, given, settings
     from strategies import scenes
 
-    @settings(max_examples=25, deadline=None,
+    @settings(max_examples=40, deadline=None,
               suppress_health_check=[HealthCheck.function_scoped_fixture,
                                      HealthCheck.too_slow])
-    @given(scenes(with_editor=False, with_points=False))
+    @given(scenes(with_editor=False))
     def run(scene: Scene) -> None:
+        # Points following several joints are covered by their own test (the
+        # evaluator's blended-point path); keep the first influence here.
+        infl = scene.point_influences
+        if len(infl):
+            infl.joints[:, 1:] = -1
+            infl.weights[:, 1:] = 0.0
         folder = tmp_path_factory.mktemp("hyp")
         mm3d2x.write(scene, folder / "s.glb")
         back, _ = mm3d2x.read(folder / "s.glb")

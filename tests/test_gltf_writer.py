@@ -651,3 +651,13 @@ def test_gltf_safe_names_have_no_binding_separators() -> None:
     assert gltf_safe_name(" joint.1/[a]:b\\c\n ") == "joint_1__a__b_c"
     assert gltf_safe_name("   ", "fallback") == "fallback"
     assert gltf_safe_name("ünïcode ok") == "ünïcode ok"
+
+
+def test_textures_naming_one_file_share_an_image(box: Scene, tmp_path: Path) -> None:
+    box.textures.append(Texture(".\\test_rgba_uncomp.tga", box.textures[0].resolved))
+    box.materials[2] = Material("same file", shading=MaterialShading.TEXTURED, texture=2)
+    tree, _ = _write(box, tmp_path / "d.glb")
+    assert len(tree["images"]) == 2
+    tex = [m["pbrMetallicRoughness"]["baseColorTexture"]["index"] for m in tree["materials"][:3]]
+    assert tree["textures"][tex[0]]["source"] == tree["textures"][tex[2]]["source"]
+    assert_valid(tmp_path / "d.glb")

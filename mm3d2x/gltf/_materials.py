@@ -76,6 +76,7 @@ class MaterialWriter:
         self.report = report
         self.files = ImageFiles()
         self._images: dict[int, tuple[int, ExportImage] | None] = {}
+        self._image_of_file: dict[str, int] = {}
         self._samplers: dict[tuple[bool, bool], int] = {}
         self._textures: dict[tuple[int, int], int] = {}
         self._file_names = self._plan_file_names()
@@ -167,7 +168,11 @@ class MaterialWriter:
                                  f"texture {tex.path!r} cannot be used ({exc.reason}); "
                                  "written without it")
             else:
-                result = (self._add_image(index, image), image)
+                # Textures naming the same file share one image.
+                key = str(Path(tex.resolved).resolve())
+                if key not in self._image_of_file:
+                    self._image_of_file[key] = self._add_image(index, image)
+                result = (self._image_of_file[key], image)
         self._images[index] = result
         return result
 
