@@ -16,25 +16,6 @@ from ._nodes import node_order, node_parents, rest_trs, trs_matrices, world_matr
 from ._skin import ROLE
 
 
-def matrix_to_euler_exact(matrices: np.ndarray) -> np.ndarray:
-    """(..., 3, 3) rotation → Euler (``R = Rz·Ry·Rx``) that reproduces the matrix.
-
-    :func:`mm3d2x.anim.matrix_to_euler` is the program's formula, which treats pitches
-    within ~0.26° of ±90° as gimbal-locked and loses up to that much; here only a
-    truly locked matrix (cos pitch < 1e-12) takes the locked branch."""
-    m = np.asarray(matrices, np.float64)
-    euler = anim.matrix_to_euler(m)
-    sp = np.clip(-m[..., 2, 0], -1.0, 1.0)
-    cp = np.sqrt(np.clip(1.0 - sp * sp, 0.0, None))
-    near = (np.abs(sp) + 1e-5 > 1.0) & (cp > 1e-12)
-    if np.any(near):
-        rx = np.arctan2(m[..., 2, 1], m[..., 2, 2])
-        ry = np.arctan2(sp, cp)
-        rz = np.arctan2(m[..., 1, 0], m[..., 0, 0])
-        euler = np.where(near[..., None], np.stack([rx, ry, rz], axis=-1), euler)
-    return euler
-
-
 class ReaderBase:
     """The parsed asset and its rest node transforms."""
 

@@ -11,7 +11,6 @@ from .. import anim
 from ..scene import FrameClip, JointKeys, KeyTrack, Scene, SkeletalClip
 from ._animation import CLIP_KIND
 from ._nodes import animated_trs, animation_duration, trs_matrices, world_matrices
-from ._read_base import matrix_to_euler_exact
 from ._read_geometry import Geometry, GeometryPart
 
 
@@ -88,7 +87,7 @@ class ClipsPart(GeometryPart):
         fp = np.where(par[None, :, None, None] >= 0, fj[:, np.maximum(par, 0)], np.eye(4))
         posed_local = anim.rigid_inverse(fp) @ fj
         key = anim.rigid_inverse(self.joint_rest_local)[None] @ posed_local
-        rot = matrix_to_euler_exact(key[..., :3, :3])
+        rot = anim.matrix_to_euler_exact(key[..., :3, :3])
         trans = key[..., :3, 3]
         size = max(1.0, float(np.abs(self.joint_rest_world[:, :3, 3]).max(initial=0.0)))
         moving = (np.abs(rot).max(axis=(0, 2)) > 1e-9) | (np.abs(trans).max(axis=(0, 2))
@@ -123,7 +122,7 @@ class ClipsPart(GeometryPart):
         if self.point_nodes:
             local = trs_matrices(trs.translation, trs.rotation, trs.scale)
             world = world_matrices(local, self.parents, self.order)[:, self.point_nodes]
-            p_rot = matrix_to_euler_exact(world[..., :3, :3])
+            p_rot = anim.matrix_to_euler_exact(world[..., :3, :3])
             p_pos = world[..., :3, 3].copy()
         else:
             p_rot = np.zeros((count, 0, 3))

@@ -9,7 +9,7 @@ import numpy as np
 
 from .. import anim
 from ..scene import Influences, Joint, Point
-from ._read_base import ReaderBase, matrix_to_euler_exact
+from ._read_base import ReaderBase
 
 
 class SkeletonPart(ReaderBase):
@@ -67,7 +67,7 @@ class SkeletonPart(ReaderBase):
         parent_world = np.where(self.joint_parent[:, None, None] >= 0,
                                 world[np.maximum(self.joint_parent, 0)], np.eye(4))
         local = anim.rigid_inverse(parent_world) @ world
-        euler = matrix_to_euler_exact(local[:, :3, :3])
+        euler = anim.matrix_to_euler_exact(local[:, :3, :3])
         self.joint_rest_local = local
         joints = []
         for k, n in enumerate(self.joint_nodes):
@@ -149,7 +149,7 @@ class SkeletonPart(ReaderBase):
     def _points(self, joint_count: int) -> tuple[list[Point], Influences]:
         points, infl = [], Influences.empty(len(self.point_nodes))
         world = self.rest_world[self.point_nodes] if self.point_nodes else np.zeros((0, 4, 4))
-        euler = matrix_to_euler_exact(world[:, :3, :3]) if len(world) else np.zeros((0, 3))
+        euler = anim.matrix_to_euler_exact(world[:, :3, :3]) if len(world) else np.zeros((0, 3))
         for k, n in enumerate(self.point_nodes):
             extras = self._extras(self.nodes[n])
             points.append(Point(str(extras.get("name", self.nodes[n].get("name", ""))),

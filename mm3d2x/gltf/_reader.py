@@ -9,11 +9,10 @@ from ..options import Options
 from ..report import MM3DError, Report
 from ..scene import Scene, SourceInfo
 from ._document import GltfFormatError, parse_gltf
-from ._read_base import matrix_to_euler_exact
 from ._read_clips import ClipsPart
 from ._read_materials import MaterialsPart
 
-__all__ = ["matrix_to_euler_exact", "read_gltf"]
+__all__ = ["read_gltf"]
 
 
 def read_gltf(source: Path | bytes, *, options: Options, report: Report,
