@@ -1,5 +1,6 @@
 """USD writer cost on a large synthetic model: mm3d scene → usdc / usda / usdz wall time
-and peak memory (≥ 200k triangles, 50 joints, 10 clips: 9 skeletal, 1 frame clip).
+and peak memory (≥ 200k triangles, 50 joints, 10 clips: 9 skeletal, 1 frame clip), and
+the time to read each file back into a scene.
 
 Each format is written in a fresh process so its peak resident memory is its own.
 """
@@ -80,7 +81,7 @@ def build_scene(seed: int = 3) -> Scene:
 def _write_one(suffix: str, queue: mp.Queue) -> None:  # type: ignore[type-arg]
     from mm3d2x.options import Options
     from mm3d2x.report import Report
-    from mm3d2x.usd import write_scene
+    from mm3d2x.usd import read_scene, write_scene
 
     scene = build_scene()
     base_rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
@@ -90,8 +91,11 @@ def _write_one(suffix: str, queue: mp.Queue) -> None:  # type: ignore[type-arg]
         write_scene(scene, path, options=Options(), report=Report())
         elapsed = time.perf_counter() - t0
         size = path.stat().st_size
-    rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
-    queue.put((elapsed, base_rss, rss, size))
+        rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+        t0 = time.perf_counter()
+        read_scene(path, options=Options(), report=Report())
+        read_time = time.perf_counter() - t0
+    queue.put((elapsed, base_rss, rss, size, read_time))
 
 
 def main() -> None:
@@ -106,10 +110,11 @@ def main() -> None:
         queue: mp.Queue = ctx.Queue()  # type: ignore[type-arg]
         proc = ctx.Process(target=_write_one, args=(suffix, queue))
         proc.start()
-        elapsed, base_rss, rss, size = queue.get()
+        elapsed, base_rss, rss, size, read_time = queue.get()
         proc.join()
         print(f"  mm3d scene → {suffix[1:]}: {elapsed:.2f} s, file {size / 2**20:.1f} MiB, "
-              f"peak RSS {rss / 1024:.0f} MiB (of which the scene {base_rss / 1024:.0f} MiB)")
+              f"peak RSS {rss / 1024:.0f} MiB (of which the scene {base_rss / 1024:.0f} MiB); "
+              f"read back in {read_time:.2f} s")
 
 
 if __name__ == "__main__":
