@@ -551,6 +551,13 @@ def test_points_rigid_blended_and_nonpositive() -> None:
     codes = report.codes()
     assert codes.count("point-multi-influence") == 2
     assert codes.count("point-weights-nonpositive") == 1
+    # Many times at once give, time by time, the single-time results (the number of
+    # times differs from the number of blended points on purpose).
+    times = np.array([0.0, 0.2, 0.55])
+    worlds = anim.skeletal_world_matrices(scene, clip, times)
+    many = anim.pose_points(scene, worlds)
+    for i in range(len(times)):
+        np.testing.assert_allclose(many[i], anim.pose_points(scene, worlds[i]), atol=1e-14)
 
 
 # -- frame clips ----------------------------------------------------------------------------

@@ -176,8 +176,6 @@ def test_points_follow_the_clip(tmp_path: Path) -> None:
             assert np.allclose(got, expected[pi], atol=1e-6), (cid, f, pi)
 
 
-@pytest.mark.xfail(raises=ValueError, strict=False,
-                   reason="mm3d2x.anim.pose_points fails on points with several influences")
 def test_blended_point_follows_the_clip(tmp_path: Path) -> None:
     scene = rigged_scene(tmp_path, blended_point=True)
     stage, _ = write(scene, tmp_path / "m.usdc")

@@ -175,5 +175,5 @@ def pose_points(scene: Scene, world: np.ndarray, report: Report | None = None) -
         axes = axes / np.maximum(np.linalg.norm(axes, axis=-2, keepdims=True), 1e-300)
         rot = euler_to_matrix(matrix_to_euler(axes))
         out[:, blend, :3, :3] = rot
-        out[:, blend, :3, 3] = pos
+        out[:, blend, :3, 3:4] = pos[..., None]  # a slice keeps the (n, b) axes in place
     return out[0] if single else out
