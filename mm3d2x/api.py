@@ -88,7 +88,8 @@ def read(
     try:
         scene = backend.read_scene(data, options=opts, report=report, base_dir=base)
     except MM3DError as exc:
-        raise exc.with_file(report.file or "")
+        exc.with_file(report.file or "")
+        raise
     return scene, report
 
 

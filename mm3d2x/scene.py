@@ -19,10 +19,11 @@ sections) lives in :class:`EditorData`, which exporters may ignore.
 
 from __future__ import annotations
 
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 from enum import IntEnum
 from pathlib import Path
-from typing import ClassVar, Iterator, Literal, Union
+from typing import ClassVar, Literal
 
 import numpy as np
 
@@ -210,7 +211,7 @@ class FrameClip:
     kind: ClassVar[ClipKind] = "frame"
 
 
-Clip = Union[SkeletalClip, FrameClip]
+Clip = SkeletalClip | FrameClip
 
 
 @dataclass

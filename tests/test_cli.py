@@ -10,7 +10,6 @@ import sys
 from pathlib import Path
 
 import pytest
-
 from conftest import BUNDLED_SAMPLES, require, shared_sample
 
 from mm3d2x.cli import main
