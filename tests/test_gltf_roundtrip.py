@@ -213,10 +213,18 @@ def _clip_times(clip: Any) -> np.ndarray:
     return np.arange(clip.frame_count) / fps
 
 
-def _match_clip(scene: Scene, clip: Any) -> Any:
-    same = [c for _cid, c in scene.clips() if c.kind == clip.kind and c.name == clip.name]
-    assert same, f"clip {clip.kind}:{clip.name!r} missing after the round trip"
-    return same[0]
+def _match_clip(src: Scene, back: Scene, clip: Any) -> Any:
+    """The read-back clip of a written one: same kind, same position among the clips
+    that were written (names may repeat)."""
+    def written(scene: Scene, c: Any) -> bool:
+        return c.frame_count > 0 and not (c.kind == "skeletal" and not scene.joints)
+
+    ours = [c for _cid, c in src.clips() if c.kind == clip.kind and written(src, c)]
+    theirs = [c for _cid, c in back.clips() if c.kind == clip.kind]
+    assert len(theirs) == len(ours), f"{clip.kind} clips: {len(theirs)} != {len(ours)}"
+    other = theirs[next(i for i, c in enumerate(ours) if c is clip)]
+    assert other.name == clip.name
+    return other
 
 
 def _corner_signature(scene: Scene) -> np.ndarray:
@@ -283,7 +291,7 @@ def _assert_round_trip(src: Scene, back: Scene, tol_rel: float = 1e-5) -> None:
     for _cid, clip in src.clips():
         if clip.frame_count <= 0 or (clip.kind == "skeletal" and not src.joints):
             continue  # nothing to write (reported)
-        other = _match_clip(back, clip)
+        other = _match_clip(src, back, clip)
         assert other.frame_count == clip.frame_count
         assert other.fps == pytest.approx(anim.clip_fps(clip))
         for t in _clip_times(clip):
@@ -307,6 +315,9 @@ def _independent_check(scene: Scene, path: Path, scale: float = 1.0) -> int:
     data = GltfData(path)
     diag = anim.rest_bbox_diagonal(scene) * scale
     compared = 0
+    by_index = {n.extras["index"]: i for i, n in enumerate(data.g.nodes)
+                if (n.extras or {}).get("mm3d_role") == "point"}
+    point_nodes = [by_index[k] for k in range(len(scene.points))]
     for ai, a in enumerate(data.g.animations):
         extras = a.extras
         clip = dict(scene.clips())[extras["clip_id"]]
@@ -318,6 +329,13 @@ def _independent_check(scene: Scene, path: Path, scale: float = 1.0) -> int:
             for _n, _p, posed, attrs in posed_primitives(data, ai, t32):
                 np.testing.assert_allclose(posed, expected[vertex_ids(attrs)],
                                            atol=1e-5 * diag, err_msg=f"{clip.name} frame {f}")
+            if point_nodes:
+                world, _w = node_worlds(data, ai, t32)
+                got = np.array([world[n] for n in point_nodes])
+                want = anim.point_transforms(scene, clip, t)
+                want[:, :3, 3] *= scale
+                np.testing.assert_allclose(got, want, atol=1e-5 * diag + 1e-6,
+                                           err_msg=f"points, {clip.name} frame {f}")
             compared += 1
     # And the rest pose without any animation.
     for _n, _p, posed, attrs in posed_primitives(data, None, 0.0):
