@@ -418,12 +418,6 @@ def test_hypothesis_scenes_round_trip(tmp_path_factory: pytest.TempPathFactory) 
                                      HealthCheck.too_slow])
     @given(scenes(with_editor=False))
     def run(scene: Scene) -> None:
-        # Points following several joints are covered by their own test (the
-        # evaluator's blended-point path); keep the first influence here.
-        infl = scene.point_influences
-        if len(infl):
-            infl.joints[:, 1:] = -1
-            infl.weights[:, 1:] = 0.0
         folder = tmp_path_factory.mktemp("hyp")
         mm3d2x.write(scene, folder / "s.glb")
         back, _ = mm3d2x.read(folder / "s.glb")
@@ -432,3 +426,13 @@ def test_hypothesis_scenes_round_trip(tmp_path_factory: pytest.TempPathFactory) 
             _independent_check(scene, folder / "s.glb")
 
     run()
+
+
+def test_blended_point_round_trip(tmp_path: Path) -> None:
+    src = _hand_scene()
+    src.point_influences.joints[1, :2] = [0, 2]
+    src.point_influences.weights[1, :2] = [0.25, 0.75]
+    mm3d2x.write(src, tmp_path / "p.glb")
+    back, _ = mm3d2x.read(tmp_path / "p.glb")
+    _assert_round_trip(src, back)
+    assert _independent_check(src, tmp_path / "p.glb") > 0

@@ -217,7 +217,7 @@ def test_validator_accepts_random_scenes(tmp_path_factory: pytest.TempPathFactor
 
     @settings(max_examples=15, deadline=None, database=None,
               suppress_health_check=[HealthCheck.too_slow])
-    @given(scenes(with_editor=False, with_points=False))
+    @given(scenes(with_editor=False))
     def collect(scene: Scene) -> None:
         d = tmp_path_factory.mktemp("rand")
         mm3d2x.write(scene, d / "s.glb")
@@ -512,19 +512,9 @@ def test_points(box: Scene, tmp_path: Path) -> None:
     assert i_free in tree["scenes"][0]["nodes"]
 
 
-def _pose_points_handles_blends(scene: Scene) -> bool:
-    try:
-        anim.pose_points(scene, np.repeat(anim.rest_world_matrices(scene)[None], 3, axis=0))
-    except ValueError:
-        return False
-    return True
-
-
 def test_blended_points_get_baked_channels(box: Scene, tmp_path: Path) -> None:
     box.point_influences.joints[1, :2] = [0, 2]
     box.point_influences.weights[1, :2] = [0.5, 0.5]
-    if not _pose_points_handles_blends(box):
-        pytest.xfail("mm3d2x.anim.pose_points fails on points with several influences")
     tree, _ = _write(box, tmp_path / "p.glb")
     free = next(i for i, n in enumerate(tree["nodes"])
                 if n.get("extras", {}).get("name") == "free")

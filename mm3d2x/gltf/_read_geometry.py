@@ -9,8 +9,8 @@ import numpy as np
 
 from ..scene import Group, InfluenceKind, Influences, Scene
 from ._document import GltfFormatError
+from ._primitives import VERTEX_ID_ATTRIBUTE, decode_vertex_ids
 from ._read_skeleton import SkeletonPart
-from ._writer import VERTEX_ID_ATTRIBUTE, decode_vertex_ids
 
 _KNOWN_ATTRIBUTES = {"POSITION", "NORMAL", "TEXCOORD_0", "JOINTS_0", "WEIGHTS_0",
                      VERTEX_ID_ATTRIBUTE}

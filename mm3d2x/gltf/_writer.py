@@ -17,9 +17,11 @@ from ..options import Options
 from ..report import Report
 from ..scene import FrameClip, Scene, SkeletalClip
 from ._animation import AnimationWriter, MorphPlan
-from ._buffer import ARRAY_BUFFER, ELEMENT_ARRAY_BUFFER, GltfBuilder, smallest_index_dtype
+from ._buffer import GltfBuilder
+from ._dropped import report_dropped
 from ._materials import MaterialWriter
-from ._mesh import WeldedMesh, corner_normals, weld_mesh
+from ._mesh import corner_normals, weld_mesh
+from ._primitives import group_extras, mesh_json
 from ._skin import (
     ROLE,
     NodeLayout,
@@ -31,27 +33,8 @@ from ._skin import (
     point_influenced,
     rigid_inverse,
     scaled,
-    skin_attributes,
     trs_json,
 )
-
-#: Custom vertex attribute holding the scene vertex index of every glTF vertex, so a
-#: reader can rebuild shared vertices exactly (application-specific: leading "_").
-VERTEX_ID_ATTRIBUTE = "_MM3D_VERTEX"
-#: (Attributes may not be UNSIGNED_INT: the index is stored as uint16 (low, high).)
-
-
-def encode_vertex_ids(ids: np.ndarray) -> np.ndarray:
-    """(N,) vertex indices → (N, 2) uint16 (low 16 bits, high 16 bits)."""
-    ids = np.asarray(ids, np.int64)
-    return np.stack([ids & 0xFFFF, ids >> 16], axis=1).astype(np.uint16)
-
-
-def decode_vertex_ids(pairs: np.ndarray) -> np.ndarray:
-    """Inverse of :func:`encode_vertex_ids`."""
-    p = np.asarray(pairs, np.int64).reshape(-1, 2)
-    return p[:, 0] + (p[:, 1] << 16)
-
 
 #: Name of the synthetic never-animated root joint.
 REST_ROOT_NAME = "mm3d_rest_root"
@@ -126,11 +109,11 @@ def build_document(scene: Scene, options: Options, report: Report, *, embed: boo
                     f"at most {MORPH_TARGET_COMFORT}")
 
     if mesh_node is not None:
-        mesh = _mesh_json(b, scene, welded, material_index, default_index, plans, options,
+        mesh = mesh_json(b, scene, welded, material_index, default_index, plans, options,
                           skin_slots=layout if skinned else None)
         nodes[mesh_node]["mesh"] = b.add("meshes", mesh)
         nodes[mesh_node]["extras"] = {ROLE: "mesh", "name": scene.name,
-                                      "groups": _group_extras(scene)}
+                                      "groups": group_extras(scene)}
         if skinned:
             skin = {"joints": layout.joint_nodes + ([layout.rest_root]
                                                     if layout.rest_root is not None else []),
@@ -150,7 +133,7 @@ def build_document(scene: Scene, options: Options, report: Report, *, embed: boo
         elif cid in plan_of:
             writer.frame(plan_of[cid], mesh_node, target_count)
 
-    _report_dropped(scene, report)
+    report_dropped(scene, report)
     tree = _assemble(b, scene, root_nodes)
     blob = b.blob()
     if blob:
@@ -222,130 +205,14 @@ def _morph_plans(scene: Scene, selected: list[tuple[str, Any]], options: Options
     return plans
 
 
-def _mesh_json(b: GltfBuilder, scene: Scene, welded: WeldedMesh, material_index: list[int],
-               default_index: int | None, plans: list[MorphPlan], options: Options,
-               skin_slots: NodeLayout | None) -> dict[str, Any]:
-    scale = float(options.scale)
-    skin_data = None
-    if skin_slots is not None:
-        rest_slot = len(scene.joints) if skin_slots.rest_root is not None else None
-        skin_data = skin_attributes(scene, welded.source_vertex, rest_slot,
-                                    skin_slots.skin_joint_count)
-    base64 = welded.positions.astype(np.float64)
-    primitives = []
-    for prim in welded.primitives:
-        sl = slice(prim.start, prim.stop)
-        attrs = {
-            "POSITION": b.add_accessor(welded.positions[sl], target=ARRAY_BUFFER, min_max=True),
-            "NORMAL": b.add_accessor(welded.normals[sl], target=ARRAY_BUFFER),
-            "TEXCOORD_0": b.add_accessor(welded.uvs[sl], target=ARRAY_BUFFER),
-        }
-        if skin_data is not None:
-            attrs["JOINTS_0"] = b.add_accessor(_pad4(skin_data[0][sl]), target=ARRAY_BUFFER)
-            attrs["WEIGHTS_0"] = b.add_accessor(skin_data[1][sl], target=ARRAY_BUFFER)
-        attrs[VERTEX_ID_ATTRIBUTE] = b.add_accessor(
-            encode_vertex_ids(welded.source_vertex[sl]), target=ARRAY_BUFFER)
-        count = prim.stop - prim.start
-        idx_type = smallest_index_dtype(count - 1)
-        out: dict[str, Any] = {
-            "attributes": attrs,
-            "indices": b.add_accessor(prim.indices.reshape(-1).astype(idx_type),
-                                      target=ELEMENT_ARRAY_BUFFER),
-            "material": material_index[prim.material] if prim.material is not None
-            else default_index,
-            "mode": 4,
-            "extras": {"group": prim.group},
-        }
-        targets = []
-        for plan in plans:
-            for f in range(plan.count):
-                frame = np.asarray(plan.clip.positions[f], np.float64)[
-                    welded.source_vertex[sl]] * scale
-                target = {"POSITION": b.add_accessor(
-                    (frame - base64[sl]).astype(np.float32), target=ARRAY_BUFFER, min_max=True)}
-                if options.morph_normals:
-                    n = anim.frame_vertex_normals(scene, plan.clip, f)[welded.source_vertex[sl]]
-                    n = np.nan_to_num(np.asarray(n, np.float64))
-                    target["NORMAL"] = b.add_accessor(
-                        (n - welded.normals[sl].astype(np.float64)).astype(np.float32),
-                        target=ARRAY_BUFFER)
-                targets.append(target)
-        if targets:
-            out["targets"] = targets
-        primitives.append(out)
-    mesh: dict[str, Any] = {"name": gltf_safe_name(scene.name, "mesh"), "primitives": primitives}
-    if plans:
-        mesh["weights"] = [0.0] * sum(p.count for p in plans)
-        mesh["extras"] = {"targetNames": [f"{p.clip.name}:{f}" for p in plans
-                                          for f in range(p.count)]}
-    return mesh
 
 
-def _pad4(joints: np.ndarray) -> np.ndarray:
-    # uint16 JOINTS_0 VEC4 is 8 bytes, uint8 VEC4 is 4: both already 4-byte aligned.
-    return np.ascontiguousarray(joints)
 
 
-def _group_extras(scene: Scene) -> list[dict[str, Any]]:
-    return [{"name": g.name, "material": g.material, "smoothness": int(g.smoothness),
-             "smooth_angle": int(g.smooth_angle)} for g in scene.groups]
 
 
-def _report_dropped(scene: Scene, report: Report) -> None:
-    """Name what the scene holds that glTF cannot express (editor state)."""
-    ed = scene.editor
-    pieces = []
-    if ed.projections:
-        pieces.append(f"{len(ed.projections)} texture projection(s)")
-    if ed.canvas_backgrounds:
-        pieces.append(f"{len(ed.canvas_backgrounds)} canvas background image(s)")
-    if ed.unknown_sections:
-        pieces.append(f"{len(ed.unknown_sections)} unknown section(s)")
-    flags = {"vertex": ed.vertex_flags, "triangle": ed.triangle_flags, "group": ed.group_flags,
-             "joint": ed.joint_flags, "point": ed.point_flags}
-    hidden = [k for k, v in flags.items() if np.any(np.asarray(v) & 1)]
-    selected = [k for k, v in flags.items() if np.any(np.asarray(v) & 2)]
-    if hidden:
-        pieces.append("hidden flags (" + ", ".join(hidden) + "; hidden items are exported)")
-    if selected:
-        pieces.append("selection (" + ", ".join(selected) + ")")
-    if pieces:
-        report.info("gltf.editor_data_dropped", "editor data not written: " + "; ".join(pieces))
-    _report_approximations(scene, report)
 
 
-def _report_approximations(scene: Scene, report: Report) -> None:
-    """Scene data glTF holds only in another form."""
-    infl = scene.vertex_influences
-    if scene.joints and len(infl) == scene.vertex_count and len(infl):
-        used = infl.joints >= 0
-        if np.any(infl.kinds[used] != 0):
-            report.info("gltf.influence_kinds",
-                        "influence kinds (automatic / remainder) are not kept: glTF stores "
-                        "the resolved weights only")
-        ignored = used & (infl.weights <= anim.WEIGHT_EPSILON)
-        if ignored.any():
-            report.info("gltf.influences_ignored",
-                        f"{int(ignored.sum())} influence(s) with weight <= "
-                        f"{anim.WEIGHT_EPSILON:g} not written (skinning ignores them)")
-        total = np.where(used, infl.weights, 0).sum(axis=1)
-        if np.any(np.abs(total[used.any(axis=1)] - 1.0) > 1e-6):
-            report.info("gltf.weights_normalised",
-                        "vertex weights written normalised (MM3D normalises them when "
-                        "skinning; the stored values are not kept)")
-    if scene.groups:
-        counts = np.zeros(scene.triangle_count, np.int64)
-        for g in scene.groups:
-            t = g.triangles[(g.triangles >= 0) & (g.triangles < scene.triangle_count)]
-            np.add.at(counts, np.unique(t), 1)
-        if np.any(counts > 1):
-            report.info("gltf.group_overlap",
-                        f"{int((counts > 1).sum())} triangle(s) in several groups: written "
-                        "once, in the last group (as drawn)")
-    if any(c.keys for c in scene.skeletal_clips):
-        report.info("gltf.keys_baked",
-                    "skeletal keys are written as per-frame samples (the sparse key lists "
-                    "are not kept)")
 
 
 def _assemble(b: GltfBuilder, scene: Scene, root_nodes: list[int]) -> dict[str, Any]:
