@@ -651,3 +651,16 @@ def test_textures_naming_one_file_share_an_image(box: Scene, tmp_path: Path) -> 
     tex = [m["pbrMetallicRoughness"]["baseColorTexture"]["index"] for m in tree["materials"][:3]]
     assert tree["textures"][tex[0]]["source"] == tree["textures"][tex[2]]["source"]
     assert_valid(tmp_path / "d.glb")
+
+
+def test_non_finite_numbers_are_written_as_zero(box: Scene, tmp_path: Path) -> None:
+    box.positions[0] = np.nan
+    box.joints[1].rotation[0] = np.inf
+    box.frame_clips[0].positions[1, 2] = np.nan
+    box.skeletal_clips[0].keys[1].rotation.values[1, 2] = np.nan
+    box.materials[0].diffuse = np.array([np.nan, 0.5, 2.0, 1.0])
+    tree, report = _write(box, tmp_path / "nan.glb")
+    assert report.has("gltf.non_finite")
+    assert np.isnan(box.positions[0]).all()  # the caller's scene is left alone
+    assert tree["materials"][0]["pbrMetallicRoughness"]["baseColorFactor"] == [0, 0.5, 1, 1]
+    assert_valid(tmp_path / "nan.glb")

@@ -22,6 +22,7 @@ from ._dropped import report_dropped
 from ._materials import MaterialWriter
 from ._mesh import corner_normals, weld_mesh
 from ._primitives import group_extras, mesh_json
+from ._sanitize import finite_scene
 from ._skin import (
     ROLE,
     NodeLayout,
@@ -65,6 +66,7 @@ def build_document(scene: Scene, options: Options, report: Report, *, embed: boo
                    bin_name: str | None = None) -> Document:
     """Translate a scene into a glTF document (see the module docs of the backend)."""
     b = GltfBuilder()
+    scene = finite_scene(scene, report)
     scale = float(options.scale)
     welded = weld_mesh(scene, corner_normals(scene, options.normals), scale, report)
 
