@@ -362,3 +362,18 @@ def test_accessor_past_its_buffer_is_reported(tmp_path: Path) -> None:
     path.write_text(json.dumps(doc))
     with pytest.raises(MM3DError):
         mm3d2x.read(path)
+
+
+def test_compressed_geometry_is_refused(tmp_path: Path) -> None:
+    doc = _handmade("LINEAR")
+    doc["extensionsUsed"] = doc["extensionsRequired"] = ["KHR_draco_mesh_compression"]
+    path = tmp_path / "draco.gltf"
+    path.write_text(json.dumps(doc))
+    with pytest.raises(MM3DError) as info:
+        mm3d2x.read(path)
+    assert info.value.section == "extensionsRequired"
+    doc["extensionsUsed"] = ["KHR_texture_transform"]
+    doc["extensionsRequired"] = []
+    path.write_text(json.dumps(doc))
+    _scene, report = mm3d2x.read(path)
+    assert report.has("gltf.extensions_ignored")

@@ -18,6 +18,12 @@ _NORMALIZED_SCALE = {np.dtype(np.int8): 127.0, np.dtype(np.uint8): 255.0,
                      np.dtype(np.int16): 32767.0, np.dtype(np.uint16): 65535.0}
 
 
+#: Required extensions that change how geometry is stored: without a decoder the
+#: accessors would read as zeros, so such files are refused.
+_GEOMETRY_EXTENSIONS = {"KHR_draco_mesh_compression", "EXT_meshopt_compression",
+                        "EXT_mesh_gpu_instancing", "KHR_meshopt_compression"}
+
+
 class GltfFormatError(FormatError):
     """The input is not a readable glTF 2.0 asset."""
 
@@ -168,6 +174,10 @@ def parse_gltf(source: Path | bytes, base_dir: Path | None) -> GltfFile:
     if not version.startswith("2."):
         raise GltfFormatError(f"glTF version {version!r} is not supported (2.x only)",
                               file=name, section="asset")
+    blocking = sorted(set(tree.get("extensionsRequired", [])) & _GEOMETRY_EXTENSIONS)
+    if blocking:
+        raise GltfFormatError("requires extension(s) this reader cannot decode: "
+                              + ", ".join(blocking), file=name, section="extensionsRequired")
     buffers = []
     for i, buf in enumerate(tree.get("buffers", [])):
         uri = buf.get("uri")
