@@ -18,7 +18,7 @@ from ._skin import NodeLayout, skin_attributes
 #: Custom vertex attribute holding the scene vertex index of every glTF vertex, so a
 #: reader can rebuild shared vertices exactly (application-specific: leading "_").
 VERTEX_ID_ATTRIBUTE = "_MM3D_VERTEX"
-#: (Attributes may not be UNSIGNED_INT: the index is stored as uint16 (low, high).)
+#: Attributes may not be UNSIGNED_INT: the index is stored as uint16 (low, high).
 
 
 def encode_vertex_ids(ids: np.ndarray) -> np.ndarray:
@@ -34,15 +34,16 @@ def decode_vertex_ids(pairs: np.ndarray) -> np.ndarray:
 
 
 def mesh_json(b: GltfBuilder, scene: Scene, welded: WeldedMesh, material_index: list[int],
-               default_index: int | None, plans: list[MorphPlan], options: Options,
-               skin_slots: NodeLayout | None) -> dict[str, Any]:
-    scale = float(options.scale)
+              default_index: int | None, plans: list[MorphPlan], options: Options,
+              skin_slots: NodeLayout | None) -> dict[str, Any]:
+    """The glTF mesh: one primitive per welded primitive (POSITION with exact bounds,
+    NORMAL, TEXCOORD_0, skin attributes, the vertex-id attribute, smallest index
+    type) and one morph target per exported frame on every primitive."""
     skin_data = None
     if skin_slots is not None:
         rest_slot = len(scene.joints) if skin_slots.rest_root is not None else None
         skin_data = skin_attributes(scene, welded.source_vertex, rest_slot,
                                     skin_slots.skin_joint_count)
-    base64 = welded.positions.astype(np.float64)
     primitives = []
     for prim in welded.primitives:
         sl = slice(prim.start, prim.stop)
@@ -52,13 +53,12 @@ def mesh_json(b: GltfBuilder, scene: Scene, welded: WeldedMesh, material_index: 
             "TEXCOORD_0": b.add_accessor(welded.uvs[sl], target=ARRAY_BUFFER),
         }
         if skin_data is not None:
-            attrs["JOINTS_0"] = b.add_accessor(_pad4(skin_data[0][sl]), target=ARRAY_BUFFER)
+            attrs["JOINTS_0"] = b.add_accessor(skin_data[0][sl], target=ARRAY_BUFFER)
             attrs["WEIGHTS_0"] = b.add_accessor(skin_data[1][sl], target=ARRAY_BUFFER)
         attrs[VERTEX_ID_ATTRIBUTE] = b.add_accessor(
             encode_vertex_ids(welded.source_vertex[sl]), target=ARRAY_BUFFER)
-        count = prim.stop - prim.start
-        idx_type = smallest_index_dtype(count - 1)
-        out: dict[str, Any] = {
+        idx_type = smallest_index_dtype(prim.stop - prim.start - 1)
+        primitives.append({
             "attributes": attrs,
             "indices": b.add_accessor(prim.indices.reshape(-1).astype(idx_type),
                                       target=ELEMENT_ARRAY_BUFFER),
@@ -66,24 +66,8 @@ def mesh_json(b: GltfBuilder, scene: Scene, welded: WeldedMesh, material_index: 
             else default_index,
             "mode": 4,
             "extras": {"group": prim.group},
-        }
-        targets = []
-        for plan in plans:
-            for f in range(plan.count):
-                frame = np.asarray(plan.clip.positions[f], np.float64)[
-                    welded.source_vertex[sl]] * scale
-                target = {"POSITION": b.add_accessor(
-                    (frame - base64[sl]).astype(np.float32), target=ARRAY_BUFFER, min_max=True)}
-                if options.morph_normals:
-                    n = anim.frame_vertex_normals(scene, plan.clip, f)[welded.source_vertex[sl]]
-                    n = np.nan_to_num(np.asarray(n, np.float64))
-                    target["NORMAL"] = b.add_accessor(
-                        (n - welded.normals[sl].astype(np.float64)).astype(np.float32),
-                        target=ARRAY_BUFFER)
-                targets.append(target)
-        if targets:
-            out["targets"] = targets
-        primitives.append(out)
+        })
+    _add_targets(b, scene, welded, plans, options, primitives)
     mesh: dict[str, Any] = {"name": gltf_safe_name(scene.name, "mesh"), "primitives": primitives}
     if plans:
         mesh["weights"] = [0.0] * sum(p.count for p in plans)
@@ -92,12 +76,32 @@ def mesh_json(b: GltfBuilder, scene: Scene, welded: WeldedMesh, material_index: 
     return mesh
 
 
-def _pad4(joints: np.ndarray) -> np.ndarray:
-    # uint16 JOINTS_0 VEC4 is 8 bytes, uint8 VEC4 is 4: both already 4-byte aligned.
-    return np.ascontiguousarray(joints)
+def _add_targets(b: GltfBuilder, scene: Scene, welded: WeldedMesh, plans: list[MorphPlan],
+                 options: Options, primitives: list[dict[str, Any]]) -> None:
+    """POSITION (and NORMAL) deltas from the base, one frame at a time."""
+    scale = float(options.scale)
+    base = welded.positions.astype(np.float64)
+    base_normals = welded.normals.astype(np.float64)
+    for plan in plans:
+        for f in range(plan.count):
+            frame = np.asarray(plan.clip.positions[f], np.float64)[welded.source_vertex] * scale
+            delta = (frame - base).astype(np.float32)
+            ndelta = None
+            if options.morph_normals:
+                n = anim.frame_vertex_normals(scene, plan.clip, f)[welded.source_vertex]
+                ndelta = (np.nan_to_num(np.asarray(n, np.float64)) - base_normals
+                          ).astype(np.float32)
+            for prim, out in zip(welded.primitives, primitives, strict=True):
+                sl = slice(prim.start, prim.stop)
+                target = {"POSITION": b.add_accessor(delta[sl], target=ARRAY_BUFFER,
+                                                     min_max=True)}
+                if ndelta is not None:
+                    target["NORMAL"] = b.add_accessor(ndelta[sl], target=ARRAY_BUFFER)
+                out.setdefault("targets", []).append(target)
 
 
 def group_extras(scene: Scene) -> list[dict[str, Any]]:
+    """Every group (empty ones too) for readers: name, material, smoothing."""
     return [{"name": g.name, "material": g.material, "smoothness": int(g.smoothness),
              "smooth_angle": int(g.smooth_angle)} for g in scene.groups]
 
