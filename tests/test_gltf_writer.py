@@ -589,8 +589,9 @@ def test_output_is_atomic(box: Scene, tmp_path: Path, monkeypatch: pytest.Monkey
         return real(self, rel, data)
 
     monkeypatch.setattr(atomic.Staging, "write_bytes", failing)
-    with pytest.raises(OSError):
+    with pytest.raises(OutputError) as info:
         mm3d2x.write(box, tmp_path / "x.gltf")
+    assert "No space left" in str(info.value) and "x.gltf" in str(info.value)
     assert list(tmp_path.iterdir()) == []
     monkeypatch.undo()
     with pytest.raises(OutputError):

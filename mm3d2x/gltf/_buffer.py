@@ -67,10 +67,20 @@ class GltfBuilder:
         self._length += len(data)
         return _append(self.json["bufferViews"], view)
 
+    def chunks(self) -> list[bytes]:
+        """The binary buffer as its pieces (padded to 4 bytes), to stream out
+        without joining them in memory."""
+        pad = (-self._length) % 4
+        return self._chunks + ([b"\x00" * pad] if pad else [])
+
+    @property
+    def length(self) -> int:
+        """Byte length of the padded binary buffer."""
+        return self._length + (-self._length) % 4
+
     def blob(self) -> bytes:
         """The whole binary buffer, padded to 4 bytes."""
-        pad = (-self._length) % 4
-        return b"".join(self._chunks) + b"\x00" * pad
+        return b"".join(self.chunks())
 
     # -- accessors ------------------------------------------------------------------
 

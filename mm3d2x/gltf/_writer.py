@@ -2,11 +2,12 @@
 
 from __future__ import annotations
 
+import io
 import json
 import struct
 import urllib.parse
 from pathlib import Path
-from typing import Any
+from typing import Any, BinaryIO
 
 import numpy as np
 
@@ -14,7 +15,7 @@ from .. import anim
 from ..atomic import staged_output
 from ..naming import file_safe_name, gltf_safe_name, unique_names
 from ..options import Options
-from ..report import Report
+from ..report import OutputError, Report
 from ..scene import FrameClip, Scene, SkeletalClip
 from ._animation import AnimationWriter, MorphPlan
 from ._buffer import GltfBuilder
@@ -46,20 +47,35 @@ MORPH_TARGET_COMFORT = 64
 class Document:
     """A finished document: JSON tree, binary buffer, image files (``.gltf`` only)."""
 
-    def __init__(self, tree: dict[str, Any], blob: bytes, files: dict[str, bytes]) -> None:
+    def __init__(self, tree: dict[str, Any], chunks: list[bytes], length: int,
+                 files: dict[str, bytes]) -> None:
         self.tree = tree
-        self.blob = blob
+        self.chunks = chunks
+        self.length = length
         self.files = files
 
-    def glb_bytes(self) -> bytes:
+    def write_glb(self, out: BinaryIO) -> None:
         """The GLB container: JSON chunk (space padded) then BIN chunk (zero padded)."""
         text = json.dumps(self.tree, separators=(",", ":"), ensure_ascii=False,
                           allow_nan=False).encode("utf-8")
         text += b" " * ((-len(text)) % 4)
-        chunks = struct.pack("<II", len(text), 0x4E4F534A) + text
-        if self.blob:
-            chunks += struct.pack("<II", len(self.blob), 0x004E4942) + self.blob
-        return struct.pack("<III", 0x46546C67, 2, 12 + len(chunks)) + chunks
+        total = 12 + 8 + len(text) + (8 + self.length if self.length else 0)
+        out.write(struct.pack("<III", 0x46546C67, 2, total))
+        out.write(struct.pack("<II", len(text), 0x4E4F534A) + text)
+        if self.length:
+            out.write(struct.pack("<II", self.length, 0x004E4942))
+            self.write_bin(out)
+
+    def write_bin(self, out: BinaryIO) -> None:
+        """The binary buffer, piece by piece."""
+        for piece in self.chunks:
+            out.write(piece)
+
+    def glb_bytes(self) -> bytes:
+        """The GLB container as bytes."""
+        buf = io.BytesIO()
+        self.write_glb(buf)
+        return buf.getvalue()
 
 
 def build_document(scene: Scene, options: Options, report: Report, *, embed: bool,
@@ -137,13 +153,12 @@ def build_document(scene: Scene, options: Options, report: Report, *, embed: boo
 
     report_dropped(scene, report)
     tree = _assemble(b, scene, root_nodes)
-    blob = b.blob()
-    if blob:
-        buffer: dict[str, Any] = {"byteLength": len(blob)}
+    if b.length:
+        buffer: dict[str, Any] = {"byteLength": b.length}
         if not embed:
             buffer["uri"] = urllib.parse.quote(bin_name or "buffer.bin")
         tree["buffers"] = [buffer]
-    return Document(tree, blob, mats.files.files)
+    return Document(tree, b.chunks(), b.length, mats.files.files)
 
 
 def _vertex_weights(scene: Scene) -> np.ndarray | None:
@@ -247,13 +262,19 @@ def write_scene(scene: Scene, path: Path, *, options: Options, report: Report) -
     embed = path.suffix.lower() == ".glb"
     bin_name = file_safe_name(path.stem, "model") + ".bin"
     doc = build_document(scene, options, report, embed=embed, bin_name=bin_name)
-    with staged_output(path) as stage:
-        if embed:
-            stage.write_bytes(path.name, doc.glb_bytes())
-            return
-        text = json.dumps(doc.tree, indent=2, ensure_ascii=False, allow_nan=False)
-        stage.write_bytes(path.name, (text + "\n").encode("utf-8"))
-        if doc.blob:
-            stage.write_bytes(bin_name, doc.blob)
-        for name, data in doc.files.items():
-            stage.write_bytes(name, data)
+    try:
+        with staged_output(path) as stage:
+            if embed:
+                with open(stage.file(path.name), "wb") as out:
+                    doc.write_glb(out)
+                return
+            text = json.dumps(doc.tree, indent=2, ensure_ascii=False, allow_nan=False)
+            stage.write_bytes(path.name, (text + "\n").encode("utf-8"))
+            if doc.length:
+                with open(stage.file(bin_name), "wb") as out:
+                    doc.write_bin(out)
+            for name, data in doc.files.items():
+                stage.write_bytes(name, data)
+    except OSError as exc:
+        raise OutputError(f"cannot write output: {exc.strerror or exc}",
+                          file=str(path)) from exc
