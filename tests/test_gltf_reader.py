@@ -377,3 +377,36 @@ def test_compressed_geometry_is_refused(tmp_path: Path) -> None:
     path.write_text(json.dumps(doc))
     _scene, report = mm3d2x.read(path)
     assert report.has("gltf.extensions_ignored")
+
+
+def test_rigidly_animated_meshes_become_joints(tmp_path: Path) -> None:
+    """An unskinned mesh under an animated node (and a static copy of it): the
+    animated node becomes a joint the mesh is bound to, so the clip still moves it."""
+    doc = _handmade("CUBICSPLINE")
+    prim = doc["meshes"][0]["primitives"][0]
+    del prim["attributes"]["JOINTS_0"], prim["attributes"]["WEIGHTS_0"]
+    del doc["skins"]
+    doc["nodes"] = [{"mesh": 0, "name": "rigid", "translation": [0, 0.5, 0]},
+                    {"name": "base", "children": [2]},
+                    {"name": "tip", "translation": [0, 1, 0], "children": [0]},
+                    {"mesh": 0, "name": "static", "translation": [5, 0, 0],
+                     "scale": [2, 2, 2]}]
+    doc["scenes"] = [{"nodes": [1, 3]}]
+    path = tmp_path / "rigid.gltf"
+    path.write_text(json.dumps(doc))
+    scene, report = mm3d2x.read(path, fps=24)
+    assert not report.has("gltf.node_animation_dropped")
+    assert [j.name for j in scene.joints] == ["tip"]
+    clip = scene.skeletal_clips[0]
+    data = GltfData(path)
+    size = float(np.ptp(scene.positions, axis=0).max())
+    mapping = _vertex_map(scene, data, size)
+    assert all(m.found.all() for m in mapping)
+    for f in range(clip.frame_count):
+        t = f / 24
+        ours = anim.vertex_positions(scene, clip, t)
+        posed = {(ni, pi): p for ni, pi, p, _a in posed_primitives(data, 0, t)}
+        for m in mapping:
+            m.assert_close(ours, posed[(m.node, m.prim)], 1e-6 * size, f"frame {f}")
+    moved = anim.vertex_positions(scene, clip, 0.75)
+    assert np.abs(moved - scene.positions).max() > 0.1  # the rigid copy does move

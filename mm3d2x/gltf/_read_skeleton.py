@@ -33,13 +33,14 @@ class SkeletonPart(ReaderBase):
         if own and all("index" in self._extras(self.nodes[j]) for j in own):
             # The writer's joint nodes (a skin may be absent: no vertex weighted).
             return sorted(own, key=lambda j: int(self._extras(self.nodes[j])["index"]))
-        if self.skin_index is None:
-            return []
-        skin = self.doc.items("skins")[self.skin_index]
-        nodes = [int(j) for j in skin["joints"]]
-        joints = [j for j in nodes if self._role(j) != "rest_root"]
-        if self.own and all("index" in self._extras(self.nodes[j]) for j in joints):
-            return sorted(joints, key=lambda j: int(self._extras(self.nodes[j])["index"]))
+        joints: list[int] = []
+        if self.skin_index is not None:
+            skin = self.doc.items("skins")[self.skin_index]
+            joints = [int(j) for j in skin["joints"] if self._role(int(j)) != "rest_root"]
+            if self.own and all("index" in self._extras(self.nodes[j]) for j in joints):
+                return sorted(joints, key=lambda j: int(self._extras(self.nodes[j])["index"]))
+        if not self.own:
+            joints += [n for n in self._rigid_animated_nodes() if n not in set(joints)]
         depth = {j: 0 for j in joints}
         for j in joints:
             p = self.parents[j]
@@ -47,6 +48,26 @@ class SkeletonPart(ReaderBase):
                 depth[j] += 1
                 p = self.parents[p]
         return sorted(joints, key=lambda j: depth[j])  # parents before children
+
+    def _rigid_animated_nodes(self) -> list[int]:
+        """Animated nodes that move meshes rigidly (the mesh node or an ancestor of an
+        unskinned mesh): MM3D animates geometry only through joints, so each becomes
+        a joint with the mesh bound to it."""
+        animated = {int(c["target"]["node"]) for a in self.doc.items("animations")
+                    for c in a.get("channels", [])
+                    if c.get("target", {}).get("node") is not None
+                    and c["target"].get("path") in ("translation", "rotation", "scale")}
+        found: list[int] = []
+        for i, n in enumerate(self.nodes):
+            if "mesh" not in n or not self.reachable[i] or (
+                    self.skin_index is not None and n.get("skin") == self.skin_index):
+                continue
+            p = i
+            while p >= 0:
+                if p in animated and p not in found:
+                    found.append(p)
+                p = self.parents[p]
+        return sorted(found)
 
     def _joint_parent_index(self) -> np.ndarray:
         slot = {n: k for k, n in enumerate(self.joint_nodes)}
@@ -133,8 +154,10 @@ class SkeletonPart(ReaderBase):
         return out, mats[:, :3, :3]
 
     def _joint_ancestor(self, node: int) -> int:
+        """The joint a node moves with: itself when a joint, else its nearest joint
+        ancestor (-1 for none)."""
         slot = {n: k for k, n in enumerate(self.joint_nodes)}
-        p = self.parents[node]
+        p = node
         while p >= 0:
             if p in slot:
                 return slot[p]
