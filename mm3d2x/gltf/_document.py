@@ -40,12 +40,14 @@ class GltfFile:
         self._cache: dict[int, np.ndarray] = {}
 
     def items(self, kind: str) -> list[dict[str, Any]]:
+        """A top-level array of the JSON tree (empty when absent)."""
         value = self.tree.get(kind, [])
         if not isinstance(value, list):
             raise GltfFormatError(f"{kind} is not an array", file=self.name, section=kind)
         return value
 
     def error(self, message: str, section: str) -> GltfFormatError:
+        """A format error naming this file and a section."""
         return GltfFormatError(message, file=self.name, section=section)
 
     # -- data -------------------------------------------------------------------------

@@ -18,6 +18,7 @@ class ClipsPart(GeometryPart):
     """Animations."""
 
     def _clips(self, scene: Scene, geo: Geometry) -> None:
+        """One skeletal and/or frame clip per glTF animation, on a frame grid."""
         joint_set = set(self.joint_nodes)
         affects_joint = np.zeros(len(self.nodes), dtype=bool)
         # A node affects joints when it is a joint or an ancestor of one.
@@ -77,6 +78,7 @@ class ClipsPart(GeometryPart):
 
     def _skeletal_clip(self, animation: dict[str, Any], name: str, fps: float, count: int,
                        times: np.ndarray, loop: bool) -> tuple[SkeletalClip, bool]:
+        """Joint keys at every frame: deltas of the posed local transform on the rest one."""
         trs, _weights, scaled_nodes = animated_trs(self.doc, animation, self.rest, times)
         scaled = any(np.any(np.abs(trs.scale[:, n] - 1.0) > 1e-4) for n in scaled_nodes)
         local = trs_matrices(trs.translation, trs.rotation, trs.scale)
@@ -101,6 +103,7 @@ class ClipsPart(GeometryPart):
     def _frame_clip(self, animation: dict[str, Any], extras: dict[str, Any], name: str,
                     fps: float, count: int, times: np.ndarray, loop: bool, scene: Scene,
                     geo: Geometry) -> FrameClip:
+        """Absolute vertex positions per frame from the morph weights, and point poses."""
         trs, weights, _scaled = animated_trs(self.doc, animation, self.rest, times)
         positions = np.repeat(scene.positions[None].astype(np.float32), count, axis=0)
         offset = extras.get("target_offset")

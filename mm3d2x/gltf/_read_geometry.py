@@ -43,6 +43,7 @@ class GeometryPart(SkeletonPart):
 
     def _geometry(self, scene: Scene, material_map: dict[int, int],
                   defaults: set[int]) -> Geometry:
+        """Every drawn triangle primitive, node transforms (or the skin's rest result) baked in."""
         meshes = self.doc.items("meshes")
         skin_slot_to_joint = self._skin_slots()
         parts = []  # per primitive: dict of arrays
@@ -139,6 +140,7 @@ class GeometryPart(SkeletonPart):
 
     def _assemble_geometry(self, scene: Scene, parts: list[dict[str, Any]],
                            material_map: dict[int, int], defaults: set[int]) -> Geometry:
+        """Concatenate primitives, weld vertices (exactly by the writer's vertex ids, else by identical data), build groups."""
         if not parts:
             return Geometry(np.zeros((0, 3)), np.zeros((0, 3), np.int64), np.zeros((0, 3, 2)),
                              [], Influences.empty(0))

@@ -17,6 +17,7 @@ class MaterialsPart(ReaderBase):
     """Materials and their textures."""
 
     def _textures(self) -> tuple[list[Texture], dict[int, int]]:
+        """One scene texture per glTF image (external files resolved like MM3D paths)."""
         textures: list[Texture] = []
         index_of: dict[int, int] = {}
         embedded = 0
@@ -46,6 +47,7 @@ class MaterialsPart(ReaderBase):
 
     def _materials(self, texture_of_image: dict[int, int]
                    ) -> tuple[list[Material], set[int], dict[int, int]]:
+        """Scene materials (extras first, else from PBR), the default-material indices, and glTF → scene index."""
         out: list[Material] = []
         defaults: set[int] = set()
         mapping: dict[int, int] = {}

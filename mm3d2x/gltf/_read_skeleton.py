@@ -16,6 +16,7 @@ class SkeletonPart(ReaderBase):
     """Joints, skin slots, bind matrices and points."""
 
     def _chosen_skin(self) -> int | None:
+        """The skin MM3D keeps: the first one a drawn mesh uses."""
         used = [int(self.nodes[i]["skin"]) for i in self.order
                 if self.reachable[i] and "skin" in self.nodes[i] and "mesh" in self.nodes[i]]
         if not used:
@@ -29,6 +30,7 @@ class SkeletonPart(ReaderBase):
         return first
 
     def _joint_nodes(self) -> list[int]:
+        """Nodes that become scene joints, in scene joint order."""
         own = [i for i in range(len(self.nodes)) if self._role(i) == "joint"]
         if own and all("index" in self._extras(self.nodes[j]) for j in own):
             # The writer's joint nodes (a skin may be absent: no vertex weighted).
@@ -80,6 +82,7 @@ class SkeletonPart(ReaderBase):
         return parents
 
     def _joints(self) -> list[Joint]:
+        """Scene joints: rest transforms relative to the parent joint, scale removed."""
         if not self.joint_nodes:
             return []
         self.joint_parent = self._joint_parent_index()

@@ -32,6 +32,7 @@ class _SceneReader(MaterialsPart, ClipsPart):
     """Translates one parsed asset."""
 
     def read(self) -> Scene:
+        """The whole scene: textures, materials, joints, geometry, points, clips, metadata."""
         scene = Scene(name=self._model_name())
         scene.source = SourceInfo(format="glTF", version=str(self.tree["asset"].get("version")),
                                   path=None if self.doc.name == "<bytes>" else Path(self.doc.name))

@@ -109,6 +109,7 @@ def point_influenced(scene: Scene) -> np.ndarray:
 
 
 def point_influence_extras(scene: Scene, index: int) -> list[list[Any]]:
+    """A point's influences as [joint, weight, kind] rows, for node extras."""
     infl = scene.point_influences
     if len(infl) != len(scene.points):
         return []
