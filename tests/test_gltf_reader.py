@@ -166,7 +166,7 @@ def test_posed_vertices_match_independent_evaluation(name: str, read_foreign: di
             ours = anim.vertex_positions(scene, clip, t)
             posed = {(ni, pi): p for ni, pi, p, _a in posed_primitives(data, ai, t)}
             for m in mapping:
-                m.assert_close(ours, posed[(m.node, m.prim)], 1e-4 * size, f"{clip.name} t={t}")
+                m.assert_close(ours, posed[(m.node, m.prim)], 1e-5 * size, f"{clip.name} t={t}")
 
 
 def test_fox_has_its_three_named_clips(read_foreign: dict) -> None:

@@ -81,6 +81,7 @@ def _quat_matrix(q: np.ndarray) -> np.ndarray:
 
 
 def _slerp(a: np.ndarray, b: np.ndarray, s: float) -> np.ndarray:
+    a, b = a / np.linalg.norm(a), b / np.linalg.norm(b)  # some files are slightly off unit
     d = float(np.dot(a, b))
     if d < 0:
         b, d = -b, -d
