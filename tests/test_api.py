@@ -63,3 +63,12 @@ def test_vertex_positions_selects_clip_kinds() -> None:
     assert np.allclose(frame, scene.frame_clips[1].positions[3])
     # The 2008 program baked the frame clip from the skeletal one (spec §12.2).
     assert np.abs(skel - frame).max() < 2e-5
+
+
+def test_report_says_which_loop_rule_was_used(tmp_path: Path) -> None:
+    old = shared_sample("mm3d_model_equal_test")  # format 1.5: no stored loop bits
+    assert mm3d2x.convert(old, tmp_path / "a.glb").has("legacy-loop")
+    assert mm3d2x.convert(old, tmp_path / "b.glb", legacy_loop=False).has("legacy-loop-off")
+    new = shared_sample("ms3d_bird")  # format 1.7: the stored bit decides, nothing to say
+    report = mm3d2x.convert(new, tmp_path / "c.glb")
+    assert not report.has("legacy-loop") and not report.has("legacy-loop-off")

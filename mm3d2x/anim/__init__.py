@@ -25,6 +25,7 @@ from .clips import (
     clip_duration,
     clip_fps,
     effective_loop,
+    report_loop_mode,
 )
 from .evaluate import point_transforms, vertex_positions
 from .frames import (
@@ -76,6 +77,7 @@ __all__ = [
     "compose_matrix",
     "decompose_matrix",
     "effective_loop",
+    "report_loop_mode",
     "effective_weights",
     "euler_to_matrix",
     "euler_to_quat",

@@ -55,6 +55,25 @@ def effective_loop(scene: Scene, clip: Clip, *, legacy_loop: bool = True) -> boo
     return minor is not None and minor < LOOP_BIT_MINOR_VERSION
 
 
+def report_loop_mode(scene: Scene, report: Report, *, legacy_loop: bool = True) -> None:
+    """Say how clips of a file without stored loop settings (before format 1.7) are
+    played, once per file."""
+    minor = _mm3d_minor_version(scene)
+    if minor is None or minor >= LOOP_BIT_MINOR_VERSION:
+        return
+    unset = [c for _, c in scene.clips() if not c.loop]
+    if not unset:
+        return
+    version = scene.source.version
+    if legacy_loop:
+        report.info("legacy-loop", f"format {version} stores no loop setting: {len(unset)} "
+                    "clip(s) loop, as the program that wrote the file played them "
+                    "(--no-legacy-loop plays them once, as today's program does)")
+    else:
+        report.info("legacy-loop-off", f"format {version} stores no loop setting: "
+                    f"{len(unset)} clip(s) play once, as today's program does")
+
+
 def animated_joints(scene: Scene) -> np.ndarray:
     """Sorted indices of every joint any skeletal clip has a key for."""
     count = len(scene.joints)
