@@ -15,68 +15,19 @@ import time
 import tracemalloc
 from pathlib import Path
 
-import numpy as np
+from synthetic import large_scene
 
-from mm3d2x.scene import (
-    FrameClip,
-    Group,
-    Influences,
-    Joint,
-    JointKeys,
-    KeyTrack,
-    Material,
-    Scene,
-    SkeletalClip,
-    SourceInfo,
-)
+from mm3d2x.scene import Scene
 
-GRID = 320  # 320 × 320 quads → 204,800 triangles, 103,041 vertices
 JOINTS = 50
 SKELETAL_CLIPS = 9
 FRAME_CLIP_FRAMES = 4
 
 
-def large_model(seed: int = 3) -> Scene:
-    """A rippled sheet skinned to a 50-joint tree, with 9 skeletal clips (keys every 5
-    frames on every joint) and one frame clip."""
-    rng = np.random.default_rng(seed)
-    n = GRID + 1
-    u, v = np.meshgrid(np.linspace(0, 10, n), np.linspace(0, 10, n), indexing="ij")
-    pos = np.stack([u.ravel(), 0.3 * np.sin(u.ravel()) * np.cos(v.ravel()), v.ravel()], axis=1)
-    q = np.arange(GRID * GRID)
-    i, j = q // GRID, q % GRID
-    a, b, c, d = i * n + j, (i + 1) * n + j, (i + 1) * n + j + 1, i * n + j + 1
-    tris = np.concatenate([np.stack([a, b, c], 1), np.stack([a, c, d], 1)])
-    scene = Scene(name="bench sheet", positions=pos.astype(np.float32).astype(np.float64),
-                  triangles=tris.astype(np.int64),
-                  uvs=rng.random((tris.shape[0], 3, 2)).astype(np.float32).astype(np.float64),
-                  source=SourceInfo(format="mm3d", version="1.7"))
-    half = tris.shape[0] // 2
-    scene.materials = [Material("a"), Material("b", diffuse=np.array([0.2, 0.5, 0.9, 1.0]))]
-    scene.groups = [Group("left", np.arange(half), material=0),
-                    Group("right", np.arange(half, tris.shape[0]), material=1, smoothness=128)]
-    for k in range(JOINTS):
-        parent = -1 if k == 0 else int(rng.integers(max(0, k - 5), k))
-        scene.joints.append(Joint(f"joint {k}", parent, rng.uniform(-0.2, 0.2, 3),
-                                  rng.uniform(-0.5, 0.5, 3)))
-    infl = Influences.empty(scene.vertex_count)
-    # Four distinct joints per vertex.
-    infl.joints[:] = (rng.integers(0, JOINTS, (scene.vertex_count, 1)) + [0, 7, 19, 31]) % JOINTS
-    infl.weights[:] = np.round(rng.uniform(0.05, 1.0, (scene.vertex_count, 4)), 2)
-    scene.vertex_influences = infl
-    for c in range(SKELETAL_CLIPS):
-        frames = np.arange(0, 60, 5, dtype=np.int64)
-        keys = {k: JointKeys(KeyTrack(frames, rng.uniform(-0.5, 0.5, (frames.size, 3))),
-                             KeyTrack(frames, rng.uniform(-0.1, 0.1, (frames.size, 3))))
-                for k in range(JOINTS)}
-        scene.skeletal_clips.append(SkeletalClip(f"clip {c}", fps=30, frame_count=60,
-                                                 loop=bool(c % 2), keys=keys))
-    wobble = np.stack([pos + [0, 0.05 * f, 0] for f in range(FRAME_CLIP_FRAMES)])
-    scene.frame_clips.append(FrameClip("wobble", fps=10, frame_count=FRAME_CLIP_FRAMES,
-                                       positions=wobble.astype(np.float32),
-                                       point_rotations=np.zeros((FRAME_CLIP_FRAMES, 0, 3)),
-                                       point_positions=np.zeros((FRAME_CLIP_FRAMES, 0, 3))))
-    return scene
+def large_model() -> Scene:
+    """The shared large synthetic model (benchmarks/synthetic.py)."""
+    return large_scene(triangles=200_000, joints=JOINTS, skeletal_clips=SKELETAL_CLIPS,
+                       frames=60, frame_clips=1, frame_clip_frames=FRAME_CLIP_FRAMES)
 
 
 def _peak_rss_kib() -> int:

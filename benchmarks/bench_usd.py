@@ -14,68 +14,20 @@ import tempfile
 import time
 from pathlib import Path
 
-import numpy as np
+from synthetic import large_scene
 
-from mm3d2x.scene import (
-    FrameClip,
-    Group,
-    Influences,
-    Joint,
-    JointKeys,
-    KeyTrack,
-    Material,
-    MaterialShading,
-    Scene,
-    SkeletalClip,
-    SourceInfo,
-)
+from mm3d2x.scene import Scene
 
-GRID = 318  # 318 × 318 vertices → 2 · 317² = 200,978 triangles
 JOINTS = 50
 SKELETAL_CLIPS = 9
 SKELETAL_FRAMES = 60
 FRAME_CLIP_FRAMES = 8
 
 
-def build_scene(seed: int = 3) -> Scene:
-    """A grid bent by a chain of joints (two influences per vertex), 9 keyed clips and
-    one frame clip, two materials."""
-    rng = np.random.default_rng(seed)
-    xs, ys = np.meshgrid(np.linspace(-5, 5, GRID), np.linspace(0, 20, GRID))
-    positions = np.stack([xs.ravel(), ys.ravel(), 0.1 * np.sin(xs.ravel())], axis=1)
-    idx = np.arange(GRID * GRID).reshape(GRID, GRID)
-    a, b, c, d = idx[:-1, :-1].ravel(), idx[:-1, 1:].ravel(), idx[1:, :-1].ravel(), idx[1:, 1:].ravel()
-    triangles = np.concatenate([np.stack([a, b, d], 1), np.stack([a, d, c], 1)]).astype(np.int64)
-    t = len(triangles)
-    joints = [Joint(f"bone {j}", j - 1, np.zeros(3), np.array([0.0, 0.0 if j == 0 else 20 / JOINTS, 0.0]))
-              for j in range(JOINTS)]
-    influences = Influences.empty(len(positions))
-    along = positions[:, 1] / 20 * (JOINTS - 1)
-    low = np.floor(along).astype(np.int64)
-    influences.joints[:, 0] = low
-    influences.joints[:, 1] = np.minimum(low + 1, JOINTS - 1)
-    influences.weights[:, 0] = 1 - (along - low)
-    influences.weights[:, 1] = along - low
-    clips = []
-    for k in range(SKELETAL_CLIPS):
-        frames = np.arange(0, SKELETAL_FRAMES, 10)
-        keys = {j: JointKeys(rotation=KeyTrack(frames, rng.uniform(-0.2, 0.2, (len(frames), 3))))
-                for j in range(JOINTS)}
-        clips.append(SkeletalClip(f"clip {k}", fps=30.0, frame_count=SKELETAL_FRAMES,
-                                  loop=bool(k % 2), keys=keys))
-    wave = np.stack([positions + [0.0, 0.0, 0.2 * f] for f in range(FRAME_CLIP_FRAMES)]).astype(np.float32)
-    frame_clip = FrameClip("wave", fps=10.0, frame_count=FRAME_CLIP_FRAMES, positions=wave,
-                           point_rotations=np.zeros((FRAME_CLIP_FRAMES, 0, 3)),
-                           point_positions=np.zeros((FRAME_CLIP_FRAMES, 0, 3)))
-    return Scene(
-        name="bench", positions=positions, triangles=triangles,
-        uvs=rng.random((t, 3, 2)), joints=joints, vertex_influences=influences,
-        materials=[Material("a", shading=MaterialShading.COLOR), Material("b")],
-        groups=[Group("left", np.arange(0, t // 2), material=0),
-                Group("right", np.arange(t // 2, t), material=1)],
-        skeletal_clips=clips, frame_clips=[frame_clip],
-        source=SourceInfo(format="mm3d", version="1.7"),
-    )
+def build_scene() -> Scene:
+    """The shared large synthetic model (benchmarks/synthetic.py)."""
+    return large_scene(triangles=200_000, joints=JOINTS, skeletal_clips=SKELETAL_CLIPS,
+                       frames=SKELETAL_FRAMES, frame_clips=1, frame_clip_frames=FRAME_CLIP_FRAMES)
 
 
 def _write_one(suffix: str, queue: mp.Queue) -> None:  # type: ignore[type-arg]

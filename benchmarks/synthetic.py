@@ -15,6 +15,7 @@ from mm3d2x.scene import (
     MaterialShading,
     Scene,
     SkeletalClip,
+    SourceInfo,
 )
 
 
@@ -24,11 +25,13 @@ def large_scene(
     skeletal_clips: int = 10,
     frames: int = 60,
     frame_clips: int = 0,
+    frame_clip_frames: int = 8,
     seed: int = 1,
 ) -> Scene:
     """A grid mesh of about ``triangles`` triangles bent by a chain of ``joints`` joints,
-    every vertex with two influences, and ``skeletal_clips`` clips of ``frames`` frames
-    keying every joint every 5 frames."""
+    every vertex with two influences, ``skeletal_clips`` clips of ``frames`` frames
+    keying every joint every 5 frames, and ``frame_clips`` vertex clips of
+    ``frame_clip_frames`` frames."""
     rng = np.random.default_rng(seed)
     side = int(np.ceil(np.sqrt(triangles / 2))) + 1
     xs, zs = np.meshgrid(np.linspace(0, 10, side), np.linspace(0, 10, side), indexing="ij")
@@ -69,10 +72,11 @@ def large_scene(
         clips.append(SkeletalClip(f"clip{ci}", 30.0, frames, bool(ci % 2), keys))
     fclips = []
     for fi in range(frame_clips):
-        pos = np.repeat(positions[None].astype(np.float32), frames, axis=0)
-        pos[:, :, 1] += np.sin(np.arange(frames) / 5.0 + fi)[:, None].astype(np.float32)
-        fclips.append(FrameClip(f"wave{fi}", 10.0, frames, False, pos,
-                                np.zeros((frames, 0, 3)), np.zeros((frames, 0, 3))))
+        n = frame_clip_frames
+        pos = np.repeat(positions[None].astype(np.float32), n, axis=0)
+        pos[:, :, 1] += np.sin(np.arange(n) / 5.0 + fi)[:, None].astype(np.float32)
+        fclips.append(FrameClip(f"wave{fi}", 10.0, n, False, pos,
+                                np.zeros((n, 0, 3)), np.zeros((n, 0, 3))))
     scene = Scene(
         name="synthetic",
         positions=positions,
@@ -85,6 +89,7 @@ def large_scene(
         skeletal_clips=clips,
         frame_clips=fclips,
         metadata=[("generator", "benchmarks/synthetic.py")],
+        source=SourceInfo(format="mm3d", version="1.7"),
     )
     scene.editor.vertex_flags = np.zeros(len(positions), np.int64)
     scene.editor.triangle_flags = np.zeros(len(tris), np.int64)
