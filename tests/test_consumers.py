@@ -190,7 +190,9 @@ def _blender_pose(plan: Plan, tmp: Path) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _blender_to_gltf(points: np.ndarray) -> np.ndarray:
-    """Blender is Z up: its importer maps glTF (x, y, z) to (x, −z, y)."""
+    """Blender is Z up: its importer maps glTF (x, y, z) to (x, −z, y). The rest-pose
+    correspondence (every vertex on a model vertex within 1e-5 of the diagonal) is
+    what confirms the mapping."""
     return np.stack([points[..., 0], points[..., 2], -points[..., 1]], axis=-1)
 
 

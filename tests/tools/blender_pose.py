@@ -10,9 +10,12 @@ glTF animation's index. OUT.npz holds ``rest`` (V, 3) — no action assigned —
 meshes' vertices concatenated in object-name order; ``mesh_names`` and ``scene_fps``
 say how they were made.
 
-The importer turns each glTF animation into one action per animated object (bones
-animate their armature; morph weights animate the mesh's shape keys) and stashes them
-on muted NLA tracks named after the animation (made unique with ``.001`` suffixes).
+The importer turns each glTF animation into one action per animated object, named
+``<animation>_<object>`` (bones animate their armature; morph weights get an action of
+the same name on the mesh's shape-key block), and stashes each on a muted NLA track
+named after the animation (made unique with ``.001`` suffixes). Tracks, not action
+names, say which actions belong to which animation. Coordinates stay in Blender's
+space; the caller maps them back to glTF's (and checks the mapping on the rest pose).
 Each pose assigns exactly that animation's actions, clears every other, and restores
 the properties the importer set (the rest values) first, since evaluating an action
 leaves the values of the channels it keyed in place for the next one.
