@@ -290,17 +290,8 @@ def test_blender_moves_as_the_program(plan: Plan, tmp_path: Path) -> None:
 
 def test_three_moves_as_the_program(plan: Plan, tmp_path: Path) -> None:
     rest, poses = _three_pose(plan, tmp_path)
-    late = plan.late_key
-    if not late.any():
-        _check(plan, "three.js", rest, poses)
-        return
-    # A STEP key stored (rounded to float32) a hair after f/fps has not been reached at
-    # t = f/fps: three.js, comparing exactly, still shows frame f − 1 there. Blender
-    # rounds to within 0.01 frame and is not affected. That is the file's fault, not
-    # the consumer's: every other pose must match, and those must show frame f − 1.
-    expected = plan.expected.copy()
-    expected[late] = plan.expected[plan.previous[late]]
-    _check(plan, "three.js", rest, poses, expected)
-    times = [f"{p.clip_id}@{p.time:.6g}" for p, x in zip(plan.poses, late, strict=True) if x]
-    pytest.xfail(f"{late.sum()} frame-clip STEP keys of {plan.folder} are stored after "
-                 f"f/fps (float32 rounded up), so frame f − 1 shows there: {times[:6]}")
+    # A STEP key stored a hair after f/fps (float32 rounded up) would not be reached at
+    # t = f/fps: three.js compares exactly and would still show frame f − 1 there.
+    late = [f"{p.clip_id}@{p.time:.6g}" for p, x in zip(plan.poses, plan.late_key, strict=True) if x]
+    assert not late, f"stepped keys stored after their frame time: {late[:6]}"
+    _check(plan, "three.js", rest, poses)

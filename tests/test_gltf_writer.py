@@ -421,10 +421,12 @@ def test_skeletal_animations(box: Scene, tmp_path: Path) -> None:
                                                                          "skeletal_0")
     assert ex["effective_loop"] is False
     times = glb_accessor(path, tree, walk["samplers"][0]["input"])[:, 0]
-    assert times[0] == 0 and times[-1] == np.float32(0.8)
+    # Key times are the float32 at or just before each exact time (never after it).
+    assert times[0] == 0 and times[-1] <= 0.8 and 0.8 - times[-1] < 1e-7
     assert np.all(np.diff(times) > 0)
     # Frames f/fps are all sampled, plus extra samples just before the late first keys.
-    assert set(np.float32(np.arange(9) / 10)) <= set(times)
+    gap = (np.arange(9) / 10)[:, None] - times.astype(np.float64)[None, :]
+    assert (((gap >= 0) & (gap < 1e-7)).any(axis=1)).all()
     assert len(times) > 9
     assert {s["interpolation"] for s in walk["samplers"]} == {"LINEAR"}
     joint_nodes = tree["skins"][0]["joints"]
@@ -453,7 +455,10 @@ def test_frame_clip_morph_targets(box: Scene, tmp_path: Path) -> None:
     sampler = wave["samplers"][wchan["sampler"]]
     assert sampler["interpolation"] == "STEP"
     times = glb_accessor(path, tree, sampler["input"])[:, 0]
-    np.testing.assert_array_equal(times, np.float32([0, 0.2, 0.4, 0.6]))
+    # Stepped keys must not land after f/fps: a player at exactly f/fps shows frame f.
+    exact = np.array([0, 0.2, 0.4, 0.6])
+    assert (times.astype(np.float64) <= exact).all()
+    assert (exact - times.astype(np.float64) < 1e-7).all()
     w = glb_accessor(path, tree, sampler["output"]).reshape(4, 3)
     # one-hot f at f/fps; the end sample at T holds the frame shown at T (non-looping: last)
     np.testing.assert_array_equal(w, [[1, 0, 0], [0, 1, 0], [0, 0, 1], [0, 0, 1]])

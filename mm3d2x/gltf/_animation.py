@@ -29,9 +29,19 @@ class MorphPlan:
     count: int
 
 
+def float32_times(times: np.ndarray) -> np.ndarray:
+    """Key times in float32, never later than the exact time: a player evaluating at
+    exactly f/fps must already see frame f (a stepped key rounded up would show f − 1)."""
+    exact = np.asarray(times, np.float64)
+    t32 = exact.astype(np.float32)
+    late = t32.astype(np.float64) > exact
+    t32[late] = np.nextafter(t32[late], np.float32(-np.inf))
+    return t32
+
+
 def strictly_increasing_times(times: np.ndarray, report: Report, name: str) -> np.ndarray:
     """Sample indices whose float32 times strictly increase (drops collapsed ones)."""
-    t32 = np.asarray(times, np.float64).astype(np.float32)
+    t32 = float32_times(times)
     if t32.size == 0:
         return np.zeros(0, dtype=np.int64)
     # A sample is kept when it exceeds every earlier one (dropped ones never raise
@@ -98,7 +108,7 @@ class AnimationWriter:
         bake = anim.bake_skeletal(self.scene, clip, legacy_loop=self.options.legacy_loop,
                                   report=self.report)
         keep = strictly_increasing_times(bake.times, self.report, clip.name)
-        times = np.asarray(bake.times, np.float64)[keep].astype(np.float32)
+        times = float32_times(np.asarray(bake.times, np.float64)[keep])
         samplers: list[dict[str, Any]] = []
         channels: list[dict[str, Any]] = []
         input_acc = self.b.add_accessor(times, min_max=True)
@@ -147,7 +157,7 @@ class AnimationWriter:
         bake = anim.bake_frame_clip(self.scene, clip, legacy_loop=self.options.legacy_loop,
                                     report=self.report)
         keep = strictly_increasing_times(bake.times, self.report, clip.name)
-        times = np.asarray(bake.times, np.float64)[keep].astype(np.float32)
+        times = float32_times(np.asarray(bake.times, np.float64)[keep])
         frames = np.asarray(bake.frames, np.int64)[keep]
         interpolation = "LINEAR" if self.options.vertex_anim == "linear" else "STEP"
         samplers: list[dict[str, Any]] = []
