@@ -61,9 +61,14 @@ def main() -> None:
     t_one = _best(lambda: anim.skeletal_world_matrices(scene, clip, times[:1]), repeat=10)
     print(f"  one pose per call: {t_one * 1e3:.2f} ms = {1 / t_one:,.0f} poses/s")
 
-    t_bake = _best(lambda: anim.bake_skeletal(scene, clip))
+    t_bake = _best(lambda: anim.bake_skeletal(scene, clip, subframe_tolerance=None))
     flag = "ok" if t_bake < 2.0 else "SLOWER THAN TARGET"
     print(f"  dense joint bake of all frames: {t_bake:.2f} s (target < 2 s: {flag})")
+    t_refined = _best(lambda: anim.bake_skeletal(scene, clip), repeat=1)
+    n_refined = anim.bake_skeletal(scene, clip).times.size
+    print(f"  dense bake with sub-frame samples (default, {anim.SUBFRAME_TOLERANCE:g} × "
+          f"diagonal between frames): {t_refined:.2f} s, {n_refined} samples of "
+          f"{clip.frame_count + 1} frames")
     t_sparse = _best(lambda: anim.bake_skeletal(scene, clip, sparse=True), repeat=1)
     n_sparse = anim.bake_skeletal(scene, clip, sparse=True).times.size
     print(f"  sparse joint bake (tolerance 1e-5 × diagonal): {t_sparse:.2f} s, "

@@ -748,3 +748,35 @@ def test_group_corner_normals_follow_a_rigid_pose() -> None:
     np.testing.assert_allclose(turned, corner_normals(posed).final, atol=2e-6)  # float32 flats
     rot = world[0, :3, :3]
     np.testing.assert_allclose(turned, rest_normals @ rot.T, atol=1e-12)
+
+
+def test_dense_bake_adds_subframe_samples_only_where_players_would_stray() -> None:
+    # A 170° turn between keys two frames apart: NLERP's uneven speed differs visibly
+    # from slerp between the per-frame samples.
+    scene = one_joint_scene()
+    clip = single_rotation_clip([0, 2], [0.0, 2.97], frame_count=3, fps=10.0)
+    scene.skeletal_clips = [clip]
+    frames_only = anim.bake_skeletal(scene, clip, subframe_tolerance=None)
+    np.testing.assert_allclose(frames_only.times, [0.0, 0.1, 0.2, 0.3])
+    bake = anim.bake_skeletal(scene, clip)
+    assert bake.times.size > frames_only.times.size
+    assert set(np.round(frames_only.times, 12)) <= set(np.round(bake.times, 12))
+    # Played back with slerp between samples, the vertex (1 unit from the joint) follows
+    # the program's motion to the sub-frame tolerance × diagonal, and did not before.
+    at = np.linspace(0.0, 0.3, 241)
+    exact = anim.skeletal_local_pose(scene, clip, at).rotations[:, 0]
+
+    def played_error(b: anim.SkeletalBake) -> float:
+        pose = anim.LocalPose(b.translations, b.rotations)
+        got = anim.interpolate_samples(b.times, pose, at).rotations[:, 0]
+        v_exact = anim.quat_to_matrix(exact) @ np.array([1.0, 0, 0])
+        v_got = anim.quat_to_matrix(got) @ np.array([1.0, 0, 0])
+        return float(np.linalg.norm(v_exact - v_got, axis=-1).max())
+
+    limit = anim.SUBFRAME_TOLERANCE * anim.rest_bbox_diagonal(scene)
+    assert played_error(frames_only) > 10 * limit
+    assert played_error(bake) <= limit
+    # A gentle clip gets no extra samples.
+    calm = single_rotation_clip([0, 2], [0.0, 0.01], frame_count=3, fps=10.0)
+    scene.skeletal_clips.append(calm)
+    np.testing.assert_allclose(anim.bake_skeletal(scene, calm).times, [0.0, 0.1, 0.2, 0.3])

@@ -44,15 +44,11 @@ CLIP_SAMPLES = ["cal3d_cally", "md2_faerie", "md3_teleporter", "mm3d_model_equal
 #: float32 storage (positions, keys, inverse bind matrices) and the consumer's float32
 #: maths separate them. Relative to the rest bounding-box diagonal.
 FRAME_TOLERANCE = 1e-5
-#: Between frames the file's LINEAR samplers interpolate the per-frame samples (three.js:
-#: lerp + slerp at half-way; Blender: per-component lerp of the quaternion, normalised),
-#: while the program interpolates its own keys by NLERP. Where keys are one frame apart
-#: the two agree at half-way (slerp and NLERP meet at the midpoint), but sparse keys put
-#: the mid-frame at another fraction of a longer key interval, and NLERP's uneven speed
-#: then shows. Both paths run between the same two frame poses, so the gap is a fraction
-#: of how far the model moves in that frame: allowed 10 % of the largest vertex step
-#: (measured: under 4 %, on a joint turning 45° a frame).
-MID_FRAME_STEP_FRACTION = 0.1
+#: Between frames the file's LINEAR samplers interpolate its samples (three.js: slerp;
+#: Blender: per-component lerp of the quaternion, normalised), while the program NLERPs
+#: its own keys, which can lie several frames apart. The bake adds samples inside a
+#: frame where that would stray more than this (× diagonal); the test holds it to it.
+MID_FRAME_TOLERANCE = 1e-3
 
 
 @dataclass
@@ -111,7 +107,6 @@ def _plan(folder: str, tmp: Path) -> Plan:
     assert clips, f"{folder} has no clips"
     assert set(index_of) == set(clips), f"{folder}: animations {sorted(map(str, index_of))}"
     poses: list[Pose] = []
-    neighbours: list[tuple[int, int]] = []  # the frame poses on either side of a mid-frame
     previous: list[int] = []
     late_key: list[bool] = []
     for clip_id, clip in clips.items():
@@ -127,7 +122,6 @@ def _plan(folder: str, tmp: Path) -> Plan:
             previous += [-1] * count
             late_key += [False] * count
             poses += [Pose(a, clip_id, (f + 0.5) / fps, True) for f in range(count - 1)]
-            neighbours += [(first + f, first + f + 1) for f in range(count - 1)]
             previous += [-1] * (count - 1)
             late_key += [False] * (count - 1)
     expected = np.stack([anim.vertex_positions(scene, p.clip_id, p.time) for p in poses])
@@ -135,10 +129,7 @@ def _plan(folder: str, tmp: Path) -> Plan:
     diagonal = anim.rest_bbox_diagonal(scene)
     limits = np.full(len(poses), FRAME_TOLERANCE * diagonal)
     mid = np.array([p.mid_frame for p in poses])
-    if neighbours:
-        before, after = np.array(neighbours).T
-        step = np.linalg.norm(expected[after] - expected[before], axis=-1).max(axis=1)
-        limits[mid] += MID_FRAME_STEP_FRACTION * step
+    limits[mid] = MID_FRAME_TOLERANCE * diagonal
     return Plan(folder, scene, glb, poses, expected, used, diagonal, limits,
                 np.array(previous), np.array(late_key))
 

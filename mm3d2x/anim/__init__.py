@@ -11,6 +11,7 @@ at once.
 from __future__ import annotations
 
 from .bake import (
+    SUBFRAME_TOLERANCE,
     FrameBake,
     SkeletalBake,
     bake_frame_clip,
@@ -62,6 +63,7 @@ from .skinning import (
 )
 
 __all__ = [
+    "SUBFRAME_TOLERANCE",
     "FALLBACK_FRAME_FPS",
     "FALLBACK_SKELETAL_FPS",
     "FRAME_EPSILON",

@@ -4,13 +4,18 @@ Sparse bakes keep key times (plus 0, the end and the first-key jump samples) and
 frame samples until linear-translation / slerp-rotation playback of the samples stays
 within ``tolerance × rest-bbox diagonal`` of the exact pose at every frame time. The
 error is measured on the skinning matrices: for each joint, how far the corners of the
-rest bounding box (vertices, points and joints) move between the exact and the
-interpolated ``world · bind⁻¹``. A skinned vertex is a weighted mean of such images of
-a point inside that box, so this bounds the error of every vertex and point.
+box around what it moves (its influenced vertices and points, its rest position) move
+between the exact and the interpolated ``world · bind⁻¹``. A skinned vertex is a
+weighted mean of such images, so this bounds the error of every vertex and point.
+
+Dense bakes also get samples inside frame intervals where players' slerp between
+frames would stray from the program's NLERP between keys by more than
+``SUBFRAME_TOLERANCE`` × diagonal, measured the same way.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -28,6 +33,15 @@ from .skinning import pose_points, rest_point_matrices
 JUMP_FRACTION = 1e-3
 #: Safety cap on refinement passes of a sparse bake (each adds ≥ 1 sample).
 _MAX_REFINE_PASSES = 100_000
+#: Between frames, how far (× rest bbox diagonal, bounded via the bbox corners) a
+#: player's interpolation may stray from the program's motion before samples are added.
+SUBFRAME_TOLERANCE = 1e-3
+#: Sub-frame refinement: at most this many halvings of a frame interval.
+_MAX_SUBFRAME_PASSES = 4
+#: Per-sample rotation steps (radians) too small to need sub-frame samples.
+_SMALL_TURN = 0.01
+#: Sample intervals shorter than this many frames are first-key jumps.
+_JUMP_INTERVAL_FRAMES = 0.01
 
 
 @dataclass
@@ -104,9 +118,14 @@ def bake_skeletal(
     sparse: bool = False,
     tolerance: float = 1e-5,
     report: Report | None = None,
+    subframe_tolerance: float | None = SUBFRAME_TOLERANCE,
 ) -> SkeletalBake:
     """Sample a skeletal clip at every frame plus the end (dense), or at key times
-    with samples added where interpolation strays > tolerance × bbox (sparse)."""
+    with samples added where interpolation strays > tolerance × bbox (sparse).
+
+    Dense bakes also get samples inside frame intervals where a player's slerp between
+    frames would stray more than ``subframe_tolerance`` × bbox from the program's own
+    motion (None: frames only)."""
     fps = clip_fps(clip, report)
     count = max(int(clip.frame_count), 0)
     loop = effective_loop(scene, clip, legacy_loop=legacy_loop)
@@ -119,6 +138,9 @@ def bake_skeletal(
                                  fps, tolerance)
         candidates = candidates[keep]
         pose = LocalPose(pose.translations[keep], pose.rotations[keep])
+    elif count > 0 and scene.joints and subframe_tolerance is not None:
+        candidates, pose = _refine_between_samples(scene, clip, candidates, pose, fps,
+                                                   subframe_tolerance, legacy_loop)
     world = local_to_world(scene, pose)
     joints = animated_joints(scene)
     return SkeletalBake(
@@ -172,6 +194,97 @@ def interpolate_samples(
     return LocalPose(trans, rot)
 
 
+class _PoseError:
+    """How far playback of a pose strays from the exact pose, bounded per joint: the
+    largest displacement a joint's skinning-matrix error gives a corner of the box
+    around what that joint moves (the vertices and points it influences, and its own
+    rest position). A skinned vertex is a weighted mean of such images, so this bounds
+    the error of every vertex and point."""
+
+    def __init__(self, scene: Scene, tolerance: float) -> None:
+        self.limit = tolerance * rest_bbox_diagonal(scene)
+        self.parents = joint_parents(scene)
+        rest = rest_world_matrices(scene)
+        self.inv_bind = rigid_inverse(rest)
+        self.corners = _joint_boxes(scene, rest[:, :3, 3])  # (J, 4, 8)
+
+    def skinning(self, pose: LocalPose) -> np.ndarray:
+        local = compose_matrix(pose.translations, pose.rotations)
+        return compose_hierarchy(self.parents, local) @ self.inv_bind
+
+    def between(self, exact: np.ndarray, played: np.ndarray) -> np.ndarray:
+        """(n,) errors of (n, J, 4, 4) skinning matrices against exact ones."""
+        moved = (played - exact)[..., :3, :] @ self.corners  # (n, J, 3, 8)
+        return np.sqrt(np.einsum("njac,njac->njc", moved, moved)).max(axis=(1, 2))
+
+
+def _joint_boxes(scene: Scene, joint_positions: np.ndarray) -> np.ndarray:
+    """(J, 4, 8) homogeneous corners of the box around each joint's rest position and
+    the rest positions of the vertices and points it influences."""
+    count = joint_positions.shape[0]
+    lo, hi = joint_positions.copy(), joint_positions.copy()
+    for influences, where in ((scene.vertex_influences, np.asarray(scene.positions)),
+                              (scene.point_influences, rest_point_matrices(scene)[:, :3, 3])):
+        joints = np.asarray(influences.joints, dtype=np.int64)
+        if joints.shape[0] != where.shape[0] or joints.size == 0:
+            continue
+        valid = (joints >= 0) & (joints < count)
+        rows = np.nonzero(valid)[0]
+        np.minimum.at(lo, joints[valid], where[rows])
+        np.maximum.at(hi, joints[valid], where[rows])
+    sel = (np.arange(8)[:, None] >> np.arange(3)[None, :]) & 1  # (8, 3)
+    corners = np.where(sel[None] == 1, hi[:, None, :], lo[:, None, :])  # (J, 8, 3)
+    return np.concatenate([corners, np.ones((count, 8, 1))], axis=2).transpose(0, 2, 1)
+
+
+def _refine_between_samples(
+    scene: Scene,
+    clip: SkeletalClip,
+    times: np.ndarray,
+    pose: LocalPose,
+    fps: float,
+    tolerance: float,
+    legacy_loop: bool,
+) -> tuple[np.ndarray, LocalPose]:
+    """Add samples inside frame intervals where players' slerp between per-frame samples
+    strays from the program's NLERP between keys (fast turns over keys several frames
+    apart). Checked at a quarter, half and three quarters of each interval; the worst
+    failing point of an interval becomes a sample, and the halves are checked again."""
+    err = _PoseError(scene, tolerance)
+    fractions = np.array([0.25, 0.5, 0.75])
+    # Intervals shorter than this are the first-key jumps: steps, not motion.
+    min_span = _JUMP_INTERVAL_FRAMES / fps
+    # Translations are linear in both; only rotation steps can bend differently. A step
+    # below _SMALL_TURN radians on every joint strays by far less than any tolerance
+    # (the gap between the two curves shrinks with the square of the step).
+    cos_half = np.abs(np.sum(pose.rotations[1:] * pose.rotations[:-1], axis=-1)).min(axis=1)
+    check = cos_half < math.cos(_SMALL_TURN / 2)
+    for _ in range(_MAX_SUBFRAME_PASSES):
+        span = np.diff(times)
+        rows = np.flatnonzero(check & (span > min_span))
+        if rows.size == 0:
+            break
+        at = (times[rows, None] + span[rows, None] * fractions).ravel()
+        exact = err.skinning(skeletal_local_pose(scene, clip, at, legacy_loop=legacy_loop))
+        played = err.skinning(interpolate_samples(times, pose, at))
+        error = err.between(exact, played).reshape(rows.size, fractions.size)
+        bad = error.max(axis=1) > err.limit
+        if not bad.any():
+            break
+        new_times = at.reshape(rows.size, fractions.size)[bad, error[bad].argmax(axis=1)]
+        new_pose = skeletal_local_pose(scene, clip, new_times, legacy_loop=legacy_loop)
+        order = np.argsort(np.concatenate([times, new_times]), kind="stable")
+        is_new = order >= times.shape[0]
+        times = np.concatenate([times, new_times])[order]
+        pose = LocalPose(
+            np.concatenate([pose.translations, new_pose.translations])[order],
+            np.concatenate([pose.rotations, new_pose.rotations])[order],
+        )
+        # Only the two halves of each split interval need another look.
+        check = is_new[1:] | is_new[:-1]
+    return times, pose
+
+
 def _sparse_selection(
     scene: Scene,
     clip: SkeletalClip,
@@ -183,15 +296,10 @@ def _sparse_selection(
     tolerance: float,
 ) -> np.ndarray:
     """Boolean mask over ``candidates`` of the samples a sparse bake keeps."""
-    limit = tolerance * rest_bbox_diagonal(scene)
-    corners = np.append(rest_bbox_corners(scene), np.ones((8, 1)), axis=1)  # (8, 4)
-    parents = joint_parents(scene)
-    inv_bind = rigid_inverse(rest_world_matrices(scene))
-
+    err = _PoseError(scene, tolerance)
+    limit = err.limit
     check_idx = np.searchsorted(candidates, check)
-    exact_pose = LocalPose(pose.translations[check_idx], pose.rotations[check_idx])
-    exact = compose_hierarchy(parents, compose_matrix(exact_pose.translations,
-                                                      exact_pose.rotations)) @ inv_bind
+    exact = err.skinning(LocalPose(pose.translations[check_idx], pose.rotations[check_idx]))
 
     key_frames = []
     for kind in ("rotation", "translation"):
@@ -207,10 +315,7 @@ def _sparse_selection(
         played = interpolate_samples(candidates[idx],
                                      LocalPose(pose.translations[idx], pose.rotations[idx]),
                                      check[rows])
-        approx = compose_hierarchy(parents, compose_matrix(played.translations,
-                                                           played.rotations)) @ inv_bind
-        moved = np.einsum("njab,cb->njca", (approx - exact[rows])[..., :3, :], corners)
-        return np.linalg.norm(moved, axis=-1).max(axis=(1, 2))
+        return err.between(exact[rows], err.skinning(played))
 
     error = errors_at(np.arange(check.shape[0]))
     for _ in range(_MAX_REFINE_PASSES):
