@@ -62,14 +62,17 @@ class InfluenceKind(IntEnum):
 
 @dataclass
 class Texture:
-    """An image file a material uses.
+    """An image a material uses.
 
     ``path`` is the text as stored by the source (MM3D: relative, ``\\`` separated);
     ``resolved`` is the file found on disk for it, or ``None`` when missing.
+    ``data`` holds the image's bytes when the source carries the image inside itself
+    (a .glb buffer, a data URI, a .usdz package) rather than as a file of its own.
     """
 
     path: str
     resolved: Path | None = None
+    data: bytes | None = None
 
 
 @dataclass
