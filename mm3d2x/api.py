@@ -111,7 +111,7 @@ def write(
             scene.select_clips(opts.clips)
         except KeyError as exc:
             raise UsageError(f"{exc.args[0]} (see 'mm3d2x info' for the clip list)") from exc
-    if backend.__name__ != f"{__package__}.mm3d":  # MM3D keeps the stored bits as they are
+    if Path(target).suffix.lower() != ".mm3d":  # MM3D keeps the stored loop bits as they are
         from .anim import report_loop_mode
 
         report_loop_mode(scene, report, legacy_loop=opts.legacy_loop)

@@ -11,7 +11,7 @@ from typing import Any
 
 from . import anim
 from .report import Report
-from .scene import MaterialShading, Scene
+from .scene import MaterialShading, Scene, SkeletalClip
 
 INFO_SCHEMA = 1
 
@@ -53,7 +53,9 @@ def describe(scene: Scene, report: Report, *, legacy_loop: bool = True) -> dict[
     declared = scene.source.declared_counts
     counts = {k: int(declared.get(k, actual[k])) if declared else actual[k] for k in _COUNT_KEYS}
     scratch = Report(file=report.file)  # evaluator notes (fps fallbacks...) for this listing
-    parents = anim.joint_parents(scene, scratch) if scene.joints else []
+    parents: list[int] = (
+        [int(p) for p in anim.joint_parents(scene, scratch)] if scene.joints else []
+    )
     joints = [
         {
             "index": i,
@@ -78,7 +80,7 @@ def describe(scene: Scene, report: Report, *, legacy_loop: bool = True) -> dict[
             "loop": bool(clip.loop),
             "effective_loop": anim.effective_loop(scene, clip, legacy_loop=legacy_loop),
         }
-        if clip.kind == "skeletal":
+        if isinstance(clip, SkeletalClip):
             entry["rotation_keys"] = sum(len(k.rotation) for k in clip.keys.values())
             entry["translation_keys"] = sum(len(k.translation) for k in clip.keys.values())
             entry["animated_joints"] = sorted(int(j) for j in clip.keys)

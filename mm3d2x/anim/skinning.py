@@ -107,7 +107,7 @@ def skin_corner_normals(scene: Scene, world: np.ndarray, normals: np.ndarray) ->
     blend = vert_blend[:, corner_vertices].reshape(n, -1, 3, 3, 3)
     turned = np.einsum("ntcab,tcb->ntca", blend, normals)
     length = np.linalg.norm(turned, axis=-1, keepdims=True)
-    has_inf = valid.any(axis=1)[corner_vertices].reshape(-1, 3)
+    has_inf = np.asarray(valid.any(axis=1))[corner_vertices].reshape(-1, 3)
     keep = (~has_inf)[None, ..., None] | (length <= 1e-12)
     out = np.where(keep, out, turned / np.where(length > 0.0, length, 1.0))
     return out[0] if single else out

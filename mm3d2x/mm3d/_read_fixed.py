@@ -39,7 +39,7 @@ def read_triangles(ctx: ReadContext, entry: Entry, vertex_count: int
     """Vertex indices (T, 3) and flags (T,); an index past the vertices is an error."""
     recs = read_records(ctx, entry, L.TRIANGLE_DTYPE)
     tris = recs.array["v"].astype(np.int64)
-    bad = (tris >= vertex_count).any(axis=1)
+    bad = np.asarray((tris >= vertex_count).any(axis=1))
     if bad.any():
         i = _first_bad(bad)
         raise ctx.corrupt(f"triangle {i} uses vertex {int(tris[i].max())} but there are "

@@ -35,7 +35,7 @@ class Records:
 def _strided(dtype: np.dtype, itemsize: int) -> np.dtype:
     """``dtype`` with its fields at the same offsets but a larger record stride."""
     names = list(dtype.names or ())
-    return np.dtype({
+    return np.dtype({  # type: ignore[call-overload]
         "names": names,
         "formats": [dtype.fields[n][0] for n in names],  # type: ignore[index]
         "offsets": [dtype.fields[n][1] for n in names],  # type: ignore[index]

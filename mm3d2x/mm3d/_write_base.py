@@ -4,7 +4,7 @@ arrays, f32 conversion and the two section layouts (spec §1.3, §1.4)."""
 from __future__ import annotations
 
 import struct
-from collections.abc import Iterable
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -165,10 +165,10 @@ def indices(ctx: Ctx, values: np.ndarray, bound: int, what: str, section: str,
 def byte_view(array: np.ndarray, dtype: str | np.dtype | None = None) -> memoryview:
     """The bytes of an array (converted to ``dtype`` first) without copying them."""
     flat = np.ascontiguousarray(array, dtype).reshape(-1)
-    return memoryview(flat.view(np.uint8))
+    return memoryview(flat.view(np.uint8).data)
 
 
-def type_a(code: int, elements: list[bytes | tuple[bytes | memoryview, ...]]) -> Section:
+def type_a(code: int, elements: Sequence[bytes | tuple[bytes | memoryview, ...]]) -> Section:
     """Type A: flags, count, then every element preceded by its u32 size. An element
     may be given as a tuple of pieces."""
     parts: list[bytes | memoryview] = [_HEADER_A.pack(0, len(elements))]

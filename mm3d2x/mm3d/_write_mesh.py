@@ -274,9 +274,10 @@ def canvas_backgrounds(ctx: Ctx, scene: Scene) -> list[Section]:
         by_view[int(bg.view)] = bg
     elements = []
     for view in range(_CANVAS_VIEWS):
-        bg = by_view.get(view)
-        if bg is None or not bg.path:
+        found = by_view.get(view)
+        if found is None or not found.path:
             continue
+        bg = found
         center = np.asarray(bg.center, dtype=np.float64).ravel()
         if center.shape != (3,):
             raise ctx.fail(sec, f"background for view {view}: centre must have 3 values")
