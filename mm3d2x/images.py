@@ -1,17 +1,21 @@
 """Texture images prepared for export: PNG and JPEG files pass through byte for byte,
 every other format Pillow reads (TGA, PCX, BMP, …) is re-encoded once as PNG.
 
-Both the glTF and the USD backend embed or copy what :func:`load_export_image` returns.
+Both the glTF and the USD backend embed or copy what :func:`texture_image` returns: the
+texture's file on disk (:func:`load_export_image`) or, for images the source carried
+inside itself, its bytes (:func:`export_image_from_bytes`).
 """
 
 from __future__ import annotations
 
+import hashlib
 import io
 import threading
 from dataclasses import dataclass
 from pathlib import Path
 
 from .report import FormatError
+from .scene import Texture
 
 _PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 _JPEG_MAGIC = b"\xff\xd8\xff"
@@ -36,6 +40,7 @@ class ExportImage:
 
 
 _cache: dict[tuple[str, int, int], ExportImage] = {}
+_bytes_cache: dict[str, ExportImage] = {}
 _cache_lock = threading.Lock()
 
 
@@ -63,6 +68,43 @@ def load_export_image(path: Path) -> ExportImage:
     with _cache_lock:
         _cache[key] = image
     return image
+
+
+def export_image_from_bytes(data: bytes, name: str) -> ExportImage:
+    """The export form of encoded image bytes (cached by content hash); ``name`` only
+    names the image in diagnostics.
+
+    Raises :class:`ImageError` when the bytes cannot be decoded.
+    """
+    raw = bytes(data)
+    key = hashlib.sha256(raw).hexdigest()
+    with _cache_lock:
+        hit = _bytes_cache.get(key)
+    if hit is not None:
+        return hit
+    image = _convert(raw, name)
+    with _cache_lock:
+        _bytes_cache[key] = image
+    return image
+
+
+def texture_image(texture: Texture) -> ExportImage | None:
+    """The export form of a scene texture: its file on disk when there is one, else the
+    bytes the source carried; ``None`` when it has neither.
+
+    Raises :class:`ImageError` when what there is cannot be decoded (a broken file
+    falls back to carried bytes when the texture has them).
+    """
+    resolved = Path(texture.resolved) if texture.resolved is not None else None
+    if resolved is not None and resolved.is_file():
+        try:
+            return load_export_image(resolved)
+        except ImageError:
+            if texture.data is None:
+                raise
+    if texture.data is not None:
+        return export_image_from_bytes(texture.data, texture.path or "<embedded image>")
+    return None
 
 
 def _convert(raw: bytes, name: str) -> ExportImage:

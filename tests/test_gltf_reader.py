@@ -198,10 +198,12 @@ def test_morph_animation_becomes_a_frame_clip(read_foreign: dict) -> None:
 
 
 def test_reports_what_is_dropped(read_foreign: dict) -> None:
-    _scene, report = read_foreign["CesiumMan.glb"]
-    assert report.has("gltf.embedded_images")
-    scene, _ = read_foreign["CesiumMan.glb"]
+    scene, report = read_foreign["CesiumMan.glb"]
+    assert not report.has("gltf.embedded_images")  # the image is carried, not dropped
     assert scene.textures and scene.textures[0].path.endswith(".jpg")
+    data = GltfData(foreign("CesiumMan.glb"))  # pygltflib's reading, independent of ours
+    (image,) = data.g.images
+    assert scene.textures[0].data == data.view(image.bufferView)
     assert all(e.severity != "error" for e in report)
 
 

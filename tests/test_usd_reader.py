@@ -3,6 +3,7 @@ triangulation, transforms, materials, bad input."""
 
 from __future__ import annotations
 
+import zipfile
 from pathlib import Path
 
 import numpy as np
@@ -97,8 +98,9 @@ def test_vertex_uvs_and_packaged_texture() -> None:
     indices = np.asarray(mesh.GetFaceVertexIndicesAttr().Get()).reshape(-1, 3)
     assert np.allclose(scene.uvs, st[indices])  # vertex interpolation, no flip
     (texture,) = scene.textures
-    assert texture.path.endswith(".jpg") and texture.resolved is not None
-    assert texture.resolved.read_bytes()[:3] == b"\xff\xd8\xff"
+    assert texture.path.endswith(".jpg") and texture.resolved is None
+    with zipfile.ZipFile(path) as package:  # the bytes the package holds, read by zipfile
+        assert texture.data == package.read(texture.path)
     assert scene.materials[0].texture == 0
 
 

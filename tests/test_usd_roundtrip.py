@@ -26,6 +26,7 @@ NOT_COMPARED_AS_IS = (
     "source",  # the read-back scene comes from the USD file
     "editor",  # editor state is not exported
     "textures.resolved",  # the copy beside the layer
+    "textures.data",  # a .usdz carries the image's bytes instead of a file
     "vertex_influences",  # written normalised (compared as effective weights)
     "joints.rotation",  # any Euler triple of the same rest matrix (compared as matrices)
     "groups.triangles",  # overlaps resolve to the last group (compared per triangle)

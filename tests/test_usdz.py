@@ -179,6 +179,6 @@ def test_usdz_reads_back(tmp_path: Path, arkit: bool, layout: str) -> None:
     back = read_scene(path.read_bytes(), options=Options(), report=Report())
     assert_same_model(scene, back)
     (texture,) = back.textures
-    assert texture.resolved is not None
-    assert texture.resolved.read_bytes() == (tmp_path / "skin.png").read_bytes()
+    assert texture.resolved is None  # inside the package, no file of its own
+    assert texture.data == (tmp_path / "skin.png").read_bytes()
     assert np.array_equal(back.positions, scene.positions)

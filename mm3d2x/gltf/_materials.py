@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import hashlib
 import math
 import urllib.parse
 from dataclasses import dataclass, field
@@ -10,7 +11,7 @@ from typing import Any
 
 import numpy as np
 
-from ..images import ExportImage, ImageError, load_export_image
+from ..images import ExportImage, ImageError, texture_image
 from ..naming import gltf_safe_name, unique_file_names, unique_names
 from ..report import Report
 from ..scene import Material, MaterialShading, Scene, default_material
@@ -156,20 +157,20 @@ class MaterialWriter:
             return self._images[index]
         tex = self.scene.textures[index]
         result: tuple[int, ExportImage] | None = None
-        if tex.resolved is None:
-            self.report.warn("gltf.texture_missing",
-                             f"texture {tex.path!r} not found; its materials are written "
-                             "without a texture")
+        try:
+            image = texture_image(tex)
+        except ImageError as exc:
+            self.report.warn("gltf.texture_unreadable",
+                             f"texture {tex.path!r} cannot be used ({exc.reason}); "
+                             "written without it")
         else:
-            try:
-                image = load_export_image(Path(tex.resolved))
-            except ImageError as exc:
-                self.report.warn("gltf.texture_unreadable",
-                                 f"texture {tex.path!r} cannot be used ({exc.reason}); "
-                                 "written without it")
+            if image is None:
+                self.report.warn("gltf.texture_missing",
+                                 f"texture {tex.path!r} not found; its materials are written "
+                                 "without a texture")
             else:
-                # Textures naming the same file share one image.
-                key = str(Path(tex.resolved).resolve())
+                # Textures naming the same file (or carrying the same bytes) share one image.
+                key = _image_key(tex.resolved, image)
                 if key not in self._image_of_file:
                     self._image_of_file[key] = self._add_image(index, image)
                 result = (self._image_of_file[key], image)
@@ -189,3 +190,9 @@ class MaterialWriter:
             self.files.files[file_name] = image.data
             entry["uri"] = urllib.parse.quote(file_name)
         return self.b.add("images", entry)
+
+
+def _image_key(resolved: Path | None, image: ExportImage) -> str:
+    if resolved is not None and Path(resolved).is_file():
+        return "file:" + str(Path(resolved).resolve())
+    return "data:" + hashlib.sha256(image.data).hexdigest()

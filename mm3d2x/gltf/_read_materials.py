@@ -9,18 +9,35 @@ import numpy as np
 from ..naming import file_safe_name
 from ..scene import Material, MaterialShading, Texture
 from ..textures import resolve_texture
+from ._document import GltfFormatError
 from ._materials import CLAMP_TO_EDGE, DEFAULT_MATERIAL_EXTRA, shininess_from_roughness
 from ._read_base import ReaderBase
+
+_SUFFIX_OF_MIME = {"image/png": ".png", "image/jpeg": ".jpg"}
+
+
+def _data_uri_mime(uri: object) -> str:
+    if isinstance(uri, str) and uri.startswith("data:"):
+        return uri[5:].partition(",")[0].split(";", 1)[0]
+    return ""
+
+
+def _sniffed_suffix(data: bytes | None) -> str:
+    if data and data.startswith(b"\x89PNG"):
+        return ".png"
+    if data and data.startswith(b"\xff\xd8\xff"):
+        return ".jpg"
+    return ""
 
 
 class MaterialsPart(ReaderBase):
     """Materials and their textures."""
 
     def _textures(self) -> tuple[list[Texture], dict[int, int]]:
-        """One scene texture per glTF image (external files resolved like MM3D paths)."""
+        """One scene texture per glTF image: external files resolved like MM3D paths,
+        images inside the asset carried as bytes."""
         textures: list[Texture] = []
         index_of: dict[int, int] = {}
-        embedded = 0
         for i, img in enumerate(self.doc.items("images")):
             uri = img.get("uri")
             if isinstance(uri, str) and not uri.startswith("data:"):
@@ -31,19 +48,26 @@ class MaterialsPart(ReaderBase):
                                      section=f"images[{i}]")
                 textures.append(Texture(stored, resolved))
             else:
-                embedded += 1
-                suffix = {"image/png": ".png", "image/jpeg": ".jpg"}.get(
-                    str(img.get("mimeType")), "")
-                stem = file_safe_name(str(img.get("name") or ""), f"image_{i}")
-                if suffix and not stem.lower().endswith(suffix):
-                    stem += suffix
-                textures.append(Texture(stem, None))
+                textures.append(self._embedded_texture(i, img))
             index_of[i] = len(textures) - 1
-        if embedded:
-            self.report.info("gltf.embedded_images",
-                             f"{embedded} embedded image(s): MM3D refers to image files, so "
-                             "these textures are kept by name only (not resolved)")
         return textures, index_of
+
+    def _embedded_texture(self, i: int, img: dict) -> Texture:
+        """A texture carrying the bytes of an image held in a buffer or a data URI, named
+        by the image's name with the suffix of its type."""
+        try:
+            data, _ = self.doc.image_bytes(i)
+        except GltfFormatError as exc:
+            self.report.warn("gltf.image_unreadable",
+                             f"embedded image cannot be read ({exc.reason})",
+                             section=f"images[{i}]")
+            data = None
+        mime = str(img.get("mimeType") or _data_uri_mime(img.get("uri")))
+        suffix = _SUFFIX_OF_MIME.get(mime) or _sniffed_suffix(data)
+        stem = file_safe_name(str(img.get("name") or ""), f"image_{i}")
+        if suffix and not stem.lower().endswith(suffix):
+            stem += suffix
+        return Texture(stem, None, data or None)
 
     def _materials(self, texture_of_image: dict[int, int]
                    ) -> tuple[list[Material], set[int], dict[int, int]]:

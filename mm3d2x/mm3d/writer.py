@@ -25,6 +25,7 @@ from . import _write_mesh as mesh
 from . import _write_rig as rig
 from . import layout as L
 from ._write_base import Ctx, Section, UnwritableSceneError
+from ._write_images import carried_images, with_image_paths
 
 __all__ = ["UnwritableSceneError", "encode_mm3d", "write_mm3d"]
 
@@ -79,12 +80,24 @@ def encode_mm3d(scene: Scene, report: Report | None = None, *,
 
 
 def write_mm3d(scene: Scene, path: Path | str, report: Report | None = None) -> None:
-    """Encode ``scene`` as MM3D 1.7 and write it to ``path`` atomically (the file
-    appears complete or not at all)."""
+    """Encode ``scene`` as MM3D 1.7 and write it to ``path`` atomically.
+
+    Textures whose image the scene carries as bytes (and no file on disk) are written
+    as image files beside the model and stored as ``.\\NAME``; the model and its images
+    appear together, complete, or not at all.
+    """
     target = Path(path)
-    data = encode_mm3d(scene, report, base_dir=target.parent, file=str(target))
+    ctx = Ctx(report, str(target))
+    images = carried_images(ctx, scene, target)
+    data = encode_mm3d(with_image_paths(scene, images), report, base_dir=target.parent,
+                       file=str(target))
     with staged_output(target) as staging:
         staging.write_bytes(target.name, data)
+        for image in images:
+            staging.write_bytes(image.file_name, image.data)
+    if images:
+        ctx.info("mm3d-images-written", "images the source carried written beside the "
+                 "model: " + ", ".join(i.file_name for i in images), "external textures")
 
 
 def _assemble(ctx: Ctx, sections: list[Section]) -> bytes:

@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 from pxr import Gf, Sdf, Usd, UsdShade
 
-from ..images import ExportImage, load_export_image
+from ..images import ExportImage, texture_image
 from ..report import MM3DError, Report
 from ..scene import Material, MaterialShading, Scene, default_material
 from ._names import prim_names
@@ -50,7 +50,8 @@ def roughness_to_shininess(roughness: float) -> float:
 
 
 def collect_textures(scene: Scene, report: Report) -> dict[int, TextureFile]:
-    """Load every texture a textured material uses; missing ones are reported and left
+    """Load every texture a textured material uses (its file, else the bytes the source
+    carried); missing ones are reported and left
     out (their materials are written untextured)."""
     wanted = sorted(
         {
@@ -64,15 +65,17 @@ def collect_textures(scene: Scene, report: Report) -> dict[int, TextureFile]:
     loaded: dict[int, ExportImage] = {}
     for index in wanted:
         tex = scene.textures[index]
-        if tex.resolved is None or not Path(tex.resolved).is_file():
-            report.warn("usd-texture-missing",
-                        f"texture {tex.path!r} not found; its materials are written untextured")
-            continue
         try:
-            loaded[index] = load_export_image(Path(tex.resolved))
+            image = texture_image(tex)
         except (MM3DError, OSError, ValueError) as exc:
             report.warn("usd-texture-unreadable",
                         f"texture {tex.path!r} cannot be read ({exc}); written untextured")
+            continue
+        if image is None:
+            report.warn("usd-texture-missing",
+                        f"texture {tex.path!r} not found; its materials are written untextured")
+            continue
+        loaded[index] = image
     stems = [Path(scene.textures[i].path.replace("\\", "/")).stem or "texture" for i in loaded]
     names = prim_names(stems)
     return {

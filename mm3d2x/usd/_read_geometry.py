@@ -2,16 +2,12 @@
 
 from __future__ import annotations
 
-import atexit
-import shutil
-import tempfile
-import zipfile
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-from pxr import Gf, Sdf, Usd, UsdGeom, UsdShade
+from pxr import Ar, Gf, Sdf, Usd, UsdGeom, UsdShade
 
 from ..report import Report
 from ..scene import Material, MaterialShading, Texture
@@ -78,40 +74,33 @@ def corner_uvs(mesh: UsdGeom.Mesh, corners: np.ndarray, face_of_tri: np.ndarray,
     return data[index]
 
 
-_extracted: list[Path] = []
-
-
-def _cleanup() -> None:
-    for folder in _extracted:
-        shutil.rmtree(folder, ignore_errors=True)
-
-
-atexit.register(_cleanup)
-
-
 def _resolve_asset(asset: Sdf.AssetPath | None, search_dir: Path,
-                   extra_dirs: Sequence[Path] = ()) -> tuple[str, Path | None]:
-    """The stored text of a texture asset and a file on disk holding it (images inside
-    a usdz are copied out to a private folder, removed at exit). Assets USD cannot
-    resolve are looked for like MM3D textures: ``search_dir``, then ``extra_dirs``."""
+                   extra_dirs: Sequence[Path] = ()) -> tuple[str, Path | None, bytes | None]:
+    """The stored text of a texture asset, a file on disk holding it, and its bytes when
+    USD resolves it to something that is no file of its own (an image inside a usdz),
+    read through USD's asset resolver. Assets USD cannot resolve are looked for like
+    MM3D textures: ``search_dir``, then ``extra_dirs``."""
     if asset is None:
-        return "", None
+        return "", None, None
     stored = asset.path
     resolved = asset.resolvedPath
-    if resolved and "[" in resolved and resolved.endswith("]"):
-        package, inner = resolved[:-1].split("[", 1)
-        try:
-            with zipfile.ZipFile(package) as zf:
-                folder = Path(tempfile.mkdtemp(prefix="mm3d2x-usdz-tex-"))
-                _extracted.append(folder)
-                target = folder / Path(inner).name
-                target.write_bytes(zf.read(inner))
-                return stored, target
-        except (OSError, KeyError, zipfile.BadZipFile):
-            return stored, None
     if resolved and Path(resolved).is_file():
-        return stored, Path(resolved)
-    return stored, resolve_texture(stored, search_dir, extra_dirs)
+        return stored, Path(resolved), None
+    if resolved:
+        data = _asset_bytes(resolved)
+        if data is not None:
+            return stored, None, data
+    return stored, resolve_texture(stored, search_dir, extra_dirs), None
+
+
+def _asset_bytes(resolved: str) -> bytes | None:
+    """The bytes of a resolved asset (``None`` when the resolver cannot open it)."""
+    try:
+        handle = Ar.GetResolver().OpenAsset(Ar.ResolvedPath(resolved))
+        data = bytes(handle.GetBuffer()) if handle else b""
+    except (RuntimeError, OSError):  # Tf.ErrorException: a package USD cannot read
+        return None
+    return data or None
 
 
 def _input_value(shader: UsdShade.Shader, name: str):  # type: ignore[no-untyped-def]
@@ -145,12 +134,12 @@ class MaterialReader:
             self._index[key] = self._convert(material)
         return self._index[key]
 
-    def _texture(self, stored: str, resolved: Path | None) -> int:
+    def _texture(self, stored: str, resolved: Path | None, data: bytes | None = None) -> int:
         key = stored or str(resolved)
         if key not in self._texture_index:
             self._texture_index[key] = len(self.textures)
-            self.textures.append(Texture(stored, resolved))
-            if resolved is None:
+            self.textures.append(Texture(stored, resolved, data))
+            if resolved is None and data is None:
                 self.report.warn("usd-texture-missing", f"texture {stored!r} not found")
         return self._texture_index[key]
 
@@ -165,12 +154,12 @@ class MaterialReader:
         clamp_s = clamp_t = False
         if texture_shader is not None and texture_shader.GetIdAttr().Get() == "UsdUVTexture":
             file_input = texture_shader.GetInput("file")
-            stored, resolved = _resolve_asset(file_input.Get() if file_input else None,
+            stored, resolved, data = _resolve_asset(file_input.Get() if file_input else None,
                                               self.search_dir, self.extra_dirs)
             if stored:
                 if isinstance(custom, dict) and custom.get("texturePath"):
                     stored = str(custom["texturePath"])
-                tex_index = self._texture(stored, resolved)
+                tex_index = self._texture(stored, resolved, data)
             wrap_s, _ = _input_value(texture_shader, "wrapS")
             wrap_t, _ = _input_value(texture_shader, "wrapT")
             clamp_s, clamp_t = wrap_s == "clamp", wrap_t == "clamp"
