@@ -18,7 +18,7 @@ import os
 from pathlib import Path
 
 from ..atomic import staged_output
-from ..report import Report
+from ..report import OutputError, Report
 from ..scene import Scene
 from ..textures import resolve_texture
 from . import _write_mesh as mesh
@@ -92,9 +92,13 @@ def write_mm3d(scene: Scene, path: Path | str, report: Report | None = None) -> 
     data = encode_mm3d(with_image_paths(scene, images), report, base_dir=target.parent,
                        file=str(target))
     with staged_output(target) as staging:
-        staging.write_bytes(target.name, data)
-        for image in images:
-            staging.write_bytes(image.file_name, image.data)
+        try:
+            staging.write_bytes(target.name, data)
+            for image in images:
+                staging.write_bytes(image.file_name, image.data)
+        except OSError as exc:
+            raise OutputError(f"cannot write output: {exc.strerror or exc}",
+                              file=str(target)) from exc
     if images:
         ctx.info("mm3d-images-written", "images the source carried written beside the "
                  "model: " + ", ".join(i.file_name for i in images), "external textures")
