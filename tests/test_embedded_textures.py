@@ -240,6 +240,20 @@ def test_mm3d_images_get_safe_unique_names(tmp_path: Path) -> None:
     assert all(t.resolved is not None for t in back.textures)
 
 
+def test_mm3d_images_never_replace_other_files(fox: tuple[Scene, bytes], tmp_path: Path) -> None:
+    scene, source = fox
+    name = _textured(scene).path
+    stem, suffix = name.rsplit(".", 1)
+    (tmp_path / name).write_bytes(b"someone else's file")
+    write_mm3d(scene, tmp_path / "a.mm3d", Report())
+    assert (tmp_path / name).read_bytes() == b"someone else's file"
+    moved = f"{stem}_1.{suffix}"
+    assert (tmp_path / moved).read_bytes() == source
+    assert _textured(read_mm3d(tmp_path / "a.mm3d", report=Report())).path == ".\\" + moved
+    write_mm3d(scene, tmp_path / "b.mm3d", Report())  # the same bytes: that file is reused
+    assert sorted(p.name for p in tmp_path.iterdir()) == sorted(["a.mm3d", "b.mm3d", name, moved])
+
+
 def test_mm3d_undecodable_image_keeps_only_its_path(tmp_path: Path) -> None:
     scene = _tiny_textured_scene(b"not an image")
     report = Report()

@@ -29,7 +29,8 @@ def carried_images(ctx: Ctx, scene: Scene, target: Path) -> list[CarriedImage]:
     """The image files to write beside ``target`` for textures that carry bytes and
     have no file on disk, used by a textured material. PNG and JPEG bytes are kept as
     they are, other formats become PNG; names are file-safe and unique, never the
-    model's own name nor the name of another texture's file in the same folder."""
+    model's own name, another texture's file in the same folder, nor a file there
+    that holds other content (images never replace the user's files)."""
     used = {m.texture for m in scene.materials
             if m.shading == MaterialShading.TEXTURED and m.texture is not None}
     folder = _real(target.parent)
@@ -48,9 +49,31 @@ def carried_images(ctx: Ctx, scene: Scene, target: Path) -> list[CarriedImage]:
             continue
         stem = Path(tex.path.replace("\\", "/")).stem or f"texture_{index}"
         wanted.append((index, stem + image.suffix, image.data))
-    names = unique_file_names(reserved + [name for _i, name, _d in wanted])[len(reserved):]
-    return [CarriedImage(i, name, data)
-            for (i, _n, data), name in zip(wanted, names, strict=True)]
+    out = []
+    for index, name, data in wanted:
+        file_name = _free_name(target.parent, reserved, name, data)
+        reserved.append(file_name)
+        out.append(CarriedImage(index, file_name, data))
+    return out
+
+
+def _free_name(folder: Path, taken: list[str], wanted: str, data: bytes) -> str:
+    """A safe name for ``wanted`` not in ``taken`` (case-insensitively) and not an
+    existing file of other content (a file holding these very bytes may be replaced)."""
+    skipped = list(taken)
+    while True:
+        name = unique_file_names(skipped + [wanted])[-1]
+        existing = folder / name
+        if not existing.exists() or _holds(existing, data):
+            return name
+        skipped.append(name)
+
+
+def _holds(path: Path, data: bytes) -> bool:
+    try:
+        return path.is_file() and path.stat().st_size == len(data) and path.read_bytes() == data
+    except OSError:
+        return False
 
 
 def with_image_paths(scene: Scene, images: list[CarriedImage]) -> Scene:
