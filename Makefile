@@ -34,6 +34,7 @@ test: install tools
 
 lint: install
 	$(BIN)/ruff check mm3d2x tests benchmarks
+	$(BIN)/mypy
 
 bench: install
 	$(BIN)/python benchmarks/run.py

@@ -12,7 +12,7 @@ ELEMENT_ARRAY_BUFFER = 34963
 BYTE, UNSIGNED_BYTE, SHORT, UNSIGNED_SHORT, UNSIGNED_INT, FLOAT = (
     5120, 5121, 5122, 5123, 5125, 5126)
 
-COMPONENT_OF_DTYPE = {
+COMPONENT_OF_DTYPE: dict[np.dtype, int] = {
     np.dtype(np.int8): BYTE,
     np.dtype(np.uint8): UNSIGNED_BYTE,
     np.dtype(np.int16): SHORT,

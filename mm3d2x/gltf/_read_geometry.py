@@ -206,12 +206,12 @@ class GeometryPart(SkeletonPart):
                 name = f"{name}_{p['prim']}"
             groups.append(Group(str(name), rows, material=material))
         if own_groups is not None:
-            for gi, g in enumerate(own_groups):
+            for gi, stored in enumerate(own_groups):
                 tris = np.concatenate(group_tris.get(gi, [np.zeros(0, np.int64)]))
-                groups.append(Group(str(g.get("name", "")), np.sort(tris).astype(np.int64),
-                                    material=g.get("material"),
-                                    smoothness=int(g.get("smoothness", 255)),
-                                    smooth_angle=int(g.get("smooth_angle", 89))))
+                groups.append(Group(str(stored.get("name", "")), np.sort(tris).astype(np.int64),
+                                    material=stored.get("material"),
+                                    smoothness=int(stored.get("smoothness", 255)),
+                                    smooth_angle=int(stored.get("smooth_angle", 89))))
         triangles = np.concatenate(tri_list).astype(np.int64)
         uvs = np.concatenate(uv_list)
         return Geometry(positions, triangles, uvs, groups, infl, instances)

@@ -15,6 +15,11 @@ from ._read_base import ReaderBase
 class SkeletonPart(ReaderBase):
     """Joints, skin slots, bind matrices and points."""
 
+    # Chosen by the reader before the joints, geometry and clips are read.
+    skin_index: int | None
+    joint_nodes: list[int]
+    point_nodes: list[int]
+
     def _chosen_skin(self) -> int | None:
         """The skin MM3D keeps: the first one a drawn mesh uses."""
         used = [int(self.nodes[i]["skin"]) for i in self.order

@@ -97,7 +97,8 @@ def build_document(scene: Scene, options: Options, report: Report, *, embed: boo
     skinned = used_weights is not None and bool(np.any(used_weights > 0)) and bool(welded.primitives)
     if scene.joints and not skinned and welded.primitives:
         report.info("gltf.unskinned", "no vertex is weighted to a joint; mesh written unskinned")
-    with_rest = skinned and needs_rest_root(scene, parents, used_weights)
+    with_rest = skinned and used_weights is not None and needs_rest_root(scene, parents,
+                                                                          used_weights)
 
     names = unique_names([scene.name] + [j.name for j in scene.joints] + [REST_ROOT_NAME]
                          + [p.name for p in scene.points],
@@ -184,7 +185,7 @@ def _add_points(nodes: list[dict[str, Any]], scene: Scene, layout: NodeLayout,
     t, q, _s = anim.decompose_matrix(local)
     roots = []
     for i, point in enumerate(scene.points):
-        node = {"name": names[i]}
+        node: dict[str, Any] = {"name": names[i]}
         node.update(trs_json(t[i], q[i]))
         node["extras"] = {ROLE: "point", "name": point.name, "index": i,
                           "influences": point_influence_extras(scene, i)}

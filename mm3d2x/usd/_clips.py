@@ -168,8 +168,8 @@ def author_clips(
             skel_samples.add_bake(bake, codes, keep)
         if targets.point_ops:
             mats = scaled_translations(np.asarray(bake.point_matrices), scale)
-            for i in np.nonzero(keep)[0]:
-                point_samples[float(codes[i])] = mats[i]
+            for kept in np.nonzero(keep)[0]:
+                point_samples[float(codes[kept])] = mats[kept]
 
     for slot, p in enumerate(frames):
         clip = p.clip
@@ -177,23 +177,26 @@ def author_clips(
         if p.frame_count == 0 or clip.positions.shape[0] == 0:
             report.warn("usd-empty-clip", f"frame clip {clip.name!r} has no frames; written as rest")
             continue
-        bake = anim.bake_frame_clip(scene, clip, legacy_loop=options.legacy_loop, report=report)
-        codes = p.start + np.asarray(bake.times, np.float64) * tcps
-        shown = np.asarray(bake.frames, np.int64)
+        frame_bake = anim.bake_frame_clip(scene, clip, legacy_loop=options.legacy_loop,
+                                          report=report)
+        codes = p.start + np.asarray(frame_bake.times, np.float64) * tcps
+        shown = np.asarray(frame_bake.frames, np.int64)
         hold = _hold_offset(timeline, p)
-        mats = scaled_translations(np.asarray(bake.point_matrices), scale) if targets.point_ops else None
+        frame_mats = scaled_translations(np.asarray(frame_bake.point_matrices), scale) \
+            if targets.point_ops else None
         for i, code in enumerate(codes.tolist()):
             mesh_samples[code] = (slot, int(shown[i]))
-            if mats is not None:
-                point_samples[code] = mats[i]
+            if frame_mats is not None:
+                point_samples[code] = frame_mats[i]
             if options.usd_step_hold and i + 1 < len(codes):
                 mesh_samples[codes[i + 1] - hold] = (slot, int(shown[i]))
-                if mats is not None:
-                    point_samples[codes[i + 1] - hold] = mats[i]
+                if frame_mats is not None:
+                    point_samples[codes[i + 1] - hold] = frame_mats[i]
 
     # Rest samples bracket every run of consecutive clips that leave an attribute at
     # rest (linear interpolation between two equal samples is that value).
-    moves_mesh = {id(p) for p in frames if p.frame_count and p.clip.positions.shape[0]}
+    moves_mesh = {id(p) for p in frames if p.frame_count and isinstance(p.clip, FrameClip)
+                  and p.clip.positions.shape[0]}
     for start, end in rest_runs(placements, lambda p: id(p) not in moves_mesh):
         mesh_samples.setdefault(start, (-1, -1))
         mesh_samples.setdefault(end, (-1, -1))
@@ -217,9 +220,9 @@ def author_clips(
     if frames and targets.mesh is not None:
         _author_mesh_samples(scene, frames, mesh_samples, targets, scale)
     if targets.point_ops and point_samples:
-        codes = sorted(point_samples)
+        point_codes = sorted(point_samples)
         for pi, op in enumerate(targets.point_ops):
-            for code in codes:
+            for code in point_codes:
                 op.Set(to_gf_matrix(point_samples[code][pi]), code)
     return animation
 

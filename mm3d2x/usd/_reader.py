@@ -22,6 +22,7 @@ import tempfile
 from collections import Counter
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from pxr import Tf, Usd, UsdGeom, UsdShade, UsdSkel
@@ -215,8 +216,7 @@ class _StageReader:
         prim = mesh.GetPrim()
         if mesh.GetPurposeAttr().Get() == UsdGeom.Tokens.guide:
             return None
-        skinned = query is not None and skel is not None
-        if skinned:
+        if query is not None and skel is not None:
             to_model = skel.to_model @ gf_matrix(query.GetGeomBindTransform(Usd.TimeCode.Default()))
         else:
             to_model = self.up_fix @ gf_matrix(xcache.GetLocalToWorldTransform(prim))
@@ -250,7 +250,8 @@ class _StageReader:
             triangles=indices[corners],
             uvs=corner_uvs(mesh, corners, face_of_tri, indices, self.report),
             groups=self._groups_of(mesh, face_of_tri, 0, len(counts), own=table is not None),
-            influences=(read_influences(query, len(pts), skel, self.report) if skinned
+            influences=(read_influences(query, len(pts), skel, self.report)
+                        if query is not None and skel is not None
                         else Influences.empty(len(pts))),
             group_table=table,
         )
@@ -300,7 +301,7 @@ class _StageReader:
         if not isinstance(table, dict):
             return [g for _, g in groups]
         by_index = {i: g for i, g in groups if i is not None}
-        out = []
+        out: list[Group] = []
         for key in sorted(table):
             entry = table[key]
             gi = len(out)
@@ -324,7 +325,7 @@ class _StageReader:
     # -- points, names, metadata ---------------------------------------------------------
 
     def _points(self, xcache: UsdGeom.XformCache) -> tuple[list[Point], Influences, list[Usd.Prim]]:
-        found = []
+        found: list[tuple[int, Usd.Prim, dict[str, Any]]] = []
         for prim in self.stage.Traverse(self.predicate):
             custom = prim.GetCustomDataByKey("mm3d2x")
             if prim.IsA(UsdGeom.Xform) and isinstance(custom, dict) and "influenceJoints" in custom:
