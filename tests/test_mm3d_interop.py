@@ -9,8 +9,10 @@ import subprocess
 from pathlib import Path
 
 import numpy as np
-from conftest import mm3d_program, shared_sample
+import pytest
+from conftest import FOREIGN_SAMPLES, mm3d_program, require, shared_sample
 
+import mm3d2x
 from mm3d2x.mm3d.reader import read_mm3d
 from mm3d2x.mm3d.writer import write_mm3d
 from mm3d2x.scene import Group, Material, MaterialShading, Scene, Texture
@@ -107,3 +109,16 @@ def test_program_reads_a_re_encoded_sample(tmp_path: Path) -> None:
     original = program_obj(shared_sample("ms3d_bird"), tmp_path / "original")
     strip = lambda s: [ln for ln in s.splitlines() if not ln.startswith(("#", "mtllib"))]  # noqa: E731
     assert strip(text) == strip(original)
+
+
+@pytest.mark.parametrize("name", ["Fox.glb", "CesiumMan.glb", "RiggedFigure_usdwg.usdz"])
+def test_program_reads_models_converted_from_other_formats(name: str, tmp_path: Path) -> None:
+    # Files written by other tools, through our readers and MM3D writer, must be files
+    # the program itself opens, with the geometry our scene holds.
+    source = FOREIGN_SAMPLES / name
+    require(source.is_file(), str(source))
+    model = tmp_path / "converted.mm3d"
+    mm3d2x.convert(source, model)
+    scene = read_mm3d(model)
+    assert scene.triangle_count > 0 and scene.joints
+    assert_obj_shows(scene, program_obj(model, tmp_path / "export"))
