@@ -111,10 +111,10 @@ def write(
             scene.select_clips(opts.clips)
         except KeyError as exc:
             raise UsageError(f"{exc.args[0]} (see 'mm3d2x info' for the clip list)") from exc
-    if Path(target).suffix.lower() != ".mm3d":  # MM3D keeps the stored loop bits as they are
-        from .anim import report_loop_mode
+    from .anim import report_loop_mode
 
-        report_loop_mode(scene, report, legacy_loop=opts.legacy_loop)
+    report_loop_mode(scene, report, legacy_loop=opts.legacy_loop,
+                     keeps_loop_bits=Path(target).suffix.lower() == ".mm3d")
     backend.write_scene(scene, target, options=opts, report=report)
     return report
 

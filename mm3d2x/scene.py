@@ -19,6 +19,7 @@ sections) lives in :class:`EditorData`, which exporters may ignore.
 
 from __future__ import annotations
 
+import copy
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 from enum import IntEnum
@@ -380,6 +381,33 @@ class Scene:
             return list(self.clips())
         chosen = {self.find_clip(s)[0] for s in selectors}
         return [(cid, c) for cid, c in self.clips() if cid in chosen]
+
+
+def scaled(scene: Scene, factor: float) -> Scene:
+    """A copy of ``scene`` with every length multiplied by ``factor``: vertex and frame
+    positions, joint translations and translation keys, point positions (per frame
+    too), projection and canvas placements. Rotations, UVs and weights are unchanged."""
+    out = copy.deepcopy(scene)
+    f = float(factor)
+    out.positions = out.positions * f
+    for joint in out.joints:
+        joint.translation = joint.translation * f
+    for point in out.points:
+        point.position = point.position * f
+    for clip in out.skeletal_clips:
+        for keys in clip.keys.values():
+            keys.translation.values = keys.translation.values * f
+    for fclip in out.frame_clips:
+        fclip.positions = (fclip.positions.astype(np.float64) * f).astype(np.float32)
+        fclip.point_positions = fclip.point_positions * f
+    for proj in out.editor.projections:
+        proj.position = proj.position * f
+        proj.up = proj.up * f
+        proj.seam = proj.seam * f
+    for bg in out.editor.canvas_backgrounds:
+        bg.scale = bg.scale * f
+        bg.center = np.asarray(bg.center, dtype=np.float64) * f
+    return out
 
 
 def clip_id(kind: ClipKind, index: int) -> str:

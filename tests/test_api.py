@@ -69,6 +69,29 @@ def test_report_says_which_loop_rule_was_used(tmp_path: Path) -> None:
     old = shared_sample("mm3d_model_equal_test")  # format 1.5: no stored loop bits
     assert mm3d2x.convert(old, tmp_path / "a.glb").has("legacy-loop")
     assert mm3d2x.convert(old, tmp_path / "b.glb", legacy_loop=False).has("legacy-loop-off")
+    # An MM3D output keeps the stored bits (loop off), and says so.
+    assert mm3d2x.convert(old, tmp_path / "d.mm3d").has("legacy-loop-kept-off")
     new = shared_sample("ms3d_bird")  # format 1.7: the stored bit decides, nothing to say
     report = mm3d2x.convert(new, tmp_path / "c.glb")
     assert not report.has("legacy-loop") and not report.has("legacy-loop-off")
+
+
+@pytest.mark.parametrize("folder", ["mm3d_model_equal_test", "md3_teleporter"])
+def test_scale_applies_to_mm3d_output_and_motion(folder: str, tmp_path: Path) -> None:
+    src = shared_sample(folder)
+    scene, _ = mm3d2x.read(src)
+    mm3d2x.convert(src, tmp_path / "big.mm3d", scale=2.5)
+    big, _ = mm3d2x.read(tmp_path / "big.mm3d")
+    f32 = np.float32(2.5)
+    assert np.allclose(big.positions, scene.positions * f32, rtol=1e-6, atol=1e-6)
+    # Rigid motion commutes with uniform scale: every clip's pose is the scaled pose.
+    # (The output is a 1.7 file keeping the stored loop bits, so a pre-1.7 source is
+    # compared as today's program plays it.)
+    for cid, clip in scene.clips():
+        for t in (0.0, 0.5 * clip.frame_count / clip.fps):
+            want = mm3d2x.vertex_positions(scene, cid, t, legacy_loop=False) * 2.5
+            got = mm3d2x.vertex_positions(big, cid, t)
+            assert np.abs(got - want).max() <= 1e-5 * max(1.0, np.abs(want).max()), cid
+    # UVs, names and weights are untouched.
+    assert np.array_equal(big.uvs, scene.uvs)
+    assert [g.name for g in big.groups] == [g.name for g in scene.groups]

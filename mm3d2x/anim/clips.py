@@ -55,9 +55,12 @@ def effective_loop(scene: Scene, clip: Clip, *, legacy_loop: bool = True) -> boo
     return minor is not None and minor < LOOP_BIT_MINOR_VERSION
 
 
-def report_loop_mode(scene: Scene, report: Report, *, legacy_loop: bool = True) -> None:
+def report_loop_mode(
+    scene: Scene, report: Report, *, legacy_loop: bool = True, keeps_loop_bits: bool = False
+) -> None:
     """Say how clips of a file without stored loop settings (before format 1.7) are
-    played, once per file."""
+    played, once per file. ``keeps_loop_bits``: the output is an MM3D file, which keeps
+    the stored bits (0) rather than the effective loop."""
     minor = _mm3d_minor_version(scene)
     if minor is None or minor >= LOOP_BIT_MINOR_VERSION:
         return
@@ -65,7 +68,12 @@ def report_loop_mode(scene: Scene, report: Report, *, legacy_loop: bool = True) 
     if not unset:
         return
     version = scene.source.version
-    if legacy_loop:
+    if keeps_loop_bits:
+        report.info("legacy-loop-kept-off", f"format {version} stores no loop setting; "
+                    f"the MM3D 1.7 output keeps loop off for {len(unset)} clip(s), as "
+                    "the program's own re-save does (the program that wrote the source "
+                    "looped them)")
+    elif legacy_loop:
         report.info("legacy-loop", f"format {version} stores no loop setting: {len(unset)} "
                     "clip(s) loop, as the program that wrote the file played them "
                     "(--no-legacy-loop plays them once, as today's program does)")

@@ -20,7 +20,10 @@ def read_scene(
 
 
 def write_scene(scene: Scene, path: Path, *, options: Options, report: Report) -> None:
-    """Encode a scene as MM3D 1.7 and write it atomically."""
+    """Encode a scene as MM3D 1.7 and write it atomically (``options.scale`` applied)."""
+    from ..scene import scaled
     from .writer import write_mm3d
 
+    if options.scale != 1.0:
+        scene = scaled(scene, options.scale)
     write_mm3d(scene, path, report=report)
