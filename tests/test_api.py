@@ -95,3 +95,13 @@ def test_scale_applies_to_mm3d_output_and_motion(folder: str, tmp_path: Path) ->
     # UVs, names and weights are untouched.
     assert np.array_equal(big.uvs, scene.uvs)
     assert [g.name for g in big.groups] == [g.name for g in scene.groups]
+
+
+def test_clip_selection_applies_to_mm3d_output(tmp_path: Path) -> None:
+    src = shared_sample("mm3d_model_equal_test")
+    mm3d2x.convert(src, tmp_path / "one.mm3d", clips=["frame:rotate", "skeletal_0"])
+    scene, _ = mm3d2x.read(tmp_path / "one.mm3d")
+    assert [c.name for c in scene.skeletal_clips] == ["updown"]
+    assert [c.name for c in scene.frame_clips] == ["rotate"]
+    original, _ = mm3d2x.read(src)
+    assert np.array_equal(scene.frame_clips[0].positions, original.frame_clips[1].positions)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 
 from ..options import Options
@@ -20,10 +21,18 @@ def read_scene(
 
 
 def write_scene(scene: Scene, path: Path, *, options: Options, report: Report) -> None:
-    """Encode a scene as MM3D 1.7 and write it atomically (``options.scale`` applied)."""
+    """Encode a scene as MM3D 1.7 and write it atomically (``options.scale`` applied,
+    only the clips ``options.clips`` selects)."""
     from ..scene import scaled
     from .writer import write_mm3d
 
+    if options.clips is not None:
+        chosen = {id(clip) for _, clip in scene.select_clips(options.clips)}
+        scene = dataclasses.replace(
+            scene,
+            skeletal_clips=[c for c in scene.skeletal_clips if id(c) in chosen],
+            frame_clips=[c for c in scene.frame_clips if id(c) in chosen],
+        )
     if options.scale != 1.0:
         scene = scaled(scene, options.scale)
     write_mm3d(scene, path, report=report)
