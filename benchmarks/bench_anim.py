@@ -3,9 +3,8 @@ time, skinned vertices/s (200 joints, 100k vertices × 4 influences, 1,000 frame
 
 from __future__ import annotations
 
-import time
-
 import numpy as np
+from timing import best_time
 
 from mm3d2x import anim
 from mm3d2x.scene import Influences, Joint, JointKeys, KeyTrack, Scene, SkeletalClip, SourceInfo
@@ -39,15 +38,6 @@ def synthetic_rig(seed: int = 7) -> tuple[Scene, SkeletalClip]:
     return scene, clip
 
 
-def _best(fn, repeat: int = 3) -> float:
-    best = float("inf")
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        fn()
-        best = min(best, time.perf_counter() - t0)
-    return best
-
-
 def main() -> None:
     print("== animation evaluator")
     scene, clip = synthetic_rig()
@@ -55,29 +45,29 @@ def main() -> None:
           f"keys every {KEY_EVERY} frames on every joint")
     times = np.arange(FRAMES) / clip.fps
 
-    t_all = _best(lambda: anim.skeletal_world_matrices(scene, clip, times))
+    t_all = best_time(lambda: anim.skeletal_world_matrices(scene, clip, times))
     print(f"  world poses, all {FRAMES} frames in one call: {t_all * 1e3:.0f} ms = "
           f"{FRAMES / t_all:,.0f} poses/s")
-    t_one = _best(lambda: anim.skeletal_world_matrices(scene, clip, times[:1]), repeat=10)
+    t_one = best_time(lambda: anim.skeletal_world_matrices(scene, clip, times[:1]), repeat=10)
     print(f"  one pose per call: {t_one * 1e3:.2f} ms = {1 / t_one:,.0f} poses/s")
 
-    t_bake = _best(lambda: anim.bake_skeletal(scene, clip, subframe_tolerance=None))
+    t_bake = best_time(lambda: anim.bake_skeletal(scene, clip, subframe_tolerance=None))
     flag = "ok" if t_bake < 2.0 else "SLOWER THAN TARGET"
     print(f"  dense joint bake of all frames: {t_bake:.2f} s (target < 2 s: {flag})")
-    t_refined = _best(lambda: anim.bake_skeletal(scene, clip), repeat=1)
+    t_refined = best_time(lambda: anim.bake_skeletal(scene, clip), repeat=1)
     n_refined = anim.bake_skeletal(scene, clip).times.size
     print(f"  dense bake with sub-frame samples (default, {anim.SUBFRAME_TOLERANCE:g} × "
           f"diagonal between frames): {t_refined:.2f} s, {n_refined} samples of "
           f"{clip.frame_count + 1} frames")
-    t_sparse = _best(lambda: anim.bake_skeletal(scene, clip, sparse=True), repeat=1)
+    t_sparse = best_time(lambda: anim.bake_skeletal(scene, clip, sparse=True), repeat=1)
     n_sparse = anim.bake_skeletal(scene, clip, sparse=True).times.size
     print(f"  sparse joint bake (tolerance 1e-5 × diagonal): {t_sparse:.2f} s, "
           f"{n_sparse} samples of {FRAMES + 1}")
 
     world = anim.skeletal_world_matrices(scene, clip, times[:8])
-    t_skin1 = _best(lambda: anim.skin_positions(scene, world[0]))
+    t_skin1 = best_time(lambda: anim.skin_positions(scene, world[0]))
     print(f"  skinning one pose: {t_skin1 * 1e3:.0f} ms = {VERTICES / t_skin1:,.0f} vertices/s")
-    t_skin8 = _best(lambda: anim.skin_positions(scene, world))
+    t_skin8 = best_time(lambda: anim.skin_positions(scene, world))
     print(f"  skinning 8 poses per call: {t_skin8 * 1e3:.0f} ms = "
           f"{8 * VERTICES / t_skin8:,.0f} vertices/s")
 

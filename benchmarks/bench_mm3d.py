@@ -3,7 +3,6 @@ shared samples; fixed-size sections measured on their own."""
 
 from __future__ import annotations
 
-import time
 import tracemalloc
 from pathlib import Path
 
@@ -12,19 +11,12 @@ from mm3d2x.mm3d.writer import encode_mm3d
 
 try:
     from synthetic import large_scene
+    from timing import best_time
 except ImportError:  # run as a module from the repository root
     from benchmarks.synthetic import large_scene
+    from benchmarks.timing import best_time
 
 SAMPLES = Path(__file__).resolve().parent.parent.parent / "shared" / "samples"
-
-
-def _best(fn, repeat: int = 5) -> float:
-    best = float("inf")
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        fn()
-        best = min(best, time.perf_counter() - t0)
-    return best
 
 
 def _fixed_size_bytes(scene) -> int:
@@ -37,8 +29,8 @@ def main() -> None:
     scene = large_scene(triangles=200_000, joints=50, skeletal_clips=10, frames=60, frame_clips=2)
     data = encode_mm3d(scene)
     mb = len(data) / 1e6
-    t_dec = _best(lambda: read_mm3d(data))
-    t_enc = _best(lambda: encode_mm3d(scene), repeat=3)
+    t_dec = best_time(lambda: read_mm3d(data), repeat=5)
+    t_enc = best_time(lambda: encode_mm3d(scene), repeat=3)
     tracemalloc.start()
     read_mm3d(data)
     peak = tracemalloc.get_traced_memory()[1] / 1e6
@@ -51,7 +43,7 @@ def main() -> None:
     fixed = large_scene(triangles=200_000, joints=50, skeletal_clips=0, frame_clips=0)
     fdata = encode_mm3d(fixed)
     fmb = _fixed_size_bytes(fixed) / 1e6
-    t_fixed = _best(lambda: read_mm3d(fdata))
+    t_fixed = best_time(lambda: read_mm3d(fdata), repeat=5)
     print(f"  fixed-size sections only ({fmb:.1f} MB of records, normals section skipped): "
           f"decode {t_fixed * 1e3:.1f} ms = {len(fdata) / 1e6 / t_fixed:.0f} MB/s of file")
     if SAMPLES.is_dir():
@@ -59,7 +51,7 @@ def main() -> None:
             if ".resave" in path.name or ".batch" in path.name:
                 continue
             raw = path.read_bytes()
-            t = _best(lambda raw=raw, path=path: read_mm3d(raw, base_dir=path.parent), repeat=10)
+            t = best_time(lambda raw=raw, path=path: read_mm3d(raw, base_dir=path.parent), repeat=10)
             print(f"  {path.name:<24} {len(raw) / 1e3:8.1f} kB  decode {t * 1e3:7.2f} ms = "
                   f"{len(raw) / 1e6 / t:6.1f} MB/s")
 

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -93,6 +94,24 @@ def _clip_id(scene: Scene, clip: SkeletalClip | FrameClip) -> str:
         return ""
 
 
+def _clip_header(
+    scene: Scene, clip: SkeletalClip | FrameClip, legacy_loop: bool, report: Report | None
+) -> dict[str, Any]:
+    """The fields both bake results share: id, name, usable fps, frames, duration and
+    the effective and stored loop."""
+    fps = clip_fps(clip, report)
+    count = max(int(clip.frame_count), 0)
+    return {
+        "clip_id": _clip_id(scene, clip),
+        "name": clip.name,
+        "fps": fps,
+        "frame_count": count,
+        "duration": count / fps,
+        "loop": effective_loop(scene, clip, legacy_loop=legacy_loop),
+        "stored_loop": bool(clip.loop),
+    }
+
+
 def jump_times(scene: Scene, clip: SkeletalClip, fps: float) -> np.ndarray:
     """Times k/fps − δ (δ = 1/(1000·fps)) before every track's first key k > 0: the
     rest value held up to there makes linear playback step within δ."""
@@ -126,9 +145,8 @@ def bake_skeletal(
     Dense bakes also get samples inside frame intervals where a player's slerp between
     frames would stray more than ``subframe_tolerance`` × bbox from the program's own
     motion (None: frames only)."""
-    fps = clip_fps(clip, report)
-    count = max(int(clip.frame_count), 0)
-    loop = effective_loop(scene, clip, legacy_loop=legacy_loop)
+    header = _clip_header(scene, clip, legacy_loop, report)
+    fps, count, loop = header["fps"], header["frame_count"], header["loop"]
     dense = frame_times(count, fps)
     extra = np.zeros(0) if loop else jump_times(scene, clip, fps)
     candidates = np.unique(np.concatenate([dense, extra]))
@@ -144,13 +162,7 @@ def bake_skeletal(
     world = local_to_world(scene, pose)
     joints = animated_joints(scene)
     return SkeletalBake(
-        clip_id=_clip_id(scene, clip),
-        name=clip.name,
-        fps=fps,
-        frame_count=count,
-        duration=count / fps,
-        loop=loop,
-        stored_loop=bool(clip.loop),
+        **header,
         times=candidates,
         joints=joints,
         translations=pose.translations[:, joints],
@@ -340,9 +352,8 @@ def bake_frame_clip(
     scene: Scene, clip: FrameClip, *, legacy_loop: bool = True, report: Report | None = None
 ) -> FrameBake:
     """Sample a frame clip at every frame plus the end."""
-    fps = clip_fps(clip, report)
-    count = max(int(clip.frame_count), 0)
-    loop = effective_loop(scene, clip, legacy_loop=legacy_loop)
+    header = _clip_header(scene, clip, legacy_loop, report)
+    fps, count, loop = header["fps"], header["frame_count"], header["loop"]
     times = frame_times(count, fps)
     if count == 0:
         if report is not None:
@@ -354,13 +365,7 @@ def bake_frame_clip(
         frames = np.append(np.arange(count, dtype=np.int64), 0 if loop else count - 1)
         points = np.stack([frame_point_matrices(scene, clip, int(f)) for f in frames])
     return FrameBake(
-        clip_id=_clip_id(scene, clip),
-        name=clip.name,
-        fps=fps,
-        frame_count=count,
-        duration=count / fps,
-        loop=loop,
-        stored_loop=bool(clip.loop),
+        **header,
         times=times,
         frames=frames,
         point_matrices=points,
