@@ -68,7 +68,7 @@ class Texture:
     ``path`` is the text as stored by the source (MM3D: relative, ``\\`` separated);
     ``resolved`` is the file found on disk for it, or ``None`` when missing.
     ``data`` holds the image's bytes when the source carries the image inside itself
-    (a .glb buffer, a data URI, a .usdz package) rather than as a file of its own.
+    (an embedded buffer, a data URI, a package) rather than as a file of its own.
     """
 
     path: str
