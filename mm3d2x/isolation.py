@@ -1,0 +1,435 @@
+"""Running untrusted work in a child process that can die without taking us with it.
+
+Native parsers (OpenUSD's ``.usdc`` reader, UsdSkel's queries) can crash on hostile
+bytes, and any reader can be asked to take more time or memory than a user will give.
+:class:`ChildRunner` keeps one child Python process that imports the package once and
+then serves calls one at a time::
+
+    with ChildRunner(memory_limit=2 << 30) as runner:
+        scene, report = runner.call("mm3d2x.api:read", "model.usdc", time_limit=60)
+
+Results and :class:`~mm3d2x.report.MM3DError` subclasses raised in the child come
+back as if the call had run here. A child that is killed by a signal, exceeds the time
+limit or runs out of memory becomes a :class:`ChildFailedError` (exit code 1, the
+message saying what happened); the dead child is replaced by a fresh one on the next
+call. A runner serves one call at a time; for N parallel workers use N runners.
+
+The memory cap is the child's ``RLIMIT_DATA`` (its heap and private mappings, which
+is what decoding allocates; address-space reservations by thread stacks do not count).
+"""
+
+from __future__ import annotations
+
+import importlib
+import io
+import os
+import pickle
+import select
+import signal
+import struct
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+import traceback
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import Any
+
+from .report import MM3DError
+
+#: Default memory cap of a child (bytes of heap / private data).
+DEFAULT_MEMORY_LIMIT = 4 << 30
+#: Seconds a child may take to start and import its modules.
+START_TIMEOUT = 120.0
+#: Modules a child imports before its first call, so each call pays for them once.
+DEFAULT_PRELOAD: tuple[str, ...] = ("mm3d2x.api",)
+
+_HEADER = struct.Struct("!Q")
+_STDERR_TAIL = 2000
+
+
+class ChildFailedError(MM3DError):
+    """The child process did not return: killed by a signal, too slow or out of memory."""
+
+
+class ChildCrashedError(ChildFailedError):
+    """The child process was killed by a signal (a crash in native code, typically)."""
+
+
+class ChildTimeoutError(ChildFailedError):
+    """The call took longer than its time limit; the child was killed."""
+
+
+class ChildMemoryError(ChildFailedError):
+    """The child ran out of memory under its cap."""
+
+
+def _callable_name(func: str | Callable[..., Any]) -> str:
+    if isinstance(func, str):
+        if ":" not in func:
+            raise ValueError(f"callable name must be 'module:qualname', not {func!r}")
+        return func
+    module, qualname = getattr(func, "__module__", None), getattr(func, "__qualname__", "")
+    if not module or "<" in qualname:
+        raise ValueError(f"{func!r} is not a module-level callable a child can import")
+    return f"{module}:{qualname}"
+
+
+def _resolve(name: str) -> Callable[..., Any]:
+    module_name, _, qualname = name.partition(":")
+    obj: Any = importlib.import_module(module_name)
+    for part in qualname.split("."):
+        obj = getattr(obj, part)
+    return obj  # type: ignore[no-any-return]
+
+
+def _pack_error(exc: BaseException) -> tuple[str, Any]:
+    """An exception as something pickle can carry across, its traceback as a note."""
+    if isinstance(exc, MM3DError):
+        state = (type(exc).__module__, type(exc).__qualname__,
+                 exc.reason, exc.file, exc.section, exc.offset)
+        return "mm3d_error", state
+    if isinstance(exc, MemoryError):
+        return "memory", None
+    text = "".join(traceback.format_exception(exc))
+    try:
+        pickle.dumps(exc)
+        return "exception", (exc, text)
+    except Exception:
+        return "exception", (RuntimeError(f"{type(exc).__name__}: {exc}"), text)
+
+
+def _unpack_mm3d_error(state: tuple[str, str, str, str | None, str | None, int | None]) -> MM3DError:
+    module, qualname, reason, file, section, offset = state
+    try:
+        cls = _resolve(f"{module}:{qualname}")
+        if not (isinstance(cls, type) and issubclass(cls, MM3DError)):
+            cls = MM3DError
+    except Exception:
+        cls = MM3DError
+    try:
+        err = cls.__new__(cls)
+        MM3DError.__init__(err, reason, file=file, section=section, offset=offset)
+    except Exception:
+        err = MM3DError(reason, file=file, section=section, offset=offset)
+    return err
+
+
+def _read_exact(fd: int, size: int, deadline: float | None) -> bytes | None:
+    """``size`` bytes from ``fd``; None at end of file; TimeoutError past ``deadline``."""
+    chunks: list[bytes] = []
+    left = size
+    while left:
+        if deadline is not None:
+            wait = deadline - time.monotonic()
+            if wait <= 0:
+                raise TimeoutError
+            ready, _, _ = select.select([fd], [], [], wait)
+            if not ready:
+                raise TimeoutError
+        chunk = os.read(fd, min(left, 1 << 20))
+        if not chunk:
+            return None
+        chunks.append(chunk)
+        left -= len(chunk)
+    return b"".join(chunks)
+
+
+def _write_frame(fd: int, payload: bytes) -> None:
+    data = memoryview(_HEADER.pack(len(payload)) + payload)
+    while data:
+        written = os.write(fd, data)
+        data = data[written:]
+
+
+def _read_frame(fd: int, deadline: float | None) -> bytes | None:
+    head = _read_exact(fd, _HEADER.size, deadline)
+    if head is None:
+        return None
+    (size,) = _HEADER.unpack(head)
+    return _read_exact(fd, size, deadline)
+
+
+def _serve(read_fd: int, write_fd: int, memory_limit: int | None, preload: Sequence[str]) -> None:
+    """The child's loop: apply the cap, import, then answer requests until end of input."""
+    if memory_limit is not None:
+        import resource
+
+        _, hard = resource.getrlimit(resource.RLIMIT_DATA)
+        soft = memory_limit if hard == resource.RLIM_INFINITY else min(memory_limit, hard)
+        resource.setrlimit(resource.RLIMIT_DATA, (soft, hard))
+    for module in preload:
+        importlib.import_module(module)
+    _write_frame(write_fd, b"ready")
+    while True:
+        frame = _read_frame(read_fd, None)
+        if frame is None:
+            return
+        try:
+            name, args, kwargs = pickle.loads(frame)
+            reply: tuple[str, Any] = ("ok", _resolve(name)(*args, **kwargs))
+            payload = pickle.dumps(reply, protocol=pickle.HIGHEST_PROTOCOL)
+        except BaseException as exc:  # everything goes back to the parent
+            payload = pickle.dumps(_pack_error(exc), protocol=pickle.HIGHEST_PROTOCOL)
+        sys.stdout.flush()
+        sys.stderr.flush()
+        _write_frame(write_fd, payload)
+
+
+_CHILD_MAIN = """
+import os, sys
+read_fd, write_fd = int(sys.argv[1]), int(sys.argv[2])
+devnull = os.open(os.devnull, os.O_RDONLY)
+os.dup2(devnull, 0)
+os.dup2(2, 1)  # anything printed goes to the captured stderr, not the protocol
+limit = None if sys.argv[3] == "-" else int(sys.argv[3])
+from mm3d2x.isolation import _serve
+_serve(read_fd, write_fd, limit, [m for m in sys.argv[4].split(",") if m])
+"""
+
+
+class ChildRunner:
+    """One child process serving calls by name, with a time limit and a memory cap.
+
+    ``memory_limit`` caps the child's data (bytes; None for no cap). ``time_limit`` is
+    the default per-call limit in seconds (None for none). ``preload`` names modules the
+    child imports once at start. The child starts at the first call; :meth:`close` (or
+    leaving a ``with`` block) ends it.
+    """
+
+    def __init__(
+        self,
+        *,
+        memory_limit: int | None = DEFAULT_MEMORY_LIMIT,
+        time_limit: float | None = None,
+        preload: Sequence[str] = DEFAULT_PRELOAD,
+    ) -> None:
+        self.memory_limit = memory_limit
+        self.time_limit = time_limit
+        self.preload = tuple(preload)
+        self._process: subprocess.Popen[bytes] | None = None
+        self._to_child = -1
+        self._from_child = -1
+        self._stderr: io.BufferedRandom | None = None
+        self._stderr_seen = 0
+        self._lock = threading.Lock()
+        #: What the child wrote to stderr (native libraries' diagnostics) during the
+        #: last call, decoded leniently.
+        self.last_stderr = ""
+        #: Children started so far (a crash, timeout or memory exhaustion costs one).
+        self.starts = 0
+
+    # -- lifetime -------------------------------------------------------------------
+    def __enter__(self) -> ChildRunner:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def __del__(self) -> None:
+        try:
+            self.close()
+        except Exception:
+            pass
+
+    @property
+    def pid(self) -> int | None:
+        """The running child's process id, or None when none is running."""
+        return self._process.pid if self._process is not None else None
+
+    def start(self) -> None:
+        """Start the child now (otherwise the first call does)."""
+        if self._process is not None and self._process.poll() is None:
+            return
+        self._discard()
+        parent_read, child_write = os.pipe()
+        child_read, parent_write = os.pipe()
+        # Append mode: the child's writes land at the end whatever the parent reads.
+        self._stderr = tempfile.TemporaryFile(mode="a+b")  # type: ignore[assignment]
+        self._stderr_seen = 0
+        env = dict(os.environ)
+        package_parent = str(Path(__file__).resolve().parent.parent)
+        env["PYTHONPATH"] = os.pathsep.join(
+            [package_parent] + ([env["PYTHONPATH"]] if env.get("PYTHONPATH") else []))
+        limit = "-" if self.memory_limit is None else str(int(self.memory_limit))
+        try:
+            self._process = subprocess.Popen(
+                [sys.executable, "-c", _CHILD_MAIN, str(child_read), str(child_write),
+                 limit, ",".join(self.preload)],
+                stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=self._stderr,
+                pass_fds=(child_read, child_write), env=env, close_fds=True,
+            )
+        finally:
+            os.close(child_read)
+            os.close(child_write)
+        self._to_child, self._from_child = parent_write, parent_read
+        self.starts += 1
+        try:
+            ready = _read_frame(self._from_child, time.monotonic() + START_TIMEOUT)
+        except TimeoutError:
+            ready = None
+        if ready != b"ready":
+            self._collect_stderr()
+            raise self._death("starting the child process")
+
+    def close(self) -> None:
+        """End the child (it exits when its input closes; killed if it does not)."""
+        process = self._process
+        if process is not None and process.poll() is None and self._to_child >= 0:
+            try:
+                os.close(self._to_child)
+                self._to_child = -1
+                process.wait(timeout=5)
+            except (OSError, subprocess.TimeoutExpired):
+                pass
+        self._discard()
+
+    def _discard(self) -> None:
+        process, self._process = self._process, None
+        if process is not None:
+            if process.poll() is None:
+                process.kill()
+            process.wait()
+        for fd in (self._to_child, self._from_child):
+            if fd >= 0:
+                try:
+                    os.close(fd)
+                except OSError:
+                    pass
+        self._to_child = self._from_child = -1
+        if self._stderr is not None:
+            self._stderr.close()
+            self._stderr = None
+
+    # -- calls ----------------------------------------------------------------------
+    def call(
+        self,
+        func: str | Callable[..., Any],
+        *args: Any,
+        time_limit: float | None = None,
+        **kwargs: Any,
+    ) -> Any:
+        """Call ``func(*args, **kwargs)`` in the child and return its result.
+
+        ``func`` is a module-level callable or its ``"module:qualname"``; arguments and
+        result must pickle. ``time_limit`` (seconds) overrides the runner's default.
+        An MM3DError raised by ``func`` is raised here; any other exception is raised
+        with the child's traceback attached as a note. Raises :class:`ChildFailedError`
+        when the child dies, exceeds the time limit or runs out of memory.
+        """
+        name = _callable_name(func)
+        limit = self.time_limit if time_limit is None else time_limit
+        request = pickle.dumps((name, args, kwargs), protocol=pickle.HIGHEST_PROTOCOL)
+        with self._lock:
+            self.start()
+            deadline = None if limit is None else time.monotonic() + limit
+            try:
+                _write_frame(self._to_child, request)
+                frame = _read_frame(self._from_child, deadline)
+            except TimeoutError:
+                self._collect_stderr()
+                self._discard()
+                raise ChildTimeoutError(
+                    f"{_short(name)} took longer than its time limit of {limit:g} s; "
+                    "stopped") from None
+            except BrokenPipeError:
+                frame = None
+            except BaseException:  # interrupted mid-call: the child's state is unknown
+                self._discard()
+                raise
+            self._collect_stderr()
+            if frame is None:
+                raise self._death(name)
+            kind, value = pickle.loads(frame)
+        if kind == "ok":
+            return value
+        if kind == "mm3d_error":
+            raise _unpack_mm3d_error(value)
+        if kind == "memory":
+            self._replace()
+            raise ChildMemoryError(f"{_short(name)} ran out of memory{self._cap_text()}")
+        exc, text = value
+        exc.add_note(f"in the child process:\n{text}")
+        raise exc
+
+    def _replace(self) -> None:
+        with self._lock:
+            self._discard()
+
+    def _cap_text(self) -> str:
+        if self.memory_limit is None:
+            return ""
+        return f" (limit {self.memory_limit / (1 << 20):.0f} MiB)"
+
+    def _death(self, name: str) -> ChildFailedError:
+        process = self._process
+        code = None
+        if process is not None:
+            try:
+                code = process.wait(timeout=5)
+            except subprocess.TimeoutExpired:
+                pass
+        self._discard()
+        if name == "starting the child process":
+            name = "the child process"
+        detail = _last_line(self.last_stderr)
+        suffix = f" (last message: {detail})" if detail else ""
+        if code is not None and code < 0:
+            try:
+                signame = signal.Signals(-code).name
+            except ValueError:
+                signame = f"signal {-code}"
+            if "bad_alloc" in self.last_stderr or "MemoryError" in self.last_stderr:
+                return ChildMemoryError(
+                    f"{_short(name)} ran out of memory{self._cap_text()} ({signame})")
+            return ChildCrashedError(f"{_short(name)} crashed ({signame}){suffix}")
+        if "MemoryError" in self.last_stderr or "bad_alloc" in self.last_stderr:
+            return ChildMemoryError(f"{_short(name)} ran out of memory{self._cap_text()}")
+        return ChildCrashedError(f"{_short(name)} ended unexpectedly (exit code {code}){suffix}")
+
+    def _collect_stderr(self) -> None:
+        stream = self._stderr
+        if stream is None:
+            self.last_stderr = ""
+            return
+        size = os.fstat(stream.fileno()).st_size
+        data = os.pread(stream.fileno(), max(0, size - self._stderr_seen), self._stderr_seen)
+        self._stderr_seen += len(data)
+        self.last_stderr = data.decode("utf-8", "replace")
+
+
+def _short(name: str) -> str:
+    return name.rpartition(":")[2] or name
+
+
+def _last_line(text: str) -> str:
+    lines = [line.strip() for line in text.strip().splitlines() if line.strip()]
+    if not lines:
+        return ""
+    line = lines[-1][-_STDERR_TAIL:]
+    return "".join(c if c.isprintable() else "?" for c in line)
+
+
+_shared: ChildRunner | None = None
+_shared_lock = threading.Lock()
+
+
+def shared_runner() -> ChildRunner:
+    """The process-wide runner the readers use (started on first use, ended at exit)."""
+    global _shared
+    with _shared_lock:
+        if _shared is None:
+            import atexit
+
+            _shared = ChildRunner()
+            atexit.register(_shared.close)
+        return _shared
+
+
+def run_isolated(
+    func: str | Callable[..., Any], *args: Any, time_limit: float | None = None, **kwargs: Any
+) -> Any:
+    """``func(*args, **kwargs)`` in the shared child process (see :meth:`ChildRunner.call`)."""
+    return shared_runner().call(func, *args, time_limit=time_limit, **kwargs)
