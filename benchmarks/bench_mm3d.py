@@ -6,8 +6,8 @@ from __future__ import annotations
 import tracemalloc
 from pathlib import Path
 
-from mm3d2x.mm3d.reader import read_mm3d
-from mm3d2x.mm3d.writer import encode_mm3d
+from mm3d2x.mm3d.read.reader import read_mm3d
+from mm3d2x.mm3d.write.writer import encode_mm3d
 
 try:
     from synthetic import large_scene

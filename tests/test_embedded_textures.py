@@ -24,8 +24,8 @@ from test_usdz import arkit_violations, zip_violations
 import mm3d2x
 from mm3d2x import atomic, images
 from mm3d2x.images import ImageError, export_image_from_bytes, texture_image
-from mm3d2x.mm3d.reader import read_mm3d
-from mm3d2x.mm3d.writer import encode_mm3d, write_mm3d
+from mm3d2x.mm3d.read.reader import read_mm3d
+from mm3d2x.mm3d.write.writer import encode_mm3d, write_mm3d
 from mm3d2x.report import MM3DError, Report
 from mm3d2x.scene import Scene, Texture
 

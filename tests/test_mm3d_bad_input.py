@@ -18,7 +18,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 import mm3d2x
-from mm3d2x.mm3d.reader import read_mm3d
+from mm3d2x.mm3d.read.reader import read_mm3d
 from mm3d2x.report import (
     BadMagicError,
     CorruptDataError,

@@ -13,8 +13,8 @@ import pytest
 from conftest import FOREIGN_SAMPLES, mm3d_program, require, shared_sample
 
 import mm3d2x
-from mm3d2x.mm3d.reader import read_mm3d
-from mm3d2x.mm3d.writer import write_mm3d
+from mm3d2x.mm3d.read.reader import read_mm3d
+from mm3d2x.mm3d.write.writer import write_mm3d
 from mm3d2x.scene import Group, Material, MaterialShading, Scene, Texture
 
 #: The OBJ export prints six decimals.

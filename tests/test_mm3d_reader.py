@@ -16,7 +16,7 @@ import pytest
 from conftest import SAMPLE_FILES, SHARED_SAMPLES, read_text_maybe_gz, sample_export, shared_sample
 
 import mm3d2x
-from mm3d2x.mm3d.reader import read_mm3d
+from mm3d2x.mm3d.read.reader import read_mm3d
 from mm3d2x.report import Report
 from mm3d2x.scene import InfluenceKind, MaterialShading, Scene
 

@@ -13,8 +13,8 @@ from hypothesis import HealthCheck, given, settings
 from strategies import assert_scenes_equal, scenes
 
 from mm3d2x.mm3d import layout as L
-from mm3d2x.mm3d.reader import read_mm3d
-from mm3d2x.mm3d.writer import UnwritableSceneError, encode_mm3d, write_mm3d
+from mm3d2x.mm3d.read.reader import read_mm3d
+from mm3d2x.mm3d.write.writer import UnwritableSceneError, encode_mm3d, write_mm3d
 from mm3d2x.report import MM3DError, Report
 from mm3d2x.scene import (
     CanvasBackground,

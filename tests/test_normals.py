@@ -10,7 +10,7 @@ import pytest
 from conftest import SAMPLE_FILES, shared_sample
 
 import mm3d2x.normals as normals_module
-from mm3d2x.mm3d.reader import read_mm3d
+from mm3d2x.mm3d.read.reader import read_mm3d
 from mm3d2x.normals import corner_normals, face_normals, frame_vertex_normals
 from mm3d2x.scene import Group, Scene
 

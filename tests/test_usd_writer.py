@@ -418,7 +418,7 @@ def test_missing_texture_warns_and_untextured(tmp_path: Path) -> None:
 
 
 def test_output_is_all_or_nothing(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
-    from mm3d2x.usd import _writer
+    from mm3d2x.usd.write import writer as _writer
 
     out = tmp_path / "o"
     out.mkdir()

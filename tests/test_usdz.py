@@ -159,7 +159,7 @@ def test_non_png_texture_is_png_inside(tmp_path: Path) -> None:
 
 
 def test_failed_package_leaves_nothing(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
-    from mm3d2x.usd import _usdz
+    from mm3d2x.usd.write import usdz as _usdz
 
     out = tmp_path / "o"
     out.mkdir()

@@ -14,7 +14,7 @@ def read_scene(
 ) -> Scene:
     """Read a .glb/.gltf file (path) or GLB bytes into a scene; what MM3D cannot hold
     is listed in ``report``."""
-    from ._reader import read_gltf
+    from .read.reader import read_gltf
 
     return read_gltf(source, options=options, report=report, base_dir=base_dir)
 
@@ -22,7 +22,7 @@ def read_scene(
 def write_scene(scene: Scene, path: Path, *, options: Options, report: Report) -> None:
     """Write a scene as .glb (everything embedded) or .gltf with its .bin and image
     files beside it; all files appear together or not at all."""
-    from ._writer import write_scene as _write
+    from .write.writer import write_scene as _write
 
     _write(scene, Path(path), options=options, report=report)
 

@@ -15,7 +15,7 @@ def read_scene(
 ) -> Scene:
     """Decode an MM3D file (path or bytes) into a scene; textures resolved from
     ``base_dir`` then ``options.texture_dir``."""
-    from .reader import read_mm3d
+    from .read.reader import read_mm3d
 
     return read_mm3d(source, base_dir=base_dir, texture_dirs=options.texture_dir, report=report)
 
@@ -24,7 +24,7 @@ def write_scene(scene: Scene, path: Path, *, options: Options, report: Report) -
     """Encode a scene as MM3D 1.7 and write it atomically (``options.scale`` applied,
     only the clips ``options.clips`` selects)."""
     from ..scene import scaled
-    from .writer import write_mm3d
+    from .write.writer import write_mm3d
 
     if options.clips is not None:
         chosen = {id(clip) for _, clip in scene.select_clips(options.clips)}

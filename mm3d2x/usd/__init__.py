@@ -4,7 +4,7 @@ USD files back to scenes. See :mod:`mm3d2x.usd._writer` for the stage layout and
 
 from __future__ import annotations
 
-from ._reader import read_scene
-from ._writer import write_scene
+from .read.reader import read_scene
+from .write.writer import write_scene
 
 __all__ = ["read_scene", "write_scene"]

@@ -1,0 +1,1 @@
+"""glTF → scene: the reader's passes (document, nodes, skeleton, materials, geometry, clips)."""

@@ -1,0 +1,134 @@
+"""glTF animations → skeletal clips (joint keys relative to rest, resampled per frame)
+and frame clips (morph weights evaluated per frame), with point poses."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from ... import anim
+from ...scene import FrameClip, JointKeys, KeyTrack, Scene, SkeletalClip
+from ..write.animation import CLIP_KIND
+from .geometry import Geometry, GeometryPart
+from .nodes import animated_trs, animation_duration, trs_matrices, world_matrices
+
+
+class ClipsPart(GeometryPart):
+    """Animations."""
+
+    def _clips(self, scene: Scene, geo: Geometry) -> None:
+        """One skeletal and/or frame clip per glTF animation, on a frame grid."""
+        joint_set = set(self.joint_nodes)
+        affects_joint = np.zeros(len(self.nodes), dtype=bool)
+        # A node affects joints when it is a joint or an ancestor of one.
+        for j in joint_set:
+            p = j
+            while p >= 0:
+                affects_joint[p] = True
+                p = self.parents[p]
+        point_set = set(self.point_nodes)
+        dropped_nodes: set[int] = set()
+        scaled_any = False
+        for ai, animation in enumerate(self.doc.items("animations")):
+            extras = self._extras(animation)
+            name = str(extras.get("name", animation.get("name", f"animation_{ai}")))
+            targets = [(c.get("target", {}).get("node"), c.get("target", {}).get("path"))
+                       for c in animation.get("channels", [])]
+            trs_nodes = {n for n, p in targets if n is not None and p != "weights"}
+            has_weights = any(p == "weights" for _n, p in targets)
+            kind = extras.get(CLIP_KIND)
+            skeletal = (kind == "skeletal") or (kind is None and any(
+                affects_joint[n] for n in trs_nodes if 0 <= n < len(self.nodes)))
+            framey = (kind == "frame") or (kind is None and has_weights)
+            dropped_nodes |= {n for n in trs_nodes if not affects_joint[n] and n not in point_set}
+            fps, count = self._clip_grid(animation, extras)
+            times = np.arange(count) / fps
+            if kind is not None:
+                # Sample exactly at the float32 key times the writer stored.
+                times = times.astype(np.float32).astype(np.float64)
+            loop = bool(extras.get("effective_loop", extras.get("loop", False)))
+            if skeletal and self.joint_nodes:
+                clip, scaled = self._skeletal_clip(animation, name, fps, count, times, loop)
+                scaled_any |= scaled
+                scene.skeletal_clips.append(clip)
+            if framey:
+                scene.frame_clips.append(self._frame_clip(animation, extras, name, fps, count,
+                                                          times, loop, scene, geo))
+        moved_meshes = dropped_nodes & set(self._mesh_nodes())
+        if dropped_nodes:
+            self.report.warn("gltf.node_animation_dropped",
+                             f"animation of {len(dropped_nodes)} node(s) that are neither "
+                             "joints nor their ancestors dropped"
+                             + (" (including mesh nodes: MM3D animates meshes only through "
+                                "joints)" if moved_meshes else ""))
+        if scaled_any:
+            self.report.warn("gltf.animated_scale", "animated scale dropped (MM3D joints "
+                             "only rotate and translate)")
+
+    def _mesh_nodes(self) -> list[int]:
+        return [i for i, n in enumerate(self.nodes) if "mesh" in n]
+
+    def _clip_grid(self, animation: dict[str, Any], extras: dict[str, Any]) -> tuple[float, int]:
+        if "fps" in extras and "frame_count" in extras:
+            return float(extras["fps"]), int(extras["frame_count"])
+        fps = float(self.options.fps)
+        duration = animation_duration(self.doc, animation)
+        return fps, int(np.floor(duration * fps + 1e-6)) + 1
+
+    def _skeletal_clip(self, animation: dict[str, Any], name: str, fps: float, count: int,
+                       times: np.ndarray, loop: bool) -> tuple[SkeletalClip, bool]:
+        """Joint keys at every frame: deltas of the posed local transform on the rest one."""
+        trs, _weights, scaled_nodes = animated_trs(self.doc, animation, self.rest, times)
+        scaled = any(np.any(np.abs(trs.scale[:, n] - 1.0) > 1e-4) for n in scaled_nodes)
+        local = trs_matrices(trs.translation, trs.rotation, trs.scale)
+        world = world_matrices(local, self.parents, self.order)
+        t, q, _s = anim.decompose_matrix(world[:, self.joint_nodes])
+        fj = anim.compose_matrix(t, q)  # (n, J, 4, 4) rigid
+        par = self.joint_parent
+        fp = np.where(par[None, :, None, None] >= 0, fj[:, np.maximum(par, 0)], np.eye(4))
+        posed_local = anim.rigid_inverse(fp) @ fj
+        key = anim.rigid_inverse(self.joint_rest_local)[None] @ posed_local
+        rot = anim.matrix_to_euler_exact(key[..., :3, :3])
+        trans = key[..., :3, 3]
+        size = max(1.0, float(np.abs(self.joint_rest_world[:, :3, 3]).max(initial=0.0)))
+        moving = (np.abs(rot).max(axis=(0, 2)) > 1e-9) | (np.abs(trans).max(axis=(0, 2))
+                                                          > 1e-9 * size)
+        frames = np.arange(count, dtype=np.int64)
+        keys = {int(j): JointKeys(KeyTrack(frames.copy(), rot[:, j].copy()),
+                                  KeyTrack(frames.copy(), trans[:, j].copy()))
+                for j in np.flatnonzero(moving)}
+        return SkeletalClip(name, fps=fps, frame_count=count, loop=loop, keys=keys), scaled
+
+    def _frame_clip(self, animation: dict[str, Any], extras: dict[str, Any], name: str,
+                    fps: float, count: int, times: np.ndarray, loop: bool, scene: Scene,
+                    geo: Geometry) -> FrameClip:
+        """Absolute vertex positions per frame from the morph weights, and point poses."""
+        trs, weights, _scaled = animated_trs(self.doc, animation, self.rest, times)
+        positions = np.repeat(scene.positions[None].astype(np.float32), count, axis=0)
+        offset = extras.get("target_offset")
+        for inst in geo.instances:
+            if inst.deltas is None:
+                continue
+            k_targets = inst.deltas.shape[0]
+            if offset is not None:
+                w = np.zeros((count, k_targets))
+                w[np.arange(count), int(offset) + np.arange(count)] = 1.0
+            elif inst.node in weights:
+                w = weights[inst.node].reshape(count, -1)[:, :k_targets]
+            else:
+                continue
+            base = scene.positions[inst.vertex_ids]
+            posed = base[None] + np.einsum("fk,kvc->fvc", w, inst.deltas)
+            positions[:, inst.vertex_ids] = posed.astype(np.float32)
+        # Point poses per frame (absolute) from the animation's point channels.
+        if self.point_nodes:
+            local = trs_matrices(trs.translation, trs.rotation, trs.scale)
+            world = world_matrices(local, self.parents, self.order)[:, self.point_nodes]
+            p_rot = anim.matrix_to_euler_exact(world[..., :3, :3])
+            p_pos = world[..., :3, 3].copy()
+        else:
+            p_rot = np.zeros((count, 0, 3))
+            p_pos = np.zeros((count, 0, 3))
+        return FrameClip(name, fps=fps, frame_count=count, loop=loop, positions=positions,
+                         point_rotations=p_rot, point_positions=p_pos)

@@ -1,0 +1,240 @@
+"""Parsing .glb / .gltf containers and decoding accessors into numpy arrays."""
+
+from __future__ import annotations
+
+import base64
+import json
+import struct
+import urllib.parse
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ...report import FormatError
+from ..write.buffer import DTYPE_OF_COMPONENT, WIDTH_OF_TYPE
+
+_NORMALIZED_SCALE = {np.dtype(np.int8): 127.0, np.dtype(np.uint8): 255.0,
+                     np.dtype(np.int16): 32767.0, np.dtype(np.uint16): 65535.0}
+
+
+#: Required extensions that change how geometry is stored: without a decoder the
+#: accessors would read as zeros, so such files are refused.
+_GEOMETRY_EXTENSIONS = {"KHR_draco_mesh_compression", "EXT_meshopt_compression",
+                        "EXT_mesh_gpu_instancing", "KHR_meshopt_compression"}
+
+
+class GltfFormatError(FormatError):
+    """The input is not a readable glTF 2.0 asset."""
+
+
+class GltfFile:
+    """A parsed glTF asset: the JSON tree and its binary buffers."""
+
+    def __init__(self, tree: dict[str, Any], buffers: list[bytes], name: str,
+                 base_dir: Path | None) -> None:
+        self.tree = tree
+        self.buffers = buffers
+        self.name = name
+        self.base_dir = base_dir
+        self._cache: dict[int, np.ndarray] = {}
+
+    def items(self, kind: str) -> list[dict[str, Any]]:
+        """A top-level array of the JSON tree (empty when absent)."""
+        value = self.tree.get(kind, [])
+        if not isinstance(value, list):
+            raise GltfFormatError(f"{kind} is not an array", file=self.name, section=kind)
+        return value
+
+    def error(self, message: str, section: str) -> GltfFormatError:
+        """A format error naming this file and a section."""
+        return GltfFormatError(message, file=self.name, section=section)
+
+    # -- data -------------------------------------------------------------------------
+
+    def view_bytes(self, index: int) -> tuple[bytes, int | None]:
+        """A bufferView's bytes and its byteStride."""
+        views = self.items("bufferViews")
+        if not (0 <= index < len(views)):
+            raise self.error(f"bufferView {index} does not exist", "bufferViews")
+        view = views[index]
+        buf = int(view.get("buffer", -1))
+        if not (0 <= buf < len(self.buffers)):
+            raise self.error(f"buffer {buf} does not exist", f"bufferViews[{index}]")
+        start = int(view.get("byteOffset", 0))
+        length = int(view["byteLength"])
+        data = self.buffers[buf]
+        if start < 0 or start + length > len(data):
+            raise GltfFormatError(f"bufferView {index} runs past its buffer", file=self.name,
+                                  section=f"bufferViews[{index}]", offset=start)
+        stride = view.get("byteStride")
+        return data[start:start + length], int(stride) if stride else None
+
+    def accessor(self, index: int) -> np.ndarray:
+        """Accessor values as (count, width) (SCALAR: (count,)); normalised integers
+        become floats in [0, 1] / [-1, 1]; sparse substitutions applied."""
+        if index in self._cache:
+            return self._cache[index]
+        accessors = self.items("accessors")
+        if not (0 <= int(index) < len(accessors)):
+            raise self.error(f"accessor {index} does not exist", "accessors")
+        section = f"accessors[{index}]"
+        acc = accessors[index]
+        try:
+            dtype = np.dtype(DTYPE_OF_COMPONENT[int(acc["componentType"])]).newbyteorder("<")
+            width = WIDTH_OF_TYPE[acc["type"]]
+            count = int(acc["count"])
+        except (KeyError, TypeError, ValueError) as exc:
+            raise self.error(f"bad accessor ({exc})", section) from exc
+        if "bufferView" in acc:
+            data, stride = self.view_bytes(int(acc["bufferView"]))
+            offset = int(acc.get("byteOffset", 0))
+            elem = dtype.itemsize * width
+            stride = stride or elem
+            need = offset + stride * (count - 1) + elem if count else 0
+            if need > len(data):
+                raise GltfFormatError("accessor runs past its bufferView", file=self.name,
+                                      section=section, offset=offset)
+            raw = np.frombuffer(data, dtype=np.uint8, count=need - offset, offset=offset) \
+                if count else np.zeros(0, np.uint8)
+            if count:
+                rows = np.lib.stride_tricks.as_strided(
+                    raw, shape=(count, elem), strides=(stride, 1))
+                values = np.ascontiguousarray(rows).view(dtype).reshape(count, width)
+            else:
+                values = np.zeros((0, width), dtype)
+        else:
+            values = np.zeros((count, width), dtype)
+        values = values.copy()
+        sparse = acc.get("sparse")
+        if sparse:
+            n = int(sparse["count"])
+            idx_acc = sparse["indices"]
+            idx_dtype = np.dtype(DTYPE_OF_COMPONENT[int(idx_acc["componentType"])])
+            idx_data, _ = self.view_bytes(int(idx_acc["bufferView"]))
+            idx = np.frombuffer(idx_data, idx_dtype.newbyteorder("<"), count=n,
+                                offset=int(idx_acc.get("byteOffset", 0))).astype(np.int64)
+            val_data, _ = self.view_bytes(int(sparse["values"]["bufferView"]))
+            vals = np.frombuffer(val_data, dtype, count=n * width,
+                                 offset=int(sparse["values"].get("byteOffset", 0)))
+            if idx.size and (idx.min() < 0 or idx.max() >= count):
+                raise self.error("sparse index out of range", section)
+            values[idx] = vals.reshape(n, width)
+        out: np.ndarray = values
+        if acc.get("normalized") and dtype in _NORMALIZED_SCALE:
+            out = np.maximum(values.astype(np.float64) / _NORMALIZED_SCALE[dtype], -1.0)
+        elif dtype.kind == "f":
+            out = values.astype(np.float64)
+        else:
+            out = values.astype(np.int64)
+        if width == 1:
+            out = out.reshape(count)
+        self._cache[index] = out
+        return out
+
+    def image_bytes(self, index: int) -> tuple[bytes | None, str | None]:
+        """An image's bytes (embedded) or ``None`` with its external uri."""
+        img = self.items("images")[index]
+        if "bufferView" in img:
+            return self.view_bytes(int(img["bufferView"]))[0], None
+        uri = img.get("uri")
+        if isinstance(uri, str) and uri.startswith("data:"):
+            return _data_uri(uri, self.name), None
+        return None, uri
+
+
+def _data_uri(uri: str, name: str) -> bytes:
+    head, _, payload = uri.partition(",")
+    try:
+        if head.endswith(";base64"):
+            return base64.b64decode(payload, validate=False)
+        return urllib.parse.unquote_to_bytes(payload)
+    except ValueError as exc:
+        raise GltfFormatError(f"bad data uri ({exc})", file=name, section="buffers") from exc
+
+
+def parse_gltf(source: Path | bytes, base_dir: Path | None) -> GltfFile:
+    """Parse a .glb or .gltf (path) or GLB/JSON bytes, loading every buffer."""
+    if isinstance(source, (bytes, bytearray, memoryview)):
+        data, name = bytes(source), "<bytes>"
+    else:
+        path = Path(source)
+        name = str(path)
+        try:
+            data = path.read_bytes()
+        except OSError as exc:
+            raise GltfFormatError(f"cannot read file: {exc.strerror or exc}", file=name) from exc
+        if base_dir is None:
+            base_dir = path.parent
+    if data[:4] == b"glTF":
+        tree, bin_chunk = _parse_glb(data, name)
+    else:
+        tree, bin_chunk = _parse_json(data, name), None
+    if not isinstance(tree, dict) or not isinstance(tree.get("asset"), dict):
+        raise GltfFormatError("not a glTF asset (no asset object)", file=name, section="asset")
+    version = str(tree["asset"].get("version", ""))
+    if not version.startswith("2."):
+        raise GltfFormatError(f"glTF version {version!r} is not supported (2.x only)",
+                              file=name, section="asset")
+    blocking = sorted(set(tree.get("extensionsRequired", [])) & _GEOMETRY_EXTENSIONS)
+    if blocking:
+        raise GltfFormatError("requires extension(s) this reader cannot decode: "
+                              + ", ".join(blocking), file=name, section="extensionsRequired")
+    buffers = []
+    for i, buf in enumerate(tree.get("buffers", [])):
+        uri = buf.get("uri")
+        if uri is None:
+            if bin_chunk is None:
+                raise GltfFormatError("buffer without uri but no BIN chunk", file=name,
+                                      section=f"buffers[{i}]")
+            buffers.append(bin_chunk)
+        elif uri.startswith("data:"):
+            buffers.append(_data_uri(uri, name))
+        else:
+            if base_dir is None:
+                raise GltfFormatError(f"external buffer {uri!r} needs a base folder",
+                                      file=name, section=f"buffers[{i}]")
+            target = Path(base_dir) / urllib.parse.unquote(uri)
+            try:
+                buffers.append(target.read_bytes())
+            except OSError as exc:
+                raise GltfFormatError(f"cannot read buffer {uri!r}: {exc.strerror or exc}",
+                                      file=name, section=f"buffers[{i}]") from exc
+        if len(buffers[-1]) < int(buf.get("byteLength", 0)):
+            raise GltfFormatError("buffer shorter than its byteLength", file=name,
+                                  section=f"buffers[{i}]")
+    return GltfFile(tree, buffers, name, base_dir)
+
+
+def _parse_json(data: bytes, name: str) -> Any:
+    try:
+        return json.loads(data.decode("utf-8-sig"))
+    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
+        offset = getattr(exc, "pos", None)
+        raise GltfFormatError(f"not glTF JSON ({exc})", file=name, section="json",
+                              offset=offset) from exc
+
+
+def _parse_glb(data: bytes, name: str) -> tuple[Any, bytes | None]:
+    if len(data) < 20:
+        raise GltfFormatError("GLB shorter than its header", file=name, section="header")
+    _magic, version, length = struct.unpack_from("<III", data, 0)
+    if version != 2:
+        raise GltfFormatError(f"GLB version {version} is not supported", file=name,
+                              section="header", offset=4)
+    if length > len(data):
+        raise GltfFormatError("GLB truncated", file=name, section="header", offset=8)
+    pos, tree, bin_chunk = 12, None, None
+    while pos + 8 <= length:
+        size, kind = struct.unpack_from("<II", data, pos)
+        body = data[pos + 8:pos + 8 + size]
+        if len(body) < size:
+            raise GltfFormatError("GLB chunk truncated", file=name, section="chunk", offset=pos)
+        if kind == 0x4E4F534A and tree is None:
+            tree = _parse_json(body, name)
+        elif kind == 0x004E4942 and bin_chunk is None:
+            bin_chunk = body
+        pos += 8 + size
+    if tree is None:
+        raise GltfFormatError("GLB has no JSON chunk", file=name, section="chunk", offset=12)
+    return tree, bin_chunk

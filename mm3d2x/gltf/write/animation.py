@@ -1,0 +1,188 @@
+"""Clips → glTF animations: skeletal clips as joint/point TRS channels, frame clips as
+one-hot morph weights plus point channels (spec 5.8, 6.4, 7)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from ... import anim
+from ...options import Options
+from ...report import Report
+from ...scene import FrameClip, Scene, SkeletalClip
+from .buffer import GltfBuilder, sparse_is_smaller
+from .skin import NodeLayout, rigid_inverse, scaled, unit_quats
+
+#: Animation extras key holding the clip kind ("skeletal" / "frame").
+CLIP_KIND = "mm3d_clip"
+
+
+@dataclass
+class MorphPlan:
+    """Which morph targets a frame clip owns: targets ``offset … offset+count-1``."""
+
+    clip_id: str
+    clip: FrameClip
+    offset: int
+    count: int
+
+
+def float32_times(times: np.ndarray) -> np.ndarray:
+    """Key times in float32, never later than the exact time: a player evaluating at
+    exactly f/fps must already see frame f (a stepped key rounded up would show f − 1)."""
+    exact = np.asarray(times, np.float64)
+    t32 = exact.astype(np.float32)
+    late = t32.astype(np.float64) > exact
+    t32[late] = np.nextafter(t32[late], np.float32(-np.inf))
+    return t32
+
+
+def strictly_increasing_times(times: np.ndarray, report: Report, name: str) -> np.ndarray:
+    """Sample indices whose float32 times strictly increase (drops collapsed ones)."""
+    t32 = float32_times(times)
+    if t32.size == 0:
+        return np.zeros(0, dtype=np.int64)
+    # A sample is kept when it exceeds every earlier one (dropped ones never raise
+    # the running maximum).
+    keep = np.concatenate([[True], t32[1:] > np.maximum.accumulate(t32)[:-1]])
+    if not keep.all():
+        report.warn("gltf.times_collapsed",
+                    f"clip {name!r}: {int((~keep).sum())} sample(s) collapse in float32 "
+                    "and were dropped")
+    return np.flatnonzero(keep)
+
+
+class AnimationWriter:
+    """Adds one glTF animation per exported clip."""
+
+    def __init__(self, b: GltfBuilder, scene: Scene, layout: NodeLayout, options: Options,
+                 report: Report) -> None:
+        self.b = b
+        self.scene = scene
+        self.layout = layout
+        self.options = options
+        self.report = report
+        self.scale = float(options.scale)
+        self._attach = layout.point_parent_joint
+
+    # -- helpers ----------------------------------------------------------------------
+
+    def _channels(self, samplers: list[dict[str, Any]], channels: list[dict[str, Any]],
+                  input_acc: int, node: int, translations: np.ndarray,
+                  rotations: np.ndarray, interpolation: str) -> None:
+        for path, values in (("translation", translations.astype(np.float32)),
+                             ("rotation", unit_quats(rotations))):
+            out = self.b.add_accessor(values)
+            samplers.append({"input": input_acc, "output": out, "interpolation": interpolation})
+            channels.append({"sampler": len(samplers) - 1,
+                             "target": {"node": node, "path": path}})
+
+    def _point_local(self, world: np.ndarray) -> np.ndarray:
+        """(n, P, 4, 4) scaled model-space point transforms → node-local ones
+        (attached points are relative to their joint's rest transform)."""
+        out = world.copy()
+        attached = np.flatnonzero(self._attach >= 0)
+        if attached.size:
+            inv = rigid_inverse(self.layout.rest_world[self._attach[attached]])
+            out[:, attached] = inv[None] @ world[:, attached]
+        return out
+
+    def _extras(self, clip_id: str, clip: SkeletalClip | FrameClip, fps: float,
+                frames: int, loop: bool) -> dict[str, Any]:
+        return {CLIP_KIND: clip.kind, "clip_id": clip_id, "name": clip.name,
+                "fps": float(fps), "stored_fps": float(clip.fps) if np.isfinite(clip.fps)
+                else None, "frame_count": int(frames), "loop": bool(clip.loop),
+                "effective_loop": bool(loop)}
+
+    # -- skeletal ---------------------------------------------------------------------
+
+    def skeletal(self, clip_id: str, clip: SkeletalClip, animated_points: np.ndarray) -> None:
+        """One animation from the clip's dense bake: every baked joint, plus the
+        points that follow several joints."""
+        if clip.frame_count <= 0:
+            self.report.info("gltf.empty_clip",
+                             f"skeletal clip {clip.name!r} has no frames; not written")
+            return
+        bake = anim.bake_skeletal(self.scene, clip, legacy_loop=self.options.legacy_loop,
+                                  report=self.report)
+        keep = strictly_increasing_times(bake.times, self.report, clip.name)
+        times = float32_times(np.asarray(bake.times, np.float64)[keep])
+        samplers: list[dict[str, Any]] = []
+        channels: list[dict[str, Any]] = []
+        input_acc = self.b.add_accessor(times, min_max=True)
+        for k, j in enumerate(np.asarray(bake.joints, np.int64)):
+            self._channels(samplers, channels, input_acc, self.layout.joint_nodes[j],
+                           bake.translations[keep, k] * self.scale, bake.rotations[keep, k],
+                           "LINEAR")
+        if animated_points.size:
+            world = scaled(np.asarray(bake.point_matrices)[keep], self.scale)
+            self._point_channels(samplers, channels, input_acc, world, animated_points,
+                                 "LINEAR")
+        if not channels and self.layout.joint_nodes:
+            # A clip keying nothing still exists (and lasts T): hold the first joint
+            # at rest, since a glTF animation needs a channel.
+            joint = self.scene.joints[0]
+            n = times.shape[0]
+            rest_t = np.repeat(np.asarray(joint.translation, np.float64)[None] * self.scale, n, 0)
+            rest_q = np.repeat(anim.euler_to_quat(np.asarray(joint.rotation, np.float64))[None],
+                               n, 0)
+            self._channels(samplers, channels, input_acc, self.layout.joint_nodes[0], rest_t,
+                           rest_q, "LINEAR")
+        if not channels:
+            self.report.info("gltf.empty_clip",
+                             f"skeletal clip {clip.name!r} animates nothing (no joints); "
+                             "not written")
+            return
+        self.b.add("animations", {
+            "name": clip.name, "samplers": samplers, "channels": channels,
+            "extras": self._extras(clip_id, clip, bake.fps, bake.frame_count, bake.loop)})
+
+    def _point_channels(self, samplers: list[dict[str, Any]], channels: list[dict[str, Any]],
+                        input_acc: int, world: np.ndarray, points: np.ndarray,
+                        interpolation: str) -> None:
+        local = self._point_local(world)[:, points]
+        t, q, _s = anim.decompose_matrix(local)
+        for k, p in enumerate(points):
+            self._channels(samplers, channels, input_acc, self.layout.point_nodes[p],
+                           t[:, k], q[:, k], interpolation)
+
+    # -- frame clips ------------------------------------------------------------------
+
+    def frame(self, plan: MorphPlan, mesh_node: int | None, target_count: int) -> None:
+        """One animation: one-hot weights over all targets at f/fps plus the end at T
+        (STEP, or LINEAR with ``vertex_anim="linear"``), and the points' stored poses."""
+        clip = plan.clip
+        bake = anim.bake_frame_clip(self.scene, clip, legacy_loop=self.options.legacy_loop,
+                                    report=self.report)
+        keep = strictly_increasing_times(bake.times, self.report, clip.name)
+        times = float32_times(np.asarray(bake.times, np.float64)[keep])
+        frames = np.asarray(bake.frames, np.int64)[keep]
+        interpolation = "LINEAR" if self.options.vertex_anim == "linear" else "STEP"
+        samplers: list[dict[str, Any]] = []
+        channels: list[dict[str, Any]] = []
+        input_acc = self.b.add_accessor(times, min_max=True)
+        if mesh_node is not None and target_count:
+            weights = np.zeros((times.shape[0], target_count), np.float32)
+            weights[np.arange(times.shape[0]), plan.offset + np.clip(frames, 0, plan.count - 1)] = 1
+            if sparse_is_smaller(weights):
+                out = self.b.add_sparse_accessor(weights.reshape(-1))
+            else:
+                out = self.b.add_accessor(weights.reshape(-1))
+            samplers.append({"input": input_acc, "output": out, "interpolation": interpolation})
+            channels.append({"sampler": 0, "target": {"node": mesh_node, "path": "weights"}})
+        if len(self.scene.points):
+            world = scaled(np.asarray(bake.point_matrices)[keep], self.scale)
+            self._point_channels(samplers, channels, input_acc, world,
+                                 np.arange(len(self.scene.points)), interpolation)
+        if not channels:
+            self.report.info("gltf.empty_clip",
+                             f"frame clip {clip.name!r} animates nothing (no mesh, no points); "
+                             "not written")
+            return
+        extras = self._extras(plan.clip_id, clip, bake.fps, bake.frame_count, bake.loop)
+        extras["target_offset"] = plan.offset
+        extras["target_count"] = plan.count
+        self.b.add("animations", {"name": clip.name, "samplers": samplers,
+                                  "channels": channels, "extras": extras})

@@ -1,0 +1,67 @@
+"""Report entries for scene content glTF cannot express, or holds only in another form."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ... import anim
+from ...report import Report
+from ...scene import Scene
+
+
+def report_dropped(scene: Scene, report: Report) -> None:
+    """Name what the scene holds that glTF cannot express (editor state)."""
+    ed = scene.editor
+    pieces = []
+    if ed.projections:
+        pieces.append(f"{len(ed.projections)} texture projection(s)")
+    if ed.canvas_backgrounds:
+        pieces.append(f"{len(ed.canvas_backgrounds)} canvas background image(s)")
+    if ed.unknown_sections:
+        pieces.append(f"{len(ed.unknown_sections)} unknown section(s)")
+    flags = {"vertex": ed.vertex_flags, "triangle": ed.triangle_flags, "group": ed.group_flags,
+             "joint": ed.joint_flags, "point": ed.point_flags}
+    hidden = [k for k, v in flags.items() if np.any(np.asarray(v) & 1)]
+    selected = [k for k, v in flags.items() if np.any(np.asarray(v) & 2)]
+    if hidden:
+        pieces.append("hidden flags (" + ", ".join(hidden) + "; hidden items are exported)")
+    if selected:
+        pieces.append("selection (" + ", ".join(selected) + ")")
+    if pieces:
+        report.info("gltf.editor_data_dropped", "editor data not written: " + "; ".join(pieces))
+    _report_approximations(scene, report)
+
+
+def _report_approximations(scene: Scene, report: Report) -> None:
+    """Scene data glTF holds only in another form."""
+    infl = scene.vertex_influences
+    if scene.joints and len(infl) == scene.vertex_count and len(infl):
+        used = infl.joints >= 0
+        if np.any(infl.kinds[used] != 0):
+            report.info("gltf.influence_kinds",
+                        "influence kinds (automatic / remainder) are not kept: glTF stores "
+                        "the resolved weights only")
+        ignored = used & (infl.weights <= anim.WEIGHT_EPSILON)
+        if ignored.any():
+            report.info("gltf.influences_ignored",
+                        f"{int(ignored.sum())} influence(s) with weight <= "
+                        f"{anim.WEIGHT_EPSILON:g} not written (skinning ignores them)")
+        total = np.where(used, infl.weights, 0).sum(axis=1)
+        if np.any(np.abs(total[used.any(axis=1)] - 1.0) > 1e-6):
+            report.info("gltf.weights_normalised",
+                        "vertex weights written normalised (MM3D normalises them when "
+                        "skinning; the stored values are not kept)")
+    if scene.groups:
+        counts = np.zeros(scene.triangle_count, np.int64)
+        for g in scene.groups:
+            t = g.triangles[(g.triangles >= 0) & (g.triangles < scene.triangle_count)]
+            np.add.at(counts, np.unique(t), 1)
+        if np.any(counts > 1):
+            report.info("gltf.group_overlap",
+                        f"{int((counts > 1).sum())} triangle(s) in several groups: written "
+                        "once, in the last group (as drawn)")
+    if any(c.keys for c in scene.skeletal_clips):
+        report.info("gltf.keys_baked",
+                    "skeletal keys are written as per-frame samples (the sparse key lists "
+                    "are not kept)")
+

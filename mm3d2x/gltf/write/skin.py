@@ -1,0 +1,196 @@
+"""Joints → glTF node hierarchy and skin; points → nodes (spec 6.4, 6.5)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from ... import anim
+from ...report import Report
+from ...scene import Scene
+
+#: Node extras key naming what a node stands for ("joint", "point", "rest_root", "mesh").
+ROLE = "mm3d_role"
+
+
+@dataclass
+class NodeLayout:
+    """Node indices of everything the scene's skeleton and points became."""
+
+    joint_nodes: list[int] = field(default_factory=list)
+    point_nodes: list[int] = field(default_factory=list)
+    #: Extra never-animated joint binding unweighted vertices / joining several roots.
+    rest_root: int | None = None
+    #: Scene joint → skin joint slot (scene order; the rest root comes last).
+    skin_joint_count: int = 0
+    root_nodes: list[int] = field(default_factory=list)
+    #: For each point: joint it is attached to (single influence), else -1.
+    point_parent_joint: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
+    #: Scaled model-space rest (bind) matrices of the joints.
+    rest_world: np.ndarray = field(default_factory=lambda: np.zeros((0, 4, 4)))
+
+
+def rigid_inverse(m: np.ndarray) -> np.ndarray:
+    """Inverse of (..., 4, 4) rigid transforms with an exact [0, 0, 0, 1] last row."""
+    r = m[..., :3, :3]
+    t = m[..., :3, 3]
+    out = np.zeros_like(m)
+    rt = np.swapaxes(r, -1, -2)
+    out[..., :3, :3] = rt
+    out[..., :3, 3] = -np.einsum("...ij,...j->...i", rt, t)
+    out[..., 3, 3] = 1.0
+    return out
+
+
+def scaled(m: np.ndarray, scale: float) -> np.ndarray:
+    """Matrices with their translation multiplied by ``scale``."""
+    out = np.array(m, dtype=np.float64, copy=True)
+    out[..., :3, 3] *= scale
+    return out
+
+
+def unit_quats(q: np.ndarray) -> np.ndarray:
+    """Quaternions normalised in float64, then stored as float32."""
+    q = np.asarray(q, np.float64)
+    n = np.linalg.norm(q, axis=-1, keepdims=True)
+    n[n == 0] = 1.0
+    return (q / n).astype(np.float32)
+
+
+def trs_json(translation: np.ndarray, rotation: np.ndarray) -> dict[str, Any]:
+    """Node ``translation``/``rotation`` as float32 values, identity parts omitted."""
+    out: dict[str, Any] = {}
+    t = np.asarray(translation, np.float64).astype(np.float32)
+    q = unit_quats(rotation)
+    if np.any(t != 0):
+        out["translation"] = [float(v) for v in t]
+    if not (q[0] == 0 and q[1] == 0 and q[2] == 0 and q[3] == 1):
+        out["rotation"] = [float(v) for v in q]
+    return out
+
+
+def needs_rest_root(scene: Scene, parents: np.ndarray, weights: np.ndarray) -> bool:
+    """An extra root joint is needed for vertices without influence, or to give
+    several root joints one common skeleton root."""
+    if len(scene.joints) == 0:
+        return False
+    roots = int((parents < 0).sum())
+    unweighted = bool(np.any(weights.sum(axis=1) <= 0)) if weights.size else True
+    return roots > 1 or unweighted
+
+
+def point_attachment(scene: Scene) -> np.ndarray:
+    """Joint each point is rigidly attached to (exactly one influence with a positive
+    weight on an existing joint), else -1."""
+    infl = scene.point_influences
+    n = len(scene.points)
+    out = np.full(n, -1, dtype=np.int64)
+    if len(infl) != n or n == 0:
+        return out
+    used = infl.joints >= 0
+    single = used.sum(axis=1) == 1
+    slot = np.argmax(used, axis=1)
+    rows = np.arange(n)
+    joint = infl.joints[rows, slot]
+    weight = infl.weights[rows, slot]
+    ok = single & (weight > 0) & (joint < len(scene.joints))
+    out[ok] = joint[ok]
+    return out
+
+
+def point_influenced(scene: Scene) -> np.ndarray:
+    """Whether each point has any influence (then skeletal clips move it)."""
+    infl = scene.point_influences
+    if len(infl) != len(scene.points):
+        return np.zeros(len(scene.points), dtype=bool)
+    return np.asarray((infl.joints >= 0).any(axis=1))
+
+
+def point_influence_extras(scene: Scene, index: int) -> list[list[Any]]:
+    """A point's influences as [joint, weight, kind] rows, for node extras."""
+    infl = scene.point_influences
+    if len(infl) != len(scene.points):
+        return []
+    return [[int(j), float(w), int(k)] for j, w, k in
+            zip(infl.joints[index], infl.weights[index], infl.kinds[index], strict=True)
+            if j >= 0]
+
+
+def add_skeleton_nodes(nodes: list[dict[str, Any]], scene: Scene, names: list[str],
+                       parents: np.ndarray, with_rest_root: bool, scale: float,
+                       report: Report) -> NodeLayout:
+    """Append joint nodes (rest TRS), the rest root when asked, and link children."""
+    layout = NodeLayout()
+    order = anim.joint_order(scene)
+    base = len(nodes)
+    node_of = np.empty(len(scene.joints), dtype=np.int64)
+    node_of[order] = base + np.arange(len(order))
+    quats = anim.euler_to_quat(np.array([j.rotation for j in scene.joints], np.float64)
+                               .reshape(-1, 3))
+    for j in order:
+        joint = scene.joints[j]
+        node = {"name": names[j]}
+        node.update(trs_json(np.asarray(joint.translation, np.float64) * scale, quats[j]))
+        node["extras"] = {ROLE: "joint", "name": joint.name, "index": int(j)}
+        nodes.append(node)
+    layout.joint_nodes = [int(n) for n in node_of]
+    for j in order:
+        p = parents[j]
+        if p >= 0:
+            nodes[node_of[p]].setdefault("children", []).append(int(node_of[j]))
+    roots = [int(node_of[j]) for j in order if parents[j] < 0]
+    if with_rest_root:
+        rest = len(nodes)
+        nodes.append({"name": names[len(scene.joints)], "children": roots,
+                      "extras": {ROLE: "rest_root"}})
+        layout.rest_root = rest
+        layout.root_nodes = [rest]
+        layout.skin_joint_count = len(scene.joints) + 1
+    else:
+        layout.root_nodes = roots
+        layout.skin_joint_count = len(scene.joints)
+    layout.rest_world = scaled(anim.rest_world_matrices(scene), scale)
+    return layout
+
+
+def inverse_bind_matrices(layout: NodeLayout) -> np.ndarray:
+    """(J[+1], 16) float32 column-major inverse bind matrices (rest root: identity)."""
+    inv = rigid_inverse(layout.rest_world)
+    if layout.rest_root is not None:
+        inv = np.concatenate([inv, np.eye(4)[None]], axis=0)
+    cols = np.swapaxes(inv, -1, -2).reshape(-1, 16).astype(np.float32)
+    cols[:, [3, 7, 11]] = 0.0
+    cols[:, 15] = 1.0
+    return cols
+
+
+def skin_attributes(scene: Scene, source_vertex: np.ndarray, rest_slot: int | None,
+                    joint_count: int) -> tuple[np.ndarray, np.ndarray]:
+    """JOINTS_0 (smallest unsigned type) and WEIGHTS_0 (float32 summing to 1 within
+    2e-7) of every glTF vertex; unweighted vertices go to the rest root slot."""
+    joints, weights = anim.effective_weights(scene.vertex_influences)
+    joints = np.asarray(joints, np.int64)[source_vertex].copy()
+    weights = np.asarray(weights, np.float64)[source_vertex].copy()
+    bad = (joints < 0) | (joints >= len(scene.joints)) | ~np.isfinite(weights) | (weights <= 0)
+    weights[bad] = 0.0
+    joints[weights == 0] = 0
+    total = weights.sum(axis=1)
+    empty = total <= 0
+    if empty.any():
+        if rest_slot is None:
+            raise ValueError("unweighted vertices need the rest root joint")
+        joints[empty, 0] = rest_slot
+        weights[empty, 0] = 1.0
+        total[empty] = 1.0
+    w32 = (weights / total[:, None]).astype(np.float32)
+    # Put the float32 rounding residue on the largest weight (validators sum in f32).
+    big = np.argmax(w32, axis=1)
+    rows = np.arange(w32.shape[0])
+    rest = w32.copy()
+    rest[rows, big] = 0
+    others = rest.sum(axis=1, dtype=np.float32)
+    w32[rows, big] = np.float32(1.0) - others
+    jtype = np.uint8 if joint_count <= 256 else np.uint16
+    return joints.astype(jtype), w32

@@ -1,0 +1,281 @@
+"""Scene → glTF 2.0 document (.glb with everything embedded, or .gltf + .bin + images)."""
+
+from __future__ import annotations
+
+import io
+import json
+import struct
+import urllib.parse
+from pathlib import Path
+from typing import Any, BinaryIO
+
+import numpy as np
+
+from ... import anim
+from ...atomic import staged_output
+from ...naming import file_safe_name, gltf_safe_name, unique_names
+from ...options import Options
+from ...report import OutputError, Report
+from ...scene import FrameClip, Scene, SkeletalClip
+from .animation import AnimationWriter, MorphPlan
+from .buffer import GltfBuilder
+from .dropped import report_dropped
+from .materials import MaterialWriter
+from .mesh import corner_normals, weld_mesh
+from .primitives import group_extras, mesh_json
+from .sanitize import finite_scene
+from .skin import (
+    ROLE,
+    NodeLayout,
+    add_skeleton_nodes,
+    inverse_bind_matrices,
+    needs_rest_root,
+    point_attachment,
+    point_influence_extras,
+    point_influenced,
+    rigid_inverse,
+    scaled,
+    trs_json,
+)
+
+#: Name of the synthetic never-animated root joint.
+REST_ROOT_NAME = "mm3d_rest_root"
+#: More morph targets than this are not supported by many real-time viewers.
+MORPH_TARGET_COMFORT = 64
+
+
+class Document:
+    """A finished document: JSON tree, binary buffer, image files (``.gltf`` only)."""
+
+    def __init__(self, tree: dict[str, Any], chunks: list[bytes], length: int,
+                 files: dict[str, bytes]) -> None:
+        self.tree = tree
+        self.chunks = chunks
+        self.length = length
+        self.files = files
+
+    def write_glb(self, out: BinaryIO) -> None:
+        """The GLB container: JSON chunk (space padded) then BIN chunk (zero padded)."""
+        text = json.dumps(self.tree, separators=(",", ":"), ensure_ascii=False,
+                          allow_nan=False).encode("utf-8")
+        text += b" " * ((-len(text)) % 4)
+        total = 12 + 8 + len(text) + (8 + self.length if self.length else 0)
+        out.write(struct.pack("<III", 0x46546C67, 2, total))
+        out.write(struct.pack("<II", len(text), 0x4E4F534A) + text)
+        if self.length:
+            out.write(struct.pack("<II", self.length, 0x004E4942))
+            self.write_bin(out)
+
+    def write_bin(self, out: BinaryIO) -> None:
+        """The binary buffer, piece by piece."""
+        for piece in self.chunks:
+            out.write(piece)
+
+    def glb_bytes(self) -> bytes:
+        """The GLB container as bytes."""
+        buf = io.BytesIO()
+        self.write_glb(buf)
+        return buf.getvalue()
+
+
+def build_document(scene: Scene, options: Options, report: Report, *, embed: bool,
+                   bin_name: str | None = None) -> Document:
+    """Translate a scene into a glTF document (see the module docs of the backend)."""
+    b = GltfBuilder()
+    scene = finite_scene(scene, report)
+    scale = float(options.scale)
+    welded = weld_mesh(scene, corner_normals(scene, options.normals), scale, report)
+
+    need_default = any(p.material is None for p in welded.primitives)
+    mats = MaterialWriter(b, scene, embed=embed, report=report)
+    material_index, default_index = mats.write_all(need_default)
+
+    # Skeleton: skin only when some exported vertex is weighted.
+    parents = anim.joint_parents(scene, report) if scene.joints else np.zeros(0, np.int64)
+    weights = _vertex_weights(scene)
+    used_weights = weights[welded.source_vertex] if weights is not None else None
+    skinned = used_weights is not None and bool(np.any(used_weights > 0)) and bool(welded.primitives)
+    if scene.joints and not skinned and welded.primitives:
+        report.info("gltf.unskinned", "no vertex is weighted to a joint; mesh written unskinned")
+    with_rest = skinned and used_weights is not None and needs_rest_root(scene, parents,
+                                                                          used_weights)
+
+    names = unique_names([scene.name] + [j.name for j in scene.joints] + [REST_ROOT_NAME]
+                         + [p.name for p in scene.points],
+                         lambda s: gltf_safe_name(s, "node"))
+    joint_names = names[1:1 + len(scene.joints) + 1]
+    point_names = names[2 + len(scene.joints):]
+
+    nodes = b.json["nodes"]
+    root_nodes: list[int] = []
+    mesh_node = None
+    if welded.primitives:
+        mesh_node = len(nodes)
+        nodes.append({"name": names[0]})
+        root_nodes.append(mesh_node)
+    layout = NodeLayout()
+    if scene.joints:
+        layout = add_skeleton_nodes(nodes, scene, joint_names, parents, with_rest, scale, report)
+        root_nodes += layout.root_nodes
+    root_nodes += _add_points(nodes, scene, layout, point_names, scale)
+
+    selected = scene.select_clips(options.clips)
+    plans = _morph_plans(scene, selected, options, report)
+    target_count = sum(p.count for p in plans)
+    if target_count > MORPH_TARGET_COMFORT:
+        report.warn("gltf.many_targets",
+                    f"{target_count} morph targets (one per frame); many viewers handle "
+                    f"at most {MORPH_TARGET_COMFORT}")
+
+    if mesh_node is not None:
+        mesh = mesh_json(b, scene, welded, material_index, default_index, plans, options,
+                          skin_slots=layout if skinned else None)
+        nodes[mesh_node]["mesh"] = b.add("meshes", mesh)
+        nodes[mesh_node]["extras"] = {ROLE: "mesh", "name": scene.name,
+                                      "groups": group_extras(scene)}
+        if skinned:
+            skin = {"joints": layout.joint_nodes + ([layout.rest_root]
+                                                    if layout.rest_root is not None else []),
+                    "inverseBindMatrices": b.add_accessor(inverse_bind_matrices(layout),
+                                                          type_="MAT4"),
+                    "name": names[0]}
+            if len(layout.root_nodes) == 1:
+                skin["skeleton"] = layout.root_nodes[0]
+            nodes[mesh_node]["skin"] = b.add("skins", skin)
+
+    writer = AnimationWriter(b, scene, layout, options, report)
+    animated_points = np.flatnonzero(point_influenced(scene) & (layout.point_parent_joint < 0))
+    plan_of = {p.clip_id: p for p in plans}
+    for cid, clip in selected:
+        if isinstance(clip, SkeletalClip):
+            writer.skeletal(cid, clip, animated_points if scene.joints else np.zeros(0, int))
+        elif cid in plan_of:
+            writer.frame(plan_of[cid], mesh_node, target_count)
+
+    report_dropped(scene, report)
+    tree = _assemble(b, scene, root_nodes)
+    if b.length:
+        buffer: dict[str, Any] = {"byteLength": b.length}
+        if not embed:
+            buffer["uri"] = urllib.parse.quote(bin_name or "buffer.bin")
+        tree["buffers"] = [buffer]
+    return Document(tree, b.chunks(), b.length, mats.files.files)
+
+
+def _vertex_weights(scene: Scene) -> np.ndarray | None:
+    if not scene.joints or len(scene.vertex_influences) != scene.vertex_count:
+        return None
+    _j, w = anim.effective_weights(scene.vertex_influences)
+    return np.asarray(w, np.float64)
+
+
+def _add_points(nodes: list[dict[str, Any]], scene: Scene, layout: NodeLayout,
+                names: list[str], scale: float) -> list[int]:
+    """Point nodes: children of their joint when attached to exactly one, else roots."""
+    if not scene.points:
+        layout.point_parent_joint = np.zeros(0, np.int64)
+        return []
+    attach = point_attachment(scene) if scene.joints else np.full(len(scene.points), -1)
+    layout.point_parent_joint = attach
+    world = scaled(anim.rest_point_matrices(scene), scale)
+    local = world.copy()
+    on_joint = np.flatnonzero(attach >= 0)
+    if on_joint.size:
+        local[on_joint] = rigid_inverse(layout.rest_world[attach[on_joint]]) @ world[on_joint]
+    t, q, _s = anim.decompose_matrix(local)
+    roots = []
+    for i, point in enumerate(scene.points):
+        node: dict[str, Any] = {"name": names[i]}
+        node.update(trs_json(t[i], q[i]))
+        node["extras"] = {ROLE: "point", "name": point.name, "index": i,
+                          "influences": point_influence_extras(scene, i)}
+        index = len(nodes)
+        nodes.append(node)
+        layout.point_nodes.append(index)
+        if attach[i] >= 0:
+            nodes[layout.joint_nodes[attach[i]]].setdefault("children", []).append(index)
+        else:
+            roots.append(index)
+    return roots
+
+
+def _morph_plans(scene: Scene, selected: list[tuple[str, Any]], options: Options,
+                 report: Report) -> list[MorphPlan]:
+    plans: list[MorphPlan] = []
+    offset = 0
+    for cid, clip in selected:
+        if not isinstance(clip, FrameClip):
+            continue
+        if options.vertex_anim == "none":
+            report.info("gltf.frame_clip_skipped",
+                        f"frame clip {clip.name!r} not written (vertex_anim=none)")
+            continue
+        frames = min(int(clip.frame_count), int(clip.positions.shape[0]))
+        if frames <= 0:
+            report.info("gltf.empty_clip", f"frame clip {clip.name!r} has no frames; not written")
+            continue
+        if clip.positions.shape[1:] != (scene.vertex_count, 3):
+            report.warn("gltf.bad_frame_clip",
+                        f"frame clip {clip.name!r} does not hold every vertex; not written")
+            continue
+        plans.append(MorphPlan(cid, clip, offset, frames))
+        offset += frames
+    return plans
+
+
+
+
+
+
+
+
+
+
+
+
+def _assemble(b: GltfBuilder, scene: Scene, root_nodes: list[int]) -> dict[str, Any]:
+    from ... import __version__
+
+    asset_extras: dict[str, Any] = {
+        "mm3d_metadata": [[k, v] for k, v in scene.metadata],
+        "source_format": scene.source.format,
+        "source_version": scene.source.version,
+        "converter": f"mm3d2x {__version__}",
+        "model_name": scene.name,
+    }
+    tree: dict[str, Any] = {
+        "asset": {"version": "2.0", "generator": f"mm3d2x {__version__}",
+                  "extras": asset_extras},
+        "scene": 0,
+        "scenes": [{"name": gltf_safe_name(scene.name, "scene")}],
+    }
+    if root_nodes:
+        tree["scenes"][0]["nodes"] = root_nodes
+    for kind, items in b.json.items():
+        if items:
+            tree[kind] = items
+    return tree
+
+
+def write_scene(scene: Scene, path: Path, *, options: Options, report: Report) -> None:
+    """Write ``path`` (.glb, or .gltf with its .bin and images beside it) atomically."""
+    path = Path(path)
+    embed = path.suffix.lower() == ".glb"
+    bin_name = file_safe_name(path.stem, "model") + ".bin"
+    doc = build_document(scene, options, report, embed=embed, bin_name=bin_name)
+    try:
+        with staged_output(path) as stage:
+            if embed:
+                with open(stage.file(path.name), "wb") as out:
+                    doc.write_glb(out)
+                return
+            text = json.dumps(doc.tree, indent=2, ensure_ascii=False, allow_nan=False)
+            stage.write_bytes(path.name, (text + "\n").encode("utf-8"))
+            if doc.length:
+                with open(stage.file(bin_name), "wb") as out:
+                    doc.write_bin(out)
+            for name, data in doc.files.items():
+                stage.write_bytes(name, data)
+    except OSError as exc:
+        raise OutputError(f"cannot write output: {exc.strerror or exc}",
+                          file=str(path)) from exc

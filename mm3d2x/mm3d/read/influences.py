@@ -1,0 +1,159 @@
+"""Joint influences of vertices and points, resolved exactly as the program loads them.
+
+Per object, records are added in file order: a joint already listed is overwritten in
+place, a new joint is appended while fewer than 4 are listed, otherwise dropped. After
+every add, remainder weights are recomputed (order-dependent, see ``_remainders``).
+
+Objects without remainder records are resolved with whole-array operations; only the
+objects that have a remainder record are replayed record by record.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ...scene import MAX_INFLUENCES, InfluenceKind, Influences
+from .. import layout as L
+from .records import Records
+from .stream import ReadContext
+
+_REMAINDER = int(InfluenceKind.REMAINDER)
+
+
+def resolve(ctx: ReadContext, count: int, joint_count: int, obj: np.ndarray,
+            joint: np.ndarray, kind: np.ndarray, weight: np.ndarray, what: str,
+            offset: int | None) -> Influences:
+    """Influence lists of ``count`` objects from records in file order (all in range)."""
+    out = Influences.empty(count)
+    if obj.size == 0:
+        return out
+    has_remainder = np.zeros(count, dtype=bool)
+    has_remainder[obj[kind == _REMAINDER]] = True
+    slow = has_remainder[obj]
+    dropped = _resolve_plain(out, joint_count, obj[~slow], joint[~slow], kind[~slow],
+                             weight[~slow])
+    if slow.any():
+        dropped += _replay(out, obj[slow], joint[slow], kind[slow], weight[slow])
+    if dropped:
+        ctx.warn("influence-limit", f"{dropped} {what} influences beyond the limit of "
+                 f"{MAX_INFLUENCES} per object dropped", offset)
+    return out
+
+
+def _resolve_plain(out: Influences, joint_count: int, obj: np.ndarray, joint: np.ndarray,
+                   kind: np.ndarray, weight: np.ndarray) -> int:
+    """No remainders: each object keeps its first 4 distinct joints in order of first
+    appearance, each with the values of that joint's last record."""
+    if obj.size == 0:
+        return 0
+    key = obj * max(joint_count, 1) + joint
+    # One stable sort: each run of equal keys starts at its first record, ends at its last.
+    by_key = np.argsort(key, kind="stable")
+    sorted_key = key[by_key]
+    run_start = np.ones(key.size, dtype=bool)
+    run_start[1:] = sorted_key[1:] != sorted_key[:-1]
+    starts = np.flatnonzero(run_start)
+    ends = np.append(starts[1:], key.size) - 1
+    first, last = by_key[starts], by_key[ends]
+    order = np.lexsort((first, obj[first]))
+    first, last = first[order], last[order]
+    owners = obj[first]
+    new_owner = np.ones(owners.size, dtype=bool)
+    new_owner[1:] = owners[1:] != owners[:-1]
+    run_start = np.flatnonzero(new_owner)
+    run_len = np.diff(np.append(run_start, owners.size))
+    slot = np.arange(owners.size) - np.repeat(run_start, run_len)
+    kept = slot < MAX_INFLUENCES
+    o, s = owners[kept], slot[kept]
+    out.joints[o, s] = joint[first[kept]]
+    out.kinds[o, s] = kind[last[kept]]
+    out.weights[o, s] = weight[last[kept]]
+    return int((~kept).sum())
+
+
+def _replay(out: Influences, obj: np.ndarray, joint: np.ndarray, kind: np.ndarray,
+            weight: np.ndarray) -> int:
+    """Record-by-record replay of the program's add rule for objects with remainders."""
+    dropped = 0
+    lists: dict[int, list[list]] = {}
+    for o, j, k, w in zip(obj.tolist(), joint.tolist(), kind.tolist(), weight.tolist(),
+                              strict=True):
+        entries = lists.setdefault(o, [])
+        for e in entries:
+            if e[0] == j:
+                e[1], e[2] = k, w
+                break
+        else:
+            if len(entries) >= MAX_INFLUENCES:
+                dropped += 1
+                continue
+            entries.append([j, k, w])
+        _remainders(entries)
+    for o, entries in lists.items():
+        for s, (j, k, w) in enumerate(entries):
+            out.joints[o, s], out.kinds[o, s], out.weights[o, s] = j, k, w
+    return dropped
+
+
+def _remainders(entries: list[list]) -> None:
+    """Share what the other weights leave of 1.0 among the remainder entries, scanning
+    in order and stopping once nothing remains; otherwise leave them unchanged."""
+    remaining = 1.0
+    n = 0
+    for _, k, w in entries:
+        if remaining <= 0:
+            break
+        if k == _REMAINDER:
+            n += 1
+        else:
+            remaining -= w
+    if n > 0 and remaining > 0:
+        share = remaining / n
+        for e in entries:
+            if e[1] == _REMAINDER:
+                e[2] = share
+
+
+def from_weighted(ctx: ReadContext, recs: Records, vertex_count: int, point_count: int,
+                  joint_count: int, offset: int) -> tuple[Influences, Influences]:
+    """Vertex and point influences of the weighted-influences section."""
+    rec = recs.array
+    obj_type = rec["object"].astype(np.int64)
+    index = rec["index"].astype(np.int64)
+    joint = rec["joint"].astype(np.int64)
+    kind = rec["kind"].astype(np.int64)
+    kind[(kind < 0) | (kind > _REMAINDER)] = int(InfluenceKind.CUSTOM)
+    weight = rec["weight"].astype(np.float64) / 100.0
+    other = (obj_type != L.OBJECT_VERTEX) & (obj_type != L.OBJECT_POINT)
+    if other.any():
+        ctx.warn("influence-object-unknown", f"{int(other.sum())} records are for object "
+                 "types other than vertex (0) or point (2); ignored", offset)
+    results = []
+    for code, count, what in ((L.OBJECT_VERTEX, vertex_count, "vertex"),
+                              (L.OBJECT_POINT, point_count, "point")):
+        mine = obj_type == code
+        valid = mine & (index < count) & (joint < joint_count)
+        bad = int((mine & ~valid).sum())
+        if bad:
+            ctx.warn("influence-out-of-range", f"{bad} {what} influence records name a "
+                     f"{what} or joint that does not exist; ignored", offset)
+        results.append(resolve(ctx, count, joint_count, index[valid], joint[valid],
+                               kind[valid], weight[valid], what, offset))
+    points = results[1]
+    listed = points.joints >= 0
+    total = np.where(listed, points.weights, 0.0).sum(axis=1)
+    unusable = listed.any(axis=1) & ~(total > 0)
+    if unusable.any():
+        ctx.warn("point-influence-sum-nonpositive", f"{int(unusable.sum())} points have "
+                 "influence weights summing to zero or less (the program moves them to "
+                 "the origin when animated)", offset)
+    return results[0], points
+
+
+def from_joint_vertices(ctx: ReadContext, vertex: np.ndarray, joint: np.ndarray,
+                        vertex_count: int, joint_count: int, offset: int) -> Influences:
+    """Influences of the deprecated joint-vertices section: custom, weight 1.0 each."""
+    n = vertex.size
+    return resolve(ctx, vertex_count, joint_count, vertex, joint,
+                   np.full(n, int(InfluenceKind.CUSTOM), np.int64), np.ones(n), "vertex",
+                   offset)

@@ -1,0 +1,229 @@
+"""MM3D reader: file bytes → :class:`~mm3d2x.scene.Scene`.
+
+Sections are found through the offset table and decoded in the program's dependency
+order (not file order). Every count is bounded by its section's bytes before anything
+is allocated; damaged input raises a :class:`~mm3d2x.report.FormatError` subclass naming
+file, section and offset, and recoverable oddities become warnings in the report.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+
+from ...report import CorruptDataError, InputError, MM3DError, Report
+from ...scene import EditorData, Influences, Scene, SourceInfo, Texture
+from ...textures import resolve_texture
+from .. import layout as L
+from .anims import read_frame_clips, read_frame_points, read_skeletal
+from .elements import (
+    read_canvas_backgrounds,
+    read_groups,
+    read_materials,
+    read_meta,
+    read_projection_triangles,
+    read_texture_paths,
+    resolve_group_materials,
+)
+from .fixed import (
+    read_joint_vertices,
+    read_joints,
+    read_points,
+    read_projections,
+    read_smooth_angles,
+    read_texcoords,
+    read_triangles,
+    read_vertices,
+)
+from .influences import from_joint_vertices, from_weighted
+from .records import read_records
+from .stream import ReadContext
+from .table import (
+    Entry,
+    Table,
+    declared_counts,
+    raw_sections,
+    read_table,
+    section_infos,
+)
+
+__all__ = ["read_mm3d"]
+
+
+def read_mm3d(
+    source: Path | bytes,
+    *,
+    base_dir: Path | None = None,
+    texture_dirs: Sequence[Path] = (),
+    report: Report | None = None,
+) -> Scene:
+    """Decode an MM3D file (format 1.x, ``MISFIT3D`` magic) into a scene.
+
+    ``source`` is a path or the file's bytes. Textures are resolved against
+    ``base_dir`` (default: the file's folder) and then ``texture_dirs``; missing ones
+    are kept with ``resolved=None`` and a ``texture-missing`` warning.
+    Raises a :class:`~mm3d2x.report.FormatError` subclass on bad input.
+    """
+    path: Path | None = None
+    if isinstance(source, (bytes, bytearray, memoryview)):
+        data = bytes(source)
+    else:
+        path = Path(source)
+        try:
+            data = path.read_bytes()
+        except OSError as exc:
+            raise InputError(f"cannot read the file: {exc.strerror or exc}",
+                             file=str(path)) from None
+        if base_dir is None:
+            base_dir = path.parent
+    if report is None:
+        report = Report(file=str(path) if path is not None else None)
+    ctx = ReadContext(data=data, file=report.file or (str(path) if path else None),
+                      report=report)
+    try:
+        # Signalling NaNs and the like are data here, not numerical accidents.
+        with np.errstate(all="ignore"):
+            scene = _decode(ctx, base_dir, texture_dirs)
+    except MM3DError:
+        raise
+    except (MemoryError, RecursionError) as exc:
+        raise CorruptDataError(f"the file describes more data than can be held "
+                               f"({type(exc).__name__})", file=ctx.file,
+                               section=ctx.section) from exc
+    except Exception as exc:  # noqa: BLE001 - last line of defence for hostile bytes
+        raise CorruptDataError(f"undecodable data ({type(exc).__name__}: {exc})",
+                               file=ctx.file, section=ctx.section) from exc
+    scene.name = path.stem if path is not None else "model"
+    scene.source.path = path
+    return scene
+
+
+def _decode(ctx: ReadContext, base_dir: Path | None, texture_dirs: Sequence[Path]) -> Scene:
+    table = read_table(ctx)
+    sec = table.sections
+    scene = Scene()
+    editor = EditorData(model_flags=table.model_flags)
+    scene.editor = editor
+    scene.source = SourceInfo(format="mm3d", version=f"{table.major}.{table.minor}",
+                              sections=section_infos(ctx, table),
+                              declared_counts=declared_counts(ctx, table))
+
+    def at(code: int) -> Entry | None:
+        entry = sec.get(code)
+        if entry is not None:
+            ctx.section = entry.name
+        return entry
+
+    if e := at(L.META):
+        scene.metadata = read_meta(ctx, e)
+    if e := at(L.VERTICES):
+        scene.positions, editor.vertex_flags = read_vertices(ctx, e)
+    if e := at(L.TRIANGLES):
+        scene.triangles, editor.triangle_flags = read_triangles(ctx, e, scene.vertex_count)
+    stored_groups = []
+    if e := at(L.GROUPS):
+        stored_groups = read_groups(ctx, e, scene.triangle_count)
+        scene.groups = [g.group for g in stored_groups]
+        editor.group_flags = np.array([g.flags for g in stored_groups], dtype=np.int64)
+        _warn_shared_triangles(ctx, scene)
+    if e := at(L.EXTERNAL_TEXTURES):
+        scene.textures = _textures(ctx, read_texture_paths(ctx, e), base_dir, texture_dirs,
+                                   e.offset)
+    if e := at(L.MATERIALS):
+        scene.materials, editor.material_texture_indices = read_materials(
+            ctx, e, len(scene.textures))
+    if stored_groups:
+        ctx.section = L.section_name(L.GROUPS)
+        resolve_group_materials(ctx, stored_groups, len(scene.materials))
+    ctx.section = L.section_name(L.TEXTURE_COORDINATES)
+    scene.uvs = read_texcoords(ctx, at(L.TEXTURE_COORDINATES), scene.triangle_count)
+    if e := at(L.CANVAS_BACKGROUNDS):
+        editor.canvas_backgrounds = read_canvas_backgrounds(ctx, e)
+    if e := at(L.JOINTS):
+        scene.joints, editor.joint_flags = read_joints(ctx, e)
+    _read_points(ctx, scene, at(L.POINTS))
+    if e := at(L.SMOOTHNESS_ANGLES):
+        angles = read_smooth_angles(ctx, e, len(scene.groups))
+        for group, angle in zip(scene.groups, angles, strict=True):
+            group.smooth_angle = int(angle)
+    _read_influences(ctx, scene, sec)
+    if e := at(L.TEXTURE_PROJECTIONS):
+        editor.projections = read_projections(ctx, e)
+    editor.triangle_projections = np.full(scene.triangle_count, -1, dtype=np.int64)
+    if e := at(L.PROJECTION_TRIANGLES):
+        editor.triangle_projections = read_projection_triangles(
+            ctx, e, len(editor.projections), scene.triangle_count)
+    if e := at(L.SKELETAL_ANIMS):
+        scene.skeletal_clips = read_skeletal(ctx, e, len(scene.joints))
+    if e := at(L.FRAME_ANIMS):
+        scene.frame_clips = read_frame_clips(ctx, e, scene.vertex_count, scene.points)
+    if e := at(L.FRAME_ANIM_POINTS):
+        read_frame_points(ctx, e, scene.frame_clips, len(scene.points))
+    ctx.section = None
+    editor.unknown_sections = raw_sections(ctx, table)
+    _note_unknown(ctx, table)
+    return scene
+
+
+def _textures(ctx: ReadContext, paths: list[str], base_dir: Path | None,
+              texture_dirs: Sequence[Path], offset: int) -> list[Texture]:
+    textures = []
+    looked_up: dict[str, Path | None] = {}  # old writers repeat paths
+    for i, stored in enumerate(paths):
+        if stored not in looked_up:
+            try:
+                looked_up[stored] = resolve_texture(stored, base_dir, texture_dirs)
+            except (OSError, ValueError):
+                looked_up[stored] = None  # a path the file system cannot even look up
+        found = looked_up[stored]
+        if found is None:
+            ctx.warn("texture-missing", f"texture {i} {stored!r} not found", offset)
+        textures.append(Texture(path=stored, resolved=found))
+    return textures
+
+
+def _warn_shared_triangles(ctx: ReadContext, scene: Scene) -> None:
+    if len(scene.groups) < 2:
+        return
+    members = np.concatenate([g.triangles for g in scene.groups])
+    if members.size and np.bincount(members).max() > 1:
+        ctx.warn("triangle-in-several-groups", "some triangles belong to more than one "
+                 "group; each group draws them", None)
+
+
+def _read_points(ctx: ReadContext, scene: Scene, entry: Entry | None) -> None:
+    editor = scene.editor
+    if entry is None:
+        return
+    scene.points, editor.point_flags, editor.point_types, editor.point_joint_indices = \
+        read_points(ctx, entry, len(scene.joints))
+
+
+def _read_influences(ctx: ReadContext, scene: Scene, sec: dict[int, Entry]) -> None:
+    vertex_count, point_count = scene.vertex_count, len(scene.points)
+    joint_count = len(scene.joints)
+    scene.vertex_influences = Influences.empty(vertex_count)
+    scene.point_influences = Influences.empty(point_count)
+    weighted = sec.get(L.WEIGHTED_INFLUENCES)
+    if weighted is not None:
+        # Weighted influences supersede the deprecated joint-vertex records entirely.
+        ctx.section = weighted.name
+        recs = read_records(ctx, weighted, L.INFLUENCE_DTYPE)
+        scene.vertex_influences, scene.point_influences = from_weighted(
+            ctx, recs, vertex_count, point_count, joint_count, weighted.offset)
+        return
+    jv = sec.get(L.JOINT_VERTICES)
+    if jv is not None:
+        ctx.section = jv.name
+        vertex, joint = read_joint_vertices(ctx, jv, vertex_count, joint_count)
+        scene.vertex_influences = from_joint_vertices(ctx, vertex, joint, vertex_count,
+                                                      joint_count, jv.offset)
+
+
+def _note_unknown(ctx: ReadContext, table: Table) -> None:
+    for e in table.unknown:
+        ctx.report.info("section-unknown", f"unknown section 0x{e.type_word:04X} kept as "
+                        f"{e.end - e.offset if e.index < len(table.entries) - 1 else 0} "
+                        "raw bytes", section=e.name, offset=e.offset)

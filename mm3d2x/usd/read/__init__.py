@@ -1,0 +1,1 @@
+"""USD → scene: the stage reader and its geometry, material and skeleton passes."""

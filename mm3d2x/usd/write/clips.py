@@ -1,0 +1,318 @@
+"""Clips as time samples: skeletal clips in a SkelAnimation, frame clips as
+time-sampled mesh points and normals, points' transforms for both.
+
+Frame clips are written as time-sampled ``points`` (and ``normals``) on the mesh, not
+as blend shapes: a frame stores absolute positions, so a sample is exactly the frame
+(no offsets summed in float32), it needs no skeleton (models without joints keep their
+vertex animation), and every USD consumer shows it, UsdSkel-aware or not. Blend shapes
+would store the same F × V offsets plus a weight track and still step only by the
+same duplicate samples.
+
+Within one timeline (the whole stage, or one variant) nothing of a clip leaks outside
+its range: the SkelAnimation holds rest samples at the start and end of every run of
+consecutive frame clips, the mesh holds rest points (and normals) at the start and end
+of every run of consecutive skeletal clips (two equal samples interpolate to rest in
+between, so one pair covers a whole run), and points rest at the bounds of every clip.
+
+USD has no per-attribute STEP interpolation, so stepped values (every frame of a frame
+clip, and the bake's first-key jumps, which arrive as samples a fraction of a frame
+before the key) are held by a duplicate sample just before the next frame when
+``usd_step_hold`` is on (the default). Its cost: one extra sample per frame of every
+stepped attribute, i.e. frame clips store their points and normals twice (usdc
+deduplicates the identical arrays, usda does not); turning it off halves that but
+makes frames blend linearly into each other.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from pxr import Sdf, Usd, UsdGeom, UsdSkel, Vt
+
+from ... import anim
+from ...options import Options
+from ...report import Report
+from ...scene import FrameClip, Scene, SkeletalClip
+from .mesh import extent_of
+from .points import scaled_translations, to_gf_matrix
+from .skel import Rig
+from .timeline import ClipPlacement, Timeline
+
+#: Hold samples sit this fraction of a frame interval before the next frame.
+HOLD_FRACTION = 1e-3
+#: Name of the variant set of the variant layout.
+VARIANT_SET = "clip"
+
+
+@dataclass
+class Targets:
+    """The prims clips animate."""
+
+    mesh: UsdGeom.Mesh | None
+    point_ops: list[UsdGeom.XformOp]
+    rest_points: np.ndarray  # (V, 3) scaled
+    rest_normals: np.ndarray  # (T·3, 3)
+    rest_point_matrices: np.ndarray  # (P, 4, 4) column-vector, scaled
+
+
+def _hold_offset(timeline: Timeline, p: ClipPlacement) -> float:
+    return timeline.frame_interval(p) * HOLD_FRACTION
+
+
+def _on_frame(times: np.ndarray, fps: float, duration: float) -> np.ndarray:
+    frames = times * fps
+    return (np.abs(frames - np.round(frames)) < 1e-6) | (np.abs(times - duration) < 1e-9)
+
+
+class SkeletalSamples:
+    """Collects SkelAnimation samples (time code → local TRS of the animated joints)."""
+
+    def __init__(self, scene: Scene, joints: np.ndarray, scale: float) -> None:
+        self.joints = joints
+        self.scale = scale
+        local = anim.rest_local_matrices(scene)[joints] if len(joints) else np.zeros((0, 4, 4))
+        self.rest_t = local[:, :3, 3] * scale
+        self.rest_q = (anim.euler_to_quat(np.array([scene.joints[j].rotation for j in joints]))
+                       if len(joints) else np.zeros((0, 4)))
+        self.samples: dict[float, tuple[np.ndarray, np.ndarray]] = {}
+
+    def add_rest(self, code: float) -> None:
+        self.samples.setdefault(code, (self.rest_t, self.rest_q))
+
+    def add_bake(self, bake: anim.SkeletalBake, codes: np.ndarray, keep: np.ndarray) -> None:
+        column = {int(j): c for c, j in enumerate(np.asarray(bake.joints).tolist())}
+        pick = np.array([column.get(int(j), -1) for j in self.joints], np.int64)
+        for i in np.nonzero(keep)[0]:
+            t = np.array(self.rest_t, copy=True)
+            q = np.array(self.rest_q, copy=True)
+            have = pick >= 0
+            t[have] = bake.translations[i][pick[have]] * self.scale
+            q[have] = bake.rotations[i][pick[have]]
+            self.samples[float(codes[i])] = (t, q)
+
+    def author(self, animation: UsdSkel.Animation) -> None:
+        tr = animation.CreateTranslationsAttr()
+        ro = animation.CreateRotationsAttr()
+        animation.CreateScalesAttr().Set(
+            Vt.Vec3hArray.FromNumpy(np.ones((len(self.joints), 3), np.float16)))
+        tr.Set(Vt.Vec3fArray.FromNumpy(self.rest_t.astype(np.float32)))
+        ro.Set(Vt.QuatfArray.FromNumpy(self.rest_q.astype(np.float32)))
+        for code in sorted(self.samples):
+            t, q = self.samples[code]
+            tr.Set(Vt.Vec3fArray.FromNumpy(np.ascontiguousarray(t, np.float32)), code)
+            ro.Set(Vt.QuatfArray.FromNumpy(np.ascontiguousarray(q, np.float32)), code)
+
+
+def rest_runs(placements: list[ClipPlacement], at_rest) -> list[tuple[float, float]]:  # type: ignore[no-untyped-def]
+    """(first start, last end) of each run of time-consecutive placements for which
+    ``at_rest(placement)`` holds."""
+    runs: list[tuple[float, float]] = []
+    current: tuple[float, float] | None = None
+    for p in sorted(placements, key=lambda q: q.start):
+        if at_rest(p):
+            current = (current[0], float(p.end)) if current else (float(p.start), float(p.end))
+        elif current is not None:
+            runs.append(current)
+            current = None
+    if current is not None:
+        runs.append(current)
+    return runs
+
+
+def author_clips(
+    stage: Usd.Stage,
+    scene: Scene,
+    timeline: Timeline,
+    placements: list[ClipPlacement],
+    targets: Targets,
+    *,
+    rig: Rig | None,
+    animation_path: Sdf.Path | None,
+    options: Options,
+    report: Report,
+    rest_mesh_defaults: bool = False,
+    rest_point_defaults: bool = False,
+) -> UsdSkel.Animation | None:
+    """Author the samples of ``placements`` (one timeline) on the current edit target.
+    ``rest_*_defaults`` also author the rest values as defaults there (inside a variant,
+    where the mesh's own defaults are left out because they would be stronger than the
+    variant's samples). Returns the SkelAnimation defined, if any."""
+    if rest_mesh_defaults and targets.mesh is not None:
+        targets.mesh.GetPointsAttr().Set(Vt.Vec3fArray.FromNumpy(targets.rest_points.astype(np.float32)))
+        targets.mesh.GetNormalsAttr().Set(Vt.Vec3fArray.FromNumpy(targets.rest_normals.astype(np.float32)))
+        targets.mesh.GetExtentAttr().Set(extent_of(targets.rest_points))
+    if rest_point_defaults:
+        for pi, op in enumerate(targets.point_ops):
+            op.Set(to_gf_matrix(targets.rest_point_matrices[pi]))
+    tcps = timeline.time_codes_per_second
+    scale = options.scale
+    skeletal = [p for p in placements if isinstance(p.clip, SkeletalClip)]
+    frames = [p for p in placements if isinstance(p.clip, FrameClip)]
+    animated = np.asarray(anim.animated_joints(scene), np.int64) if scene.joints else np.zeros(0, np.int64)
+    skel_samples = SkeletalSamples(scene, animated, scale) if (
+        rig is not None and skeletal and len(animated)) else None
+    point_samples: dict[float, np.ndarray] = {}
+    mesh_samples: dict[float, tuple[int, int]] = {}  # code → (frame clip slot, frame) or (-1, -1)
+
+    for p in skeletal:
+        clip = p.clip
+        assert isinstance(clip, SkeletalClip)
+        if p.frame_count == 0:
+            report.warn("usd-empty-clip", f"skeletal clip {clip.name!r} has no frames")
+        bake = anim.bake_skeletal(scene, clip, legacy_loop=options.legacy_loop, report=report)
+        times = np.asarray(bake.times, np.float64)
+        codes = p.start + times * tcps
+        keep = np.ones(len(times), bool) if options.usd_step_hold else _on_frame(times, p.fps, bake.duration)
+        if skel_samples is not None:
+            skel_samples.add_bake(bake, codes, keep)
+        if targets.point_ops:
+            mats = scaled_translations(np.asarray(bake.point_matrices), scale)
+            for kept in np.nonzero(keep)[0]:
+                point_samples[float(codes[kept])] = mats[kept]
+
+    for slot, p in enumerate(frames):
+        clip = p.clip
+        assert isinstance(clip, FrameClip)
+        if p.frame_count == 0 or clip.positions.shape[0] == 0:
+            report.warn("usd-empty-clip", f"frame clip {clip.name!r} has no frames; written as rest")
+            continue
+        frame_bake = anim.bake_frame_clip(scene, clip, legacy_loop=options.legacy_loop,
+                                          report=report)
+        codes = p.start + np.asarray(frame_bake.times, np.float64) * tcps
+        shown = np.asarray(frame_bake.frames, np.int64)
+        hold = _hold_offset(timeline, p)
+        frame_mats = scaled_translations(np.asarray(frame_bake.point_matrices), scale) \
+            if targets.point_ops else None
+        for i, code in enumerate(codes.tolist()):
+            mesh_samples[code] = (slot, int(shown[i]))
+            if frame_mats is not None:
+                point_samples[code] = frame_mats[i]
+            if options.usd_step_hold and i + 1 < len(codes):
+                mesh_samples[codes[i + 1] - hold] = (slot, int(shown[i]))
+                if frame_mats is not None:
+                    point_samples[codes[i + 1] - hold] = frame_mats[i]
+
+    # Rest samples bracket every run of consecutive clips that leave an attribute at
+    # rest (linear interpolation between two equal samples is that value).
+    moves_mesh = {id(p) for p in frames if p.frame_count and isinstance(p.clip, FrameClip)
+                  and p.clip.positions.shape[0]}
+    for start, end in rest_runs(placements, lambda p: id(p) not in moves_mesh):
+        mesh_samples.setdefault(start, (-1, -1))
+        mesh_samples.setdefault(end, (-1, -1))
+    if skel_samples is not None:
+        for start, end in rest_runs(placements, lambda p: not isinstance(p.clip, SkeletalClip)):
+            skel_samples.add_rest(start)
+            skel_samples.add_rest(end)
+
+    # Points rest at the bounds of clips that do not move them.
+    if targets.point_ops:
+        for p in placements:
+            for code in (float(p.start), float(p.end)):
+                point_samples.setdefault(code, targets.rest_point_matrices)
+
+    animation = None
+    if skel_samples is not None and animation_path is not None and rig is not None:
+        animation = UsdSkel.Animation.Define(stage, animation_path)
+        animation.CreateJointsAttr().Set(Vt.TokenArray([rig.paths[int(rig.slot_of_joint[j])]
+                                                          for j in animated.tolist()]))
+        skel_samples.author(animation)
+    if frames and targets.mesh is not None:
+        _author_mesh_samples(scene, frames, mesh_samples, targets, scale)
+    if targets.point_ops and point_samples:
+        point_codes = sorted(point_samples)
+        for pi, op in enumerate(targets.point_ops):
+            for code in point_codes:
+                op.Set(to_gf_matrix(point_samples[code][pi]), code)
+    return animation
+
+
+def _author_mesh_samples(
+    scene: Scene,
+    frames: list[ClipPlacement],
+    samples: dict[float, tuple[int, int]],
+    targets: Targets,
+    scale: float,
+) -> None:
+    mesh = targets.mesh
+    assert mesh is not None
+    points_attr = mesh.GetPointsAttr()
+    normals_attr = mesh.GetNormalsAttr()
+    extent_attr = mesh.GetExtentAttr()
+    rest_points = Vt.Vec3fArray.FromNumpy(targets.rest_points.astype(np.float32))
+    rest_normals = Vt.Vec3fArray.FromNumpy(targets.rest_normals.astype(np.float32))
+    rest_extent = extent_of(targets.rest_points)
+    cache: dict[tuple[int, int], tuple[Vt.Vec3fArray, Vt.Vec3fArray, Vt.Vec3fArray]] = {}
+    corners = scene.triangles.reshape(-1)
+    for code in sorted(samples):
+        key = samples[code]
+        if key[0] < 0:
+            points_attr.Set(rest_points, code)
+            normals_attr.Set(rest_normals, code)
+            extent_attr.Set(rest_extent, code)
+            continue
+        if key not in cache:
+            clip = frames[key[0]].clip
+            assert isinstance(clip, FrameClip)
+            pos = np.asarray(clip.positions[key[1]], np.float64) * scale
+            vn = np.asarray(anim.frame_vertex_normals(scene, clip, key[1]), np.float64)
+            cache.clear()  # one frame at a time bounds memory; samples come in order
+            cache[key] = (Vt.Vec3fArray.FromNumpy(pos.astype(np.float32)),
+                          Vt.Vec3fArray.FromNumpy(vn[corners].astype(np.float32)),
+                          extent_of(pos))
+        pts, nrm, ext = cache[key]
+        points_attr.Set(pts, code)
+        normals_attr.Set(nrm, code)
+        extent_attr.Set(ext, code)
+
+
+def _bind_animation(skeleton: UsdSkel.Skeleton | None, animation: UsdSkel.Animation | None) -> None:
+    if animation is not None and skeleton is not None:
+        UsdSkel.BindingAPI(skeleton.GetPrim()).CreateAnimationSourceRel().SetTargets(
+            [animation.GetPath()])
+
+
+def author_timeline(
+    stage: Usd.Stage,
+    scene: Scene,
+    timeline: Timeline,
+    targets: Targets,
+    *,
+    rig: Rig | None,
+    skeleton: UsdSkel.Skeleton | None,
+    owner: Usd.Prim,
+    animation_path: Sdf.Path,
+    options: Options,
+    report: Report,
+) -> None:
+    """Author every placed clip: all on the stage timeline with one bound SkelAnimation,
+    or (variant layout) each in its own variant of the set ``clip`` on ``owner``."""
+    if not timeline.placements:
+        return
+    if options.usd_clips != "variants":
+        animation = author_clips(stage, scene, timeline, timeline.placements, targets, rig=rig,
+                                 animation_path=animation_path, options=options, report=report)
+        _bind_animation(skeleton, animation)
+        return
+    # Defaults authored on the prims themselves would override the variants' samples
+    # (local opinions are stronger): the animated ones move into every variant.
+    moves_mesh = targets.mesh is not None and any(p.clip.kind == "frame" for p in timeline.placements)
+    if moves_mesh:
+        assert targets.mesh is not None
+        for attr in (targets.mesh.GetPointsAttr(), targets.mesh.GetNormalsAttr(),
+                     targets.mesh.GetExtentAttr()):
+            attr.ClearDefault()
+    for op in targets.point_ops:
+        op.GetAttr().ClearDefault()
+    vset = owner.GetVariantSets().AddVariantSet(VARIANT_SET)
+    for p in timeline.placements:
+        assert p.variant is not None
+        vset.AddVariant(p.variant)
+        vset.SetVariantSelection(p.variant)
+        with vset.GetVariantEditContext():
+            animation = author_clips(stage, scene, timeline, [p], targets, rig=rig,
+                                     animation_path=animation_path, options=options,
+                                     report=report, rest_mesh_defaults=moves_mesh,
+                                     rest_point_defaults=True)
+            _bind_animation(skeleton, animation)
+    vset.SetVariantSelection(timeline.placements[0].variant)

@@ -1,0 +1,149 @@
+"""The rig: Skeleton (joints parents first, bind = world rest, rest = local rest) and
+the mesh's skin primvars.
+
+USD matrices are row-vector (translation in the last row): our column-vector matrices
+are transposed on the way out. Joints are not prims, so their original names, their
+scene indices and the extra root's path go in the Skeleton's ``customData["mm3d2x"]``.
+Vertices without a usable weight must stay at rest; UsdSkel has no "unskinned vertex",
+so they are bound with weight 1 to an extra root joint (identity, never animated) that
+is the parent of every real root. The extra joint exists only when some vertex needs it.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from pxr import Sdf, Usd, UsdGeom, UsdSkel, Vt
+
+from ... import anim
+from ...report import Report
+from ...scene import Scene
+from .names import prim_names
+
+#: Joint name of the extra never-animated root.
+REST_ROOT_NAME = "mm3d2x_rest_root"
+
+
+@dataclass
+class Rig:
+    """The skeleton as written: USD joint order and the maps to scene joints."""
+
+    #: (J,) scene joint index per USD joint slot, -1 for the extra rest root.
+    scene_joint: np.ndarray
+    #: (scene J,) USD slot of each scene joint.
+    slot_of_joint: np.ndarray
+    paths: list[str]
+    rest_root: bool
+    #: (J, 4, 4) column-vector local rest per USD slot (scaled).
+    rest_local: np.ndarray
+    #: (J, 4, 4) column-vector world rest per USD slot (scaled).
+    rest_world: np.ndarray
+
+
+def scaled(matrices: np.ndarray, scale: float) -> np.ndarray:
+    """Copy of column-vector matrices with their translation multiplied by ``scale``."""
+    out = np.array(matrices, dtype=np.float64, copy=True)
+    out[..., :3, 3] *= scale
+    return out
+
+
+def to_usd_matrices(matrices: np.ndarray) -> Vt.Matrix4dArray:
+    """Column-vector (N, 4, 4) → USD's row-vector Matrix4dArray."""
+    return Vt.Matrix4dArray.FromNumpy(np.ascontiguousarray(np.swapaxes(matrices, -1, -2)))
+
+
+def build_rig(scene: Scene, *, needs_rest_root: bool, scale: float, report: Report) -> Rig:
+    """Order joints parents first and give each a unique path."""
+    parents = anim.joint_parents(scene, report)
+    order = anim.joint_order(scene, report)
+    local = scaled(anim.rest_local_matrices(scene), scale)
+    world = scaled(anim.rest_world_matrices(scene, report), scale)
+    names = prim_names([j.name or "joint" for j in scene.joints],
+                       reserved=[REST_ROOT_NAME] if needs_rest_root else [])
+    path_of: dict[int, str] = {}
+    prefix = REST_ROOT_NAME + "/" if needs_rest_root else ""
+    for j in order.tolist():
+        p = int(parents[j])
+        path_of[j] = (path_of[p] + "/" if p >= 0 else prefix) + names[j]
+    scene_joint = order.astype(np.int64)
+    paths = [path_of[j] for j in order.tolist()]
+    rest_local = local[order]
+    rest_world = world[order]
+    if needs_rest_root:
+        scene_joint = np.concatenate([[-1], scene_joint])
+        paths = [REST_ROOT_NAME] + paths
+        eye = np.eye(4)[None]
+        rest_local = np.concatenate([eye, rest_local])
+        rest_world = np.concatenate([eye, rest_world])
+    slot_of_joint = np.full(len(scene.joints), -1, np.int64)
+    slot_of_joint[scene_joint[scene_joint >= 0]] = np.nonzero(scene_joint >= 0)[0]
+    return Rig(scene_joint, slot_of_joint, paths, needs_rest_root, rest_local, rest_world)
+
+
+def author_skeleton(stage: Usd.Stage, path: Sdf.Path, scene: Scene, rig: Rig) -> UsdSkel.Skeleton:
+    """Define the Skeleton prim with joints, bind and rest transforms."""
+    skel = UsdSkel.Skeleton.Define(stage, path)
+    skel.CreateJointsAttr().Set(Vt.TokenArray(rig.paths))
+    skel.CreateJointNamesAttr().Set(Vt.TokenArray([p.rsplit("/", 1)[-1] for p in rig.paths]))
+    skel.CreateBindTransformsAttr().Set(to_usd_matrices(rig.rest_world))
+    skel.CreateRestTransformsAttr().Set(to_usd_matrices(rig.rest_local))
+    original = [scene.joints[j].name if j >= 0 else "" for j in rig.scene_joint.tolist()]
+    skel.GetPrim().SetCustomDataByKey("mm3d2x", {
+        "jointNames": Vt.StringArray(original),
+        "sceneJointIndices": Vt.IntArray.FromNumpy(rig.scene_joint.astype(np.int32)),
+        "sceneJointParents": Vt.IntArray([int(j.parent) for j in scene.joints]),
+        "restRootJoint": REST_ROOT_NAME if rig.rest_root else "",
+    })
+    UsdSkel.BindingAPI.Apply(skel.GetPrim())
+    return skel
+
+
+def skin_arrays(scene: Scene, rig: Rig) -> tuple[np.ndarray, np.ndarray, int]:
+    """(V·k) joint slots and weights with k = the largest influence count (≥ 1);
+    vertices with nothing usable bind to the rest root with weight 1."""
+    joints, weights, used = _usable_weights(scene)
+    per_vertex = used.sum(axis=1)
+    k = max(int(per_vertex.max(initial=0)), 1)
+    # Move used entries to the front of each row, keep the k first.
+    front = np.argsort(~used, axis=1, kind="stable")
+    joints = np.take_along_axis(joints, front, axis=1)[:, :k]
+    weights = np.take_along_axis(np.where(used, weights, 0.0), front, axis=1)[:, :k]
+    valid = weights > 0
+    safe = np.clip(joints, 0, max(len(scene.joints) - 1, 0))
+    slots = np.where(valid, rig.slot_of_joint[safe], 0)
+    weights = np.where(valid, weights, 0.0)
+    totals = weights.sum(axis=1, keepdims=True)
+    weights = np.divide(weights, totals, out=np.zeros_like(weights), where=totals > 0)
+    at_rest = per_vertex == 0
+    if at_rest.any():
+        slots[at_rest] = 0
+        slots[at_rest, 0] = 0  # slot 0 is the rest root when it exists
+        weights[at_rest] = 0.0
+        weights[at_rest, 0] = 1.0
+    return slots.reshape(-1), weights.reshape(-1), k
+
+
+def _usable_weights(scene: Scene) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    joints, weights = anim.effective_weights(scene.vertex_influences)
+    joints = np.asarray(joints, np.int64)
+    weights = np.asarray(weights, np.float64)
+    used = (weights > 0) & (joints >= 0) & (joints < len(scene.joints))
+    return joints, weights, used
+
+
+def needs_rest_root(scene: Scene) -> bool:
+    """Whether some vertex has no usable weight (and so needs the extra root joint)."""
+    if scene.vertex_count == 0:
+        return False
+    return bool((~_usable_weights(scene)[2].any(axis=1)).any())
+
+
+def bind_mesh(mesh: UsdGeom.Mesh, skel: UsdSkel.Skeleton, scene: Scene, rig: Rig) -> None:
+    """Apply SkelBindingAPI on the mesh: skeleton, joint indices/weights, geomBind."""
+    binding = UsdSkel.BindingAPI.Apply(mesh.GetPrim())
+    binding.CreateSkeletonRel().SetTargets([skel.GetPath()])
+    slots, weights, k = skin_arrays(scene, rig)
+    binding.CreateJointIndicesPrimvar(False, k).Set(Vt.IntArray.FromNumpy(slots.astype(np.int32)))
+    binding.CreateJointWeightsPrimvar(False, k).Set(Vt.FloatArray.FromNumpy(weights.astype(np.float32)))
+    binding.CreateGeomBindTransformAttr().Set(to_usd_matrices(np.eye(4)[None])[0])

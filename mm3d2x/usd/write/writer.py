@@ -1,0 +1,200 @@
+"""Scene → USD layer (usda / usdc) plus its textures.
+
+Stage layout (names sanitised to USD identifiers, originals kept as displayName)::
+
+    /<Model>                 Xform, defaultPrim, kind component
+        Materials            Scope: one Material per scene material (+ default)
+        Rig                  SkelRoot (SkelBindingAPI) — only when the model has joints
+            Skeleton         joints parents first; bind = world rest, rest = local rest
+            Animation        SkelAnimation of every skeletal clip (timeline layout)
+            Mesh             skinned mesh with material subsets
+            <point>...       Xform per point, transform time-sampled
+        (without joints, Mesh and the points sit directly under /<Model>)
+
+Points are Xforms whose transform is time-sampled with the model-space pose the
+animation module bakes (a point with one influence thus follows its joint exactly;
+joints are not prims, so a point cannot be parented to one); outside clips they rest.
+
+Stage metadata: upAxis Y, metersPerUnit, timeCodesPerSecond chosen so frames land on
+time codes, start/end time codes covering every clip. The root layer's
+customLayerData ``mm3d2x`` holds the clip table (``clips``), the metadata pairs
+(``metadata``: keys "0000", "0001"… each a [key, value] string array), the source
+format/version and the converter version.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+from pxr import Sdf, Tf, Usd, UsdGeom, UsdSkel, Vt
+
+from ... import __version__
+from ...options import Options
+from ...report import OutputError, Report, UsageError
+from ...scene import Scene
+from . import clips as _clips
+from . import materials as _materials
+from . import mesh as _mesh
+from . import points as _points
+from . import skel as _skel
+from . import timeline as _timeline
+from .names import prim_name, prim_names
+
+SKELROOT_NAME = "Rig"
+SKELETON_NAME = "Skeleton"
+ANIMATION_NAME = "Animation"
+MATERIALS_NAME = "Materials"
+RESERVED_CHILDREN = [SKELETON_NAME, ANIMATION_NAME, _mesh.MESH_NAME, MATERIALS_NAME, SKELROOT_NAME]
+
+
+def _corner_normals(scene: Scene, options: Options) -> np.ndarray:
+    from ...normals import corner_normals
+
+    normals = corner_normals(scene)
+    chosen = normals.vn if options.normals == "vn" else normals.final
+    return np.asarray(chosen, np.float64).reshape(scene.triangle_count, 3, 3)
+
+
+def _check_scene(scene: Scene) -> None:
+    tris = scene.triangles
+    if tris.size and (tris.min() < 0 or tris.max() >= scene.vertex_count):
+        raise OutputError("triangle references a vertex that does not exist", section="triangles")
+
+
+def _selected_clips(scene: Scene, options: Options) -> list:
+    try:
+        return scene.select_clips(options.clips)
+    except KeyError as exc:
+        raise UsageError(f"unknown clip selector: {exc.args[0]}") from exc
+
+
+def _report_not_written(scene: Scene, options: Options, report: Report) -> None:
+    editor = scene.editor
+    dropped = [what for what, present in (
+        ("texture projections", bool(editor.projections)),
+        ("canvas background images", bool(editor.canvas_backgrounds)),
+        ("unknown sections", bool(editor.unknown_sections)),
+    ) if present]
+    if dropped:
+        report.info("usd-editor-data-dropped", "editor-only data not written: " + ", ".join(dropped))
+    if options.arkit and options.usd_clips == "variants" and len(list(scene.clips())) > 1:
+        report.info("usd-arkit-variants", "Quick Look plays only the selected clip variant")
+
+
+def metadata_dictionary(scene: Scene) -> dict[str, Vt.StringArray]:
+    """Ordered key/value pairs as {"0000": [key, value], …} (keys may repeat)."""
+    return {f"{i:04d}": Vt.StringArray([str(k), str(v)]) for i, (k, v) in enumerate(scene.metadata)}
+
+
+def write_layer(
+    scene: Scene, folder: Path, layer_name: str, *, options: Options, report: Report
+) -> Path:
+    """Write the layer ``folder/layer_name`` and its textures into ``folder``."""
+    _check_scene(scene)
+    clips = _selected_clips(scene, options)
+    layer_path = folder / layer_name
+    stage = Usd.Stage.CreateNew(str(layer_path))
+    if stage is None:
+        raise OutputError(f"cannot create a USD layer at {layer_path}")
+    UsdGeom.SetStageUpAxis(stage, UsdGeom.Tokens.y)
+    UsdGeom.SetStageMetersPerUnit(stage, float(options.meters_per_unit))
+
+    root_path = Sdf.Path.absoluteRootPath.AppendChild(prim_name(scene.name or "model"))
+    root = UsdGeom.Xform.Define(stage, root_path)
+    root.GetPrim().SetDisplayName(scene.name)
+    Usd.ModelAPI(root.GetPrim()).SetKind("component")
+    stage.SetDefaultPrim(root.GetPrim())
+
+    # Materials and textures.
+    textures = _materials.collect_textures(scene, report)
+    for tex in textures.values():
+        target = folder / tex.relative_path
+        target.parent.mkdir(parents=True, exist_ok=True)
+        target.write_bytes(tex.image.data)
+    scope_path = root_path.AppendChild(MATERIALS_NAME)
+    UsdGeom.Scope.Define(stage, scope_path)
+    # Vertices without faces are kept too (frame clips and weights index them).
+    has_mesh = scene.vertex_count > 0
+    materials, default_material = _materials.author_materials(
+        stage, scope_path, scene, textures, with_default=has_mesh)
+
+    # Skeleton.
+    rig = None
+    skel = None
+    parent_path = root_path
+    if scene.joints:
+        parent_path = root_path.AppendChild(SKELROOT_NAME)
+        skel_root = UsdSkel.Root.Define(stage, parent_path)
+        UsdSkel.BindingAPI.Apply(skel_root.GetPrim())
+        rig = _skel.build_rig(scene, needs_rest_root=_skel.needs_rest_root(scene),
+                              scale=options.scale, report=report)
+        skel = _skel.author_skeleton(stage, parent_path.AppendChild(SKELETON_NAME), scene, rig)
+
+    # Mesh.
+    mesh = None
+    rest_points = scene.positions * options.scale
+    normals = np.zeros((scene.triangle_count, 3, 3))
+    if has_mesh:
+        assert default_material is not None
+        normals = _corner_normals(scene, options)
+        mesh = _mesh.author_mesh(stage, parent_path.AppendChild(_mesh.MESH_NAME), scene,
+                                 points=rest_points, corner_normals=normals,
+                                 group_materials=materials, default_material=default_material)
+        mesh.GetPrim().SetCustomDataByKey("mm3d2x", {"groups": _mesh.group_table(scene)})
+        if skel is not None and rig is not None:
+            _skel.bind_mesh(mesh, skel, scene, rig)
+
+    point_ops, rest_point_matrices = _points.author_points(
+        stage, parent_path, scene, scale=options.scale, reserved=RESERVED_CHILDREN)
+    targets = _clips.Targets(mesh, point_ops, rest_points, normals.reshape(-1, 3),
+                             rest_point_matrices)
+
+    # Clips.
+    variants = options.usd_clips == "variants"
+    variant_names = prim_names([c.name or cid for cid, c in clips]) if variants else None
+    timeline = _timeline.layout_clips(scene, clips, variants=variants, legacy_loop=options.legacy_loop,
+                                      variant_names=variant_names, report=report)
+    stage.SetTimeCodesPerSecond(timeline.time_codes_per_second)
+    stage.SetFramesPerSecond(max((p.fps for p in timeline.placements),
+                                 default=timeline.time_codes_per_second))
+    if timeline.placements:
+        stage.SetStartTimeCode(timeline.start)
+        stage.SetEndTimeCode(timeline.end)
+    _clips.author_timeline(stage, scene, timeline, targets, rig=rig, skeleton=skel,
+                           owner=stage.GetPrimAtPath(parent_path),
+                           animation_path=parent_path.AppendChild(ANIMATION_NAME),
+                           options=options, report=report)
+
+    _report_not_written(scene, options, report)
+    layer = stage.GetRootLayer()
+    layer.customLayerData = {"mm3d2x": {
+        "clips": _timeline.clip_table(timeline),
+        "clipLayout": options.usd_clips,
+        "metadata": metadata_dictionary(scene),
+        "modelName": scene.name,
+        "sourceFormat": scene.source.format,
+        "sourceVersion": scene.source.version,
+        "converterVersion": __version__,
+        "scale": float(options.scale),
+    }}
+    layer.comment = f"written by mm3d2x {__version__}"
+    if not layer.Save():
+        raise OutputError(f"cannot save {layer_path}")
+    return layer_path
+
+
+def write_scene(scene: Scene, path: Path, *, options: Options, report: Report) -> None:
+    """Write ``scene`` as .usda / .usdc / .usd (with textures beside it) or .usdz."""
+    from ...atomic import staged_output
+    from .usdz import write_usdz
+
+    path = Path(path)
+    if path.suffix.lower() == ".usdz":
+        write_usdz(scene, path, options=options, report=report)
+        return
+    with staged_output(path) as staging:
+        try:
+            write_layer(scene, staging.folder, path.name, options=options, report=report)
+        except Tf.ErrorException as exc:
+            raise OutputError(f"USD error: {str(exc).strip().splitlines()[-1]}", file=str(path)) from exc
