@@ -13,6 +13,7 @@ from pathlib import Path
 from typing import Any, Protocol
 
 from .options import Options
+from .outputs import check_outputs, scene_inputs
 from .report import MM3DError, Report, UsageError
 from .scene import Scene
 
@@ -115,6 +116,7 @@ def write(
 
     report_loop_mode(scene, report, legacy_loop=opts.legacy_loop,
                      keeps_loop_bits=Path(target).suffix.lower() == ".mm3d")
+    check_outputs([target], scene_inputs(scene))
     backend.write_scene(scene, target, options=opts, report=report)
     return report
 

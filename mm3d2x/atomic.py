@@ -12,14 +12,24 @@ from pathlib import Path
 
 from .report import OutputError
 
+#: Sub-folder of a staging folder for work files that are not part of the output.
+SCRATCH = ".scratch"
+
 
 class Staging:
     """A temporary folder beside the output; ``file(name)`` gives where to write
-    ``name`` (a path relative to the output's folder)."""
+    ``name`` (a path relative to the output's folder). ``scratch`` is a folder for
+    intermediate files that are never moved into place (a usdz's unpacked layer)."""
 
     def __init__(self, folder: Path, final_dir: Path) -> None:
         self.folder = folder
         self.final_dir = final_dir
+
+    @property
+    def scratch(self) -> Path:
+        path = self.folder / SCRATCH
+        path.mkdir(exist_ok=True)
+        return path
 
     def file(self, relative: str | os.PathLike[str]) -> Path:
         rel = Path(relative)
@@ -46,8 +56,10 @@ def staged_output(target: Path) -> Iterator[Staging]:
     final_dir = target.parent if str(target.parent) else Path(".")
     if not final_dir.is_dir():
         raise OutputError(f"output folder does not exist: {final_dir}", file=str(target))
+    _remove_stale_staging(final_dir, target.name)
     try:
-        folder = Path(tempfile.mkdtemp(prefix=f".{target.name}.", suffix=".tmp", dir=final_dir))
+        folder = Path(tempfile.mkdtemp(prefix=f".{target.name}.{os.getpid()}.", suffix=".tmp",
+                                       dir=final_dir))
     except OSError as exc:
         raise OutputError(f"cannot write to {final_dir}: {exc.strerror}", file=str(target)) from exc
     staging = Staging(folder, final_dir)
@@ -58,19 +70,61 @@ def staged_output(target: Path) -> Iterator[Staging]:
         shutil.rmtree(folder, ignore_errors=True)
 
 
+def _remove_stale_staging(folder: Path, name: str) -> None:
+    """Remove staging folders of ``name`` left by runs that were killed (their process
+    is gone); folders of running processes are left alone."""
+    prefix = f".{name}."
+    try:
+        entries = [e for e in os.listdir(folder) if e.startswith(prefix) and e.endswith(".tmp")]
+    except OSError:
+        return
+    for entry in entries:
+        pid_text = entry[len(prefix):].split(".", 1)[0]
+        if not pid_text.isdigit() or _process_alive(int(pid_text)):
+            continue
+        path = folder / entry
+        if path.is_dir() and not path.is_symlink():
+            shutil.rmtree(path, ignore_errors=True)
+
+
+def _process_alive(pid: int) -> bool:
+    if pid == os.getpid():
+        return True
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except OSError:  # exists, owned by someone else
+        return True
+    return True
+
+
 def _commit(staging: Staging, target: Path) -> None:
-    files = sorted(p for p in staging.folder.rglob("*") if p.is_file())
+    scratch = staging.folder / SCRATCH
+    main = staging.folder / target.name
+    # Side files first, the output itself last: once it appears, all it refers to is there.
+    files = sorted((p for p in staging.folder.rglob("*")
+                    if p.is_file() and scratch not in p.parents),
+                   key=lambda p: (p == main, str(p)))
     moved: list[Path] = []
+    created: list[Path] = []
     try:
         for src in files:
             dst = staging.final_dir / src.relative_to(staging.folder)
+            missing = [d for d in [dst.parent, *dst.parent.parents] if not d.exists()]
             dst.parent.mkdir(parents=True, exist_ok=True)
+            created += reversed(missing)
             os.replace(src, dst)
             moved.append(dst)
     except OSError as exc:
         for dst in moved:
             try:
                 dst.unlink()
+            except OSError:
+                pass
+        for folder in reversed(created):
+            try:
+                folder.rmdir()
             except OSError:
                 pass
         raise OutputError(f"cannot write output: {exc.strerror or exc}", file=str(target)) from exc

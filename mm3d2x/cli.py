@@ -10,11 +10,14 @@ import json
 import sys
 from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
 from . import __version__
 from .api import BACKENDS, read, write
 from .atomic import staged_output
+from .confine import DEFAULT_MAX_FILE_SIZE
 from .options import Options
+from .outputs import check_outputs, scene_inputs
 from .report import MM3DError, OutputError, Report, UsageError
 
 EXIT_OK, EXIT_INPUT, EXIT_USAGE, EXIT_OUTPUT = 0, 1, 2, 3
@@ -44,6 +47,7 @@ def _convert_parser() -> argparse.ArgumentParser:
                    help="corner normals: the editor's 'final' (default) or the exporters' 'vn'")
     g.add_argument("--texture-dir", action="append", default=[], metavar="DIR", type=Path,
                    help="extra folder searched for textures after the model's own (repeatable)")
+    _add_confinement_arguments(p)
     a = p.add_argument_group("animation")
     a.add_argument("--clips", metavar="SEL,...",
                    help="only these clips: ids (skeletal_0, frame_1), names, skeletal:NAME or frame:NAME")
@@ -75,7 +79,24 @@ def _info_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true", help="machine-readable output (schema in README)")
     p.add_argument("--texture-dir", action="append", default=[], metavar="DIR", type=Path)
     p.add_argument("--no-legacy-loop", dest="legacy_loop", action="store_false")
+    _add_confinement_arguments(p)
     return p
+
+
+def _add_confinement_arguments(p: argparse.ArgumentParser) -> None:
+    s = p.add_argument_group("untrusted input (see SECURITY.md)")
+    s.add_argument("--asset-root", type=Path, metavar="DIR",
+                   help="folder every file the model references must be in "
+                   "(default: the model's own folder)")
+    s.add_argument("--allow-outside", action="store_true",
+                   help="open referenced files anywhere (trusted models only)")
+    s.add_argument("--max-file-size", type=int, metavar="BYTES", default=DEFAULT_MAX_FILE_SIZE,
+                   help=f"largest file read: the model, textures, buffers (default {DEFAULT_MAX_FILE_SIZE})")
+
+
+def _confinement_options(args: argparse.Namespace) -> dict[str, Any]:
+    return {"asset_root": args.asset_root, "allow_outside": args.allow_outside,
+            "max_file_size": args.max_file_size}
 
 
 def _print_report(report: Report, *, quiet: bool, verbose: bool) -> None:
@@ -107,7 +128,8 @@ def _run_info(argv: Sequence[str]) -> int:
     from .info import describe, format_text
 
     try:
-        scene, report = read(args.file, texture_dir=args.texture_dir)
+        scene, report = read(args.file, texture_dir=args.texture_dir,
+                             **_confinement_options(args))
         doc = describe(scene, report, legacy_loop=args.legacy_loop)
     except MM3DError as exc:
         print(f"mm3d2x: error: {exc}", file=sys.stderr)
@@ -126,6 +148,7 @@ def _run_convert(argv: Sequence[str]) -> int:
     args = _convert_parser().parse_args(argv)
     report = Report(file=args.input)
     error: MM3DError | None = None
+    report_allowed = True  # False when the report itself would replace an input
     try:
         options = Options.from_kwargs(
             scale=args.scale,
@@ -140,16 +163,25 @@ def _run_convert(argv: Sequence[str]) -> int:
             meters_per_unit=args.meters_per_unit,
             usd_step_hold=args.usd_step_hold,
             arkit=args.arkit,
+            **_confinement_options(args),
         )
         from .api import backend_for
 
         backend_for(args.output, role="output")
-        if Path(args.input).resolve() == Path(args.output).resolve():
-            raise UsageError("input and output are the same file", file=args.output)
+        try:
+            check_outputs([Path(args.output)], [Path(args.input)], report=args.report)
+        except UsageError:
+            report_allowed = False
+            raise
         try:
             scene, report = read(args.input, options=options)
         except OSError as exc:
             raise MM3DError(f"cannot read: {exc.strerror or exc}", file=args.input) from exc
+        try:
+            check_outputs([], scene_inputs(scene), report=args.report)
+        except UsageError:
+            report_allowed = False
+            raise
         try:
             report.extend(write(scene, args.output, options=options))
         except OSError as exc:
@@ -157,7 +189,7 @@ def _run_convert(argv: Sequence[str]) -> int:
     except MM3DError as exc:
         error = exc
     _print_report(report, quiet=args.quiet, verbose=args.verbose)
-    if args.report is not None:
+    if args.report is not None and report_allowed:
         try:
             _write_report(args.report, report, error)
         except MM3DError as exc:

@@ -14,7 +14,8 @@ import threading
 from dataclasses import dataclass
 from pathlib import Path
 
-from .report import FormatError
+from .confine import DEFAULT_MAX_FILE_SIZE, read_regular_file
+from .report import FormatError, MM3DError
 from .scene import Texture
 
 _PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
@@ -44,8 +45,9 @@ _bytes_cache: dict[str, ExportImage] = {}
 _cache_lock = threading.Lock()
 
 
-def load_export_image(path: Path) -> ExportImage:
-    """The export form of an image file (cached by resolved path, mtime and size).
+def load_export_image(path: Path, max_size: int = DEFAULT_MAX_FILE_SIZE) -> ExportImage:
+    """The export form of an image file (cached by resolved path, mtime and size);
+    regular files of at most ``max_size`` bytes only.
 
     Raises :class:`ImageError` when the file cannot be read or decoded.
     """
@@ -61,9 +63,9 @@ def load_export_image(path: Path) -> ExportImage:
     if hit is not None:
         return hit
     try:
-        raw = resolved.read_bytes()
-    except OSError as exc:
-        raise ImageError(f"cannot read image: {exc.strerror or exc}", file=str(path)) from exc
+        raw = read_regular_file(resolved, max_size)
+    except MM3DError as exc:
+        raise ImageError(f"cannot read image: {exc.reason}", file=str(path)) from exc
     image = _convert(raw, str(path))
     with _cache_lock:
         _cache[key] = image

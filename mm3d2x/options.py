@@ -9,6 +9,7 @@ from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Any, Literal
 
+from .confine import DEFAULT_MAX_FILE_SIZE
 from .report import UsageError
 
 NormalsMode = Literal["final", "vn"]
@@ -32,6 +33,12 @@ class Options:
     clips: list[str] | None = None
     #: Extra folders searched for textures after the model's own folder.
     texture_dir: list[Path] = field(default_factory=list)
+    #: Folder every file a model references must lie in (default: the model's folder).
+    asset_root: Path | None = None
+    #: Open referenced files wherever they are (trusted input only).
+    allow_outside: bool = False
+    #: Largest file (bytes) a read opens: the model itself, textures, buffers, layers.
+    max_file_size: int = DEFAULT_MAX_FILE_SIZE
     #: Loop pre-1.7 clips, as the program that wrote them did.
     legacy_loop: bool = True
     #: Frame rate used when resampling foreign animations (glTF/USD import).
@@ -72,5 +79,9 @@ class Options:
         if isinstance(self.texture_dir, (str, Path)):
             self.texture_dir = [Path(self.texture_dir)]
         self.texture_dir = [Path(p) for p in self.texture_dir]
+        if self.asset_root is not None:
+            self.asset_root = Path(self.asset_root)
+        if not (isinstance(self.max_file_size, int) and self.max_file_size > 0):
+            raise UsageError(f"max_file_size must be a positive integer, not {self.max_file_size!r}")
         if isinstance(self.clips, str):
             self.clips = [c for c in self.clips.split(",") if c]

@@ -299,6 +299,8 @@ class SourceInfo:
     sections: list[SectionInfo] = field(default_factory=list)
     #: Element counts as the source's section headers state them.
     declared_counts: dict[str, int] = field(default_factory=dict)
+    #: Other files the reader opened (buffers, layers; textures are in Scene.textures).
+    referenced: list[Path] = field(default_factory=list)
 
 
 @dataclass

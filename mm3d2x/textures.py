@@ -5,7 +5,10 @@ from __future__ import annotations
 
 import os
 from collections.abc import Iterable
+from dataclasses import dataclass
 from pathlib import Path, PureWindowsPath
+
+from .confine import Confinement, RefusedError, is_url
 
 
 def split_stored_path(stored: str) -> list[str]:
@@ -43,12 +46,9 @@ def _walk(base: Path, parts: list[str]) -> Path | None:
 def resolve_texture(
     stored: str, base_dir: Path | None, extra_dirs: Iterable[Path] = ()
 ) -> Path | None:
-    """The file a stored texture path names, or ``None``.
-
-    Looks relative to ``base_dir`` (the model's folder) with case-insensitive matching,
-    then at absolute paths as stored, then for the file name alone in ``base_dir`` and
-    in each of ``extra_dirs``.
-    """
+    """The file a stored texture path names from ``base_dir``, unconfined: for working
+    out where a written model's paths lead, never for opening an input's files (that
+    is :func:`find_texture`)."""
     if not stored:
         return None
     parts = split_stored_path(stored)
@@ -68,3 +68,56 @@ def resolve_texture(
         if found is not None and found.is_file():
             return found
     return None
+
+
+@dataclass(frozen=True)
+class TextureLookup:
+    """Where a stored texture path led: the file, or why it was not opened."""
+
+    path: Path | None
+    refused: RefusedError | None = None
+
+
+def find_texture(stored: str, base_dir: Path | None, policy: Confinement,
+                 extra_dirs: Iterable[Path] = ()) -> TextureLookup:
+    """The file a stored texture path names, within what ``policy`` lets us open.
+
+    Looks relative to ``base_dir`` (the model's folder) with case-insensitive matching,
+    then at absolute paths as stored, then for the file name alone in ``base_dir`` and
+    in each of ``extra_dirs``. A candidate the policy refuses is not opened; when no
+    candidate is admitted the first refusal comes back for the caller to report.
+    """
+    if not stored:
+        return TextureLookup(None)
+    if is_url(stored):
+        return TextureLookup(None, policy.url_refusal(stored))
+    parts = split_stored_path(stored)
+    if not parts:
+        return TextureLookup(None)
+    refused: RefusedError | None = None
+    absolute = stored.startswith(("/", "\\")) or bool(PureWindowsPath(stored).drive)
+    if absolute:
+        if not PureWindowsPath(stored).drive:
+            found, refused = policy.locate_absolute(stored)
+            if found is not None:
+                return TextureLookup(found)
+    elif base_dir is not None or not policy.allow_outside:
+        found, refused = policy.locate(base_dir, parts)
+        if found is not None:
+            return TextureLookup(found)
+    name = parts[-1]
+    if name != "..":
+        for folder in ([Path(base_dir)] if base_dir is not None else []) + [Path(d) for d in extra_dirs]:
+            found, problem = policy.locate(folder, [name])
+            if found is not None:
+                return TextureLookup(found)
+            if refused is None and problem is not None and problem.refusal != "outside":
+                refused = problem
+    return TextureLookup(None, refused)
+
+
+def texture_problem(lookup: TextureLookup, what: str, stored: str) -> tuple[str, str]:
+    """The report code and message for a texture that was not opened."""
+    if lookup.refused is None or lookup.refused.refusal == "nowhere":
+        return "texture-missing", f"{what} {stored!r} not found"
+    return "texture-refused", f"{what}: {lookup.refused.reason}"

@@ -203,13 +203,14 @@ def test_glb_to_mm3d_writes_the_image_beside_it(fox: tuple[Scene, bytes], tmp_pa
     report = Report()
     write_mm3d(scene, out / "fox.mm3d", report)
     name = _textured(scene).path
-    assert sorted(p.name for p in out.iterdir()) == sorted(["fox.mm3d", name])
+    assert sorted(p.name for p in out.iterdir()) == ["fox.mm3d", "fox_textures"]
+    assert [p.name for p in (out / "fox_textures").iterdir()] == [name]
     (entry,) = [e for e in report if e.code == "mm3d-images-written"]
     assert name in entry.message and entry.severity == "info"
     back = read_mm3d(out / "fox.mm3d", report=Report())
     tex = _textured(back)
-    assert tex.path == ".\\" + name  # stored as the program stores paths
-    assert tex.resolved is not None and tex.resolved.samefile(out / name)
+    assert tex.path == ".\\fox_textures\\" + name  # stored as the program stores paths
+    assert tex.resolved is not None and tex.resolved.samefile(out / "fox_textures" / name)
     assert np.array_equal(pixels(tex.resolved), pixels(source))
     assert _textured(scene).data == source  # the input scene is left as it was
 
@@ -227,31 +228,33 @@ def test_mm3d_images_get_safe_unique_names(tmp_path: Path) -> None:
         Texture("M.png", None, other),  # must not replace that file
     ]
     write_mm3d(scene, tmp_path / "m.mm3d", Report())
-    names = sorted(p.name for p in tmp_path.iterdir())
-    assert names == ["M_1.png", "SKIN__1.png", "m.mm3d", "m.png", "skin_.png"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["m.mm3d", "m.png", "m_textures"]
+    written = tmp_path / "m_textures"
+    assert sorted(p.name for p in written.iterdir()) == ["M.png", "SKIN__1.png", "skin_.png"]
     back = read_mm3d(tmp_path / "m.mm3d", report=Report())
     assert [t.path for t in back.textures] == [
-        ".\\skin_.png", ".\\SKIN__1.png", "m.png", ".\\M_1.png"]
-    assert np.array_equal(pixels(tmp_path / "skin_.png"), pixels(bmp))  # BMP → PNG
-    assert (tmp_path / "skin_.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
-    assert (tmp_path / "SKIN__1.png").read_bytes() == png
+        ".\\m_textures\\skin_.png", ".\\m_textures\\SKIN__1.png", "m.png",
+        ".\\m_textures\\M.png"]
+    assert np.array_equal(pixels(written / "skin_.png"), pixels(bmp))  # BMP → PNG
+    assert (written / "skin_.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert (written / "SKIN__1.png").read_bytes() == png
     assert (tmp_path / "m.png").read_bytes() == png
-    assert (tmp_path / "M_1.png").read_bytes() == other
+    assert (written / "M.png").read_bytes() == other
     assert all(t.resolved is not None for t in back.textures)
 
 
 def test_mm3d_images_never_replace_other_files(fox: tuple[Scene, bytes], tmp_path: Path) -> None:
     scene, source = fox
     name = _textured(scene).path
-    stem, suffix = name.rsplit(".", 1)
     (tmp_path / name).write_bytes(b"someone else's file")
     write_mm3d(scene, tmp_path / "a.mm3d", Report())
     assert (tmp_path / name).read_bytes() == b"someone else's file"
-    moved = f"{stem}_1.{suffix}"
-    assert (tmp_path / moved).read_bytes() == source
-    assert _textured(read_mm3d(tmp_path / "a.mm3d", report=Report())).path == ".\\" + moved
-    write_mm3d(scene, tmp_path / "b.mm3d", Report())  # the same bytes: that file is reused
-    assert sorted(p.name for p in tmp_path.iterdir()) == sorted(["a.mm3d", "b.mm3d", name, moved])
+    assert (tmp_path / "a_textures" / name).read_bytes() == source
+    assert _textured(read_mm3d(tmp_path / "a.mm3d", report=Report())).path == \
+        ".\\a_textures\\" + name
+    write_mm3d(scene, tmp_path / "b.mm3d", Report())  # each output owns its images
+    assert sorted(p.name for p in tmp_path.iterdir()) == sorted(
+        ["a.mm3d", "a_textures", "b.mm3d", "b_textures", name])
 
 
 def test_mm3d_undecodable_image_keeps_only_its_path(tmp_path: Path) -> None:

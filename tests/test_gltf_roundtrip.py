@@ -380,8 +380,9 @@ def test_gltf_round_trip_with_separate_files(sample_scenes: dict[str, Scene],
     mm3d2x.write(src, out / "tele porter.gltf")
     back, _ = mm3d2x.read(out / "tele porter.gltf")
     _assert_round_trip(src, back)
-    # Textures come back as the files written beside the .gltf.
-    assert all(t.resolved is not None and t.resolved.parent == out for t in back.textures)
+    # Textures come back as the files written beside the .gltf, in its own folder.
+    assert all(t.resolved is not None and t.resolved.parent == out / "tele_porter_textures"
+               for t in back.textures)
 
 
 def test_scale_option_scales_everything_consistently(sample_scenes: dict[str, Scene],

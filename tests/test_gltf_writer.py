@@ -549,8 +549,10 @@ def test_output_is_deterministic(box: Scene, tmp_path: Path) -> None:
         (tmp_path / name).mkdir()
         mm3d2x.write(box, tmp_path / name / "x.glb")
         mm3d2x.write(box, tmp_path / name / "x.gltf")
-    for f in sorted((tmp_path / "a").iterdir()):
-        assert f.read_bytes() == (tmp_path / "b" / f.name).read_bytes(), f.name
+    files = sorted(p for p in (tmp_path / "a").rglob("*") if p.is_file())
+    assert files
+    for f in files:
+        assert f.read_bytes() == (tmp_path / "b" / f.relative_to(tmp_path / "a")).read_bytes(), f
 
 
 def test_gltf_files_beside_the_output(box: Scene, tmp_path: Path) -> None:
@@ -565,20 +567,21 @@ def test_gltf_files_beside_the_output(box: Scene, tmp_path: Path) -> None:
     out = tmp_path / "out dir"
     out.mkdir()
     tree, _ = _write(box, out / "my model.gltf")
-    files = sorted(p.name for p in out.iterdir())
+    files = sorted(str(p.relative_to(out)) for p in out.rglob("*") if p.is_file())
     uris = [i["uri"] for i in tree["images"]]
     assert tree["buffers"][0]["uri"] == "my_model.bin"
-    assert files == sorted(["my model.gltf", "my_model.bin", "Skin__1.png", "skin__1_1.png"])
-    assert uris == ["Skin__1.png", "skin__1_1.png"]
-    assert (out / "Skin__1.png").read_bytes() == a.read_bytes()
+    assert files == sorted(["my model.gltf", "my_model.bin", "my_model_textures/Skin__1.png",
+                            "my_model_textures/skin__1_1.png"])
+    assert uris == ["my_model_textures/Skin__1.png", "my_model_textures/skin__1_1.png"]
+    assert (out / "my_model_textures" / "Skin__1.png").read_bytes() == a.read_bytes()
     assert_valid(out / "my model.gltf")
     # Percent-encoding of what remains unusual (non-ASCII letters are kept).
     accented = tmp_path / "é.png"
     shutil.copy(a, accented)
     box.textures = [Texture("é.png", accented), Texture("x", b)]
     tree, _ = _write(box, out / "u.gltf")
-    assert tree["images"][0]["uri"] == "%C3%A9.png"
-    assert (out / "é.png").is_file()
+    assert tree["images"][0]["uri"] == "u_textures/%C3%A9.png"
+    assert (out / "u_textures" / "é.png").is_file()
 
 
 def test_output_is_atomic(box: Scene, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
@@ -606,9 +609,10 @@ def test_output_is_atomic(box: Scene, tmp_path: Path, monkeypatch: pytest.Monkey
 def test_sample_texture_files_are_converted(tmp_path: Path) -> None:
     scene, _ = mm3d2x.read(shared_sample("md3_teleporter"))
     tree, _ = _write(scene, tmp_path / "t.gltf")
-    assert sorted(i["uri"] for i in tree["images"]) == ["telepad.jpg", "telepadparts.png"]
+    assert sorted(i["uri"] for i in tree["images"]) == ["t_textures/telepad.jpg",
+                                                        "t_textures/telepadparts.png"]
     jpg = SHARED_SAMPLES / "md3_teleporter" / "telepad.jpg"
-    assert (tmp_path / "telepad.jpg").read_bytes() == jpg.read_bytes()
+    assert (tmp_path / "t_textures" / "telepad.jpg").read_bytes() == jpg.read_bytes()
 
 
 # -- naming helpers (shared with the USD backend) ---------------------------------------

@@ -12,6 +12,7 @@ from conftest import SAMPLE_FILES, SHARED_SAMPLES, shared_sample
 from hypothesis import HealthCheck, given, settings
 from strategies import assert_scenes_equal, scenes
 
+from mm3d2x.confine import Confinement
 from mm3d2x.mm3d import layout as L
 from mm3d2x.mm3d.read.reader import read_mm3d
 from mm3d2x.mm3d.write.writer import UnwritableSceneError, encode_mm3d, write_mm3d
@@ -392,7 +393,8 @@ def test_texture_paths_are_restored_relative_to_the_output(tmp_path: Path) -> No
     scene = _full_scene()
     scene.textures = [Texture(".\\skin.png", resolved=image), Texture("gone.png")]
     write_mm3d(scene, tmp_path / "out" / "m.mm3d")
-    again = read_mm3d(tmp_path / "out" / "m.mm3d")
+    # The texture is outside the output's folder: reading it back needs the parent as root.
+    again = read_mm3d(tmp_path / "out" / "m.mm3d", policy=Confinement.build(tmp_path))
     assert [t.path for t in again.textures] == ["gone.png", ".\\..\\images\\skin.png"]
     assert again.textures[1].resolved.samefile(image)
 

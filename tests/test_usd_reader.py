@@ -240,7 +240,7 @@ def test_unresolved_texture_found_in_texture_dir(tmp_path: Path) -> None:
     out.mkdir()
     write_scene(scene, out / "s.usda", options=Options(), report=Report())
     moved = tmp_path / "elsewhere"
-    (out / "textures").rename(moved)
+    (out / "s_textures").rename(moved)
     lost, report = read(out / "s.usda")
     assert lost.textures[0].resolved is None and report.has("usd-texture-missing")
     found, _ = read(out / "s.usda", texture_dir=[moved])

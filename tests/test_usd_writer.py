@@ -374,14 +374,14 @@ def test_texture_network_and_files(tmp_path: Path) -> None:
     tex_source = surface.GetInput("diffuseColor").GetConnectedSource()[0]
     tex = UsdShade.Shader(tex_source.GetPrim())
     assert tex.GetIdAttr().Get() == "UsdUVTexture"
-    assert tex.GetInput("file").Get().path == "./textures/skin.png"
+    assert tex.GetInput("file").Get().path == "./m_textures/skin.png"
     assert (tex.GetInput("wrapS").Get(), tex.GetInput("wrapT").Get()) == ("clamp", "repeat")
     reader = UsdShade.Shader(tex.GetInput("st").GetConnectedSource()[0].GetPrim())
     assert reader.GetIdAttr().Get() == "UsdPrimvarReader_float2"
     assert reader.GetInput("varname").Get() == "st"
     # The image has alpha 128 everywhere: its alpha drives opacity.
     assert surface.GetInput("opacity").GetConnectedSource()[0].GetPrim() == tex.GetPrim()
-    assert (out / "textures" / "skin.png").read_bytes() == (tmp_path / "skin.png").read_bytes()
+    assert (out / "m_textures" / "skin.png").read_bytes() == (tmp_path / "skin.png").read_bytes()
 
 
 def test_opaque_texture_leaves_opacity(tmp_path: Path) -> None:
@@ -402,8 +402,8 @@ def test_non_png_texture_reencoded(tmp_path: Path) -> None:
     stage, _ = write(scene, out / "m.usda")
     tex = UsdShade.Shader(_surface(stage, "skin_tex").GetInput("diffuseColor")
                           .GetConnectedSource()[0].GetPrim())
-    assert tex.GetInput("file").Get().path == "./textures/skin.png"
-    with Image.open(out / "textures" / "skin.png") as img:
+    assert tex.GetInput("file").Get().path == "./m_textures/skin.png"
+    with Image.open(out / "m_textures" / "skin.png") as img:
         assert img.format == "PNG" and img.getpixel((0, 0))[:3] == (1, 2, 3)
 
 

@@ -15,9 +15,13 @@ def read_scene(
 ) -> Scene:
     """Decode an MM3D file (path or bytes) into a scene; textures resolved from
     ``base_dir`` then ``options.texture_dir``."""
+    from ..confine import policy_for
     from .read.reader import read_mm3d
 
-    return read_mm3d(source, base_dir=base_dir, texture_dirs=options.texture_dir, report=report)
+    if base_dir is None and isinstance(source, Path):
+        base_dir = source.parent
+    return read_mm3d(source, base_dir=base_dir, texture_dirs=options.texture_dir, report=report,
+                     policy=policy_for(base_dir, options))
 
 
 def write_scene(scene: Scene, path: Path, *, options: Options, report: Report) -> None:

@@ -11,7 +11,9 @@ from typing import Any
 
 import numpy as np
 
-from ...report import FormatError
+from ...confine import DEFAULT_MAX_FILE_SIZE, Confinement, is_url, read_input_file
+from ...report import FormatError, InputError, MM3DError
+from ...textures import split_stored_path
 from ..write.buffer import DTYPE_OF_COMPONENT, WIDTH_OF_TYPE
 
 _NORMALIZED_SCALE = {np.dtype(np.int8): 127.0, np.dtype(np.uint8): 255.0,
@@ -37,6 +39,10 @@ class GltfFile:
         self.buffers = buffers
         self.name = name
         self.base_dir = base_dir
+        #: What files the asset's uris may open.
+        self.policy = Confinement.build(base_dir)
+        #: External buffer files read.
+        self.files: list[Path] = []
         self._cache: dict[int, np.ndarray] = {}
 
     def items(self, kind: str) -> list[dict[str, Any]]:
@@ -153,19 +159,22 @@ def _data_uri(uri: str, name: str) -> bytes:
         raise GltfFormatError(f"bad data uri ({exc})", file=name, section="buffers") from exc
 
 
-def parse_gltf(source: Path | bytes, base_dir: Path | None) -> GltfFile:
-    """Parse a .glb or .gltf (path) or GLB/JSON bytes, loading every buffer."""
+def parse_gltf(source: Path | bytes, base_dir: Path | None,
+               policy: Confinement | None = None) -> GltfFile:
+    """Parse a .glb or .gltf (path) or GLB/JSON bytes, loading every buffer.
+
+    External buffers are read only where ``policy`` allows (default: ``base_dir``, the
+    file's folder); a refused one is an :class:`~mm3d2x.report.InputError`."""
     if isinstance(source, (bytes, bytearray, memoryview)):
         data, name = bytes(source), "<bytes>"
     else:
         path = Path(source)
         name = str(path)
-        try:
-            data = path.read_bytes()
-        except OSError as exc:
-            raise GltfFormatError(f"cannot read file: {exc.strerror or exc}", file=name) from exc
         if base_dir is None:
             base_dir = path.parent
+        data = read_input_file(path, policy.max_file_size if policy else DEFAULT_MAX_FILE_SIZE)
+    if policy is None:
+        policy = Confinement.build(base_dir)
     if data[:4] == b"glTF":
         tree, bin_chunk = _parse_glb(data, name)
     else:
@@ -181,6 +190,7 @@ def parse_gltf(source: Path | bytes, base_dir: Path | None) -> GltfFile:
         raise GltfFormatError("requires extension(s) this reader cannot decode: "
                               + ", ".join(blocking), file=name, section="extensionsRequired")
     buffers = []
+    files: list[Path] = []
     for i, buf in enumerate(tree.get("buffers", [])):
         uri = buf.get("uri")
         if uri is None:
@@ -191,19 +201,37 @@ def parse_gltf(source: Path | bytes, base_dir: Path | None) -> GltfFile:
         elif uri.startswith("data:"):
             buffers.append(_data_uri(uri, name))
         else:
-            if base_dir is None:
-                raise GltfFormatError(f"external buffer {uri!r} needs a base folder",
-                                      file=name, section=f"buffers[{i}]")
-            target = Path(base_dir) / urllib.parse.unquote(uri)
-            try:
-                buffers.append(target.read_bytes())
-            except OSError as exc:
-                raise GltfFormatError(f"cannot read buffer {uri!r}: {exc.strerror or exc}",
-                                      file=name, section=f"buffers[{i}]") from exc
+            found, data = _external_buffer(str(uri), base_dir, policy, name, i)
+            files.append(found)
+            buffers.append(data)
         if len(buffers[-1]) < int(buf.get("byteLength", 0)):
             raise GltfFormatError("buffer shorter than its byteLength", file=name,
                                   section=f"buffers[{i}]")
-    return GltfFile(tree, buffers, name, base_dir)
+    doc = GltfFile(tree, buffers, name, base_dir)
+    doc.policy = policy
+    doc.files = files
+    return doc
+
+
+def _external_buffer(uri: str, base_dir: Path | None, policy: Confinement, name: str,
+                     index: int) -> tuple[Path, bytes]:
+    """A buffer's file, opened only inside the confinement."""
+    section = f"buffers[{index}]"
+    stored = urllib.parse.unquote(uri)
+    if is_url(stored):
+        raise InputError(policy.url_refusal(stored).reason, file=name, section=section)
+    parts = split_stored_path(stored)
+    if stored.startswith(("/", "\\")):
+        found, refused = policy.locate_absolute(stored)
+    else:
+        found, refused = policy.locate(base_dir, parts)
+    if found is None:
+        why = refused.reason if refused is not None else f"buffer file {stored!r} not found"
+        raise InputError(why, file=name, section=section)
+    try:
+        return found, policy.read_bytes(found, stored)
+    except MM3DError as exc:
+        raise InputError(exc.reason, file=name, section=section) from None
 
 
 def _parse_json(data: bytes, name: str) -> Any:

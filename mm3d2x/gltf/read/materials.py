@@ -8,7 +8,7 @@ import numpy as np
 
 from ...naming import file_safe_name
 from ...scene import Material, MaterialShading, Texture
-from ...textures import resolve_texture
+from ...textures import find_texture, texture_problem
 from ..write.materials import CLAMP_TO_EDGE, DEFAULT_MATERIAL_EXTRA, shininess_from_roughness
 from .base import ReaderBase
 from .document import GltfFormatError
@@ -42,11 +42,13 @@ class MaterialsPart(ReaderBase):
             uri = img.get("uri")
             if isinstance(uri, str) and not uri.startswith("data:"):
                 stored = urllib.parse.unquote(uri)
-                resolved = resolve_texture(stored, self.doc.base_dir, self.options.texture_dir)
-                if resolved is None:
-                    self.report.warn("gltf.image_missing", f"image file {stored!r} not found",
-                                     section=f"images[{i}]")
-                textures.append(Texture(stored, resolved))
+                lookup = find_texture(stored, self.doc.base_dir, self.doc.policy,
+                                      self.options.texture_dir)
+                if lookup.path is None:
+                    code, message = texture_problem(lookup, "image file", stored)
+                    self.report.warn("gltf.image_missing" if code == "texture-missing" else code,
+                                     message, section=f"images[{i}]")
+                textures.append(Texture(stored, lookup.path))
             else:
                 textures.append(self._embedded_texture(i, img))
             index_of[i] = len(textures) - 1

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from ...confine import policy_for
 from ...options import Options
 from ...report import MM3DError, Report
 from ...scene import Scene, SourceInfo
@@ -18,7 +19,9 @@ __all__ = ["read_gltf"]
 def read_gltf(source: Path | bytes, *, options: Options, report: Report,
               base_dir: Path | None) -> Scene:
     """Parse a glTF asset and translate it into a scene."""
-    doc = parse_gltf(source, base_dir)
+    if base_dir is None and isinstance(source, Path):
+        base_dir = source.parent
+    doc = parse_gltf(source, base_dir, policy_for(base_dir, options))
     try:
         return _SceneReader(doc, options, report).read()
     except MM3DError:
@@ -35,7 +38,8 @@ class _SceneReader(MaterialsPart, ClipsPart):
         """The whole scene: textures, materials, joints, geometry, points, clips, metadata."""
         scene = Scene(name=self._model_name())
         scene.source = SourceInfo(format="glTF", version=str(self.tree["asset"].get("version")),
-                                  path=None if self.doc.name == "<bytes>" else Path(self.doc.name))
+                                  path=None if self.doc.name == "<bytes>" else Path(self.doc.name),
+                                  referenced=list(self.doc.files))
         scene.textures, texture_of_image = self._textures()
         scene.materials, default_materials, material_map = self._materials(texture_of_image)
         for index, stored in self.texture_paths.items():

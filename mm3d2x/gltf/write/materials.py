@@ -70,8 +70,10 @@ class MaterialWriter:
     buffer (``.glb``) or collected as files beside the output (``.gltf``)."""
 
     def __init__(self, builder: GltfBuilder, scene: Scene, *, embed: bool,
-                 report: Report) -> None:
+                 report: Report, texture_folder: str = "") -> None:
         self.b = builder
+        #: Folder (relative to the output) of the image files of a ``.gltf``.
+        self.texture_folder = texture_folder
         self.scene = scene
         self.embed = embed
         self.report = report
@@ -185,8 +187,10 @@ class MaterialWriter:
             entry["mimeType"] = image.mime_type
         else:
             wanted = self._file_names[index] + image.suffix
-            taken = list(self.files.files)
+            taken = [k.rpartition("/")[2] for k in self.files.files]
             file_name = unique_file_names(taken + [wanted])[-1]
+            if self.texture_folder:
+                file_name = f"{self.texture_folder}/{file_name}"
             self.files.files[file_name] = image.data
             entry["uri"] = urllib.parse.quote(file_name)
         return self.b.add("images", entry)

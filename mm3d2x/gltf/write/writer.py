@@ -11,9 +11,9 @@ from typing import Any, BinaryIO
 
 import numpy as np
 
-from ... import anim
+from ... import anim, outputs
 from ...atomic import staged_output
-from ...naming import file_safe_name, gltf_safe_name, unique_names
+from ...naming import gltf_safe_name, unique_names
 from ...options import Options
 from ...report import OutputError, Report
 from ...scene import FrameClip, Scene, SkeletalClip
@@ -79,7 +79,7 @@ class Document:
 
 
 def build_document(scene: Scene, options: Options, report: Report, *, embed: bool,
-                   bin_name: str | None = None) -> Document:
+                   bin_name: str | None = None, texture_folder: str = "") -> Document:
     """Translate a scene into a glTF document (see the module docs of the backend)."""
     b = GltfBuilder()
     scene = finite_scene(scene, report)
@@ -87,7 +87,7 @@ def build_document(scene: Scene, options: Options, report: Report, *, embed: boo
     welded = weld_mesh(scene, corner_normals(scene, options.normals), scale, report)
 
     need_default = any(p.material is None for p in welded.primitives)
-    mats = MaterialWriter(b, scene, embed=embed, report=report)
+    mats = MaterialWriter(b, scene, embed=embed, report=report, texture_folder=texture_folder)
     material_index, default_index = mats.write_all(need_default)
 
     # Skeleton: skin only when some exported vertex is weighted.
@@ -261,8 +261,9 @@ def write_scene(scene: Scene, path: Path, *, options: Options, report: Report) -
     """Write ``path`` (.glb, or .gltf with its .bin and images beside it) atomically."""
     path = Path(path)
     embed = path.suffix.lower() == ".glb"
-    bin_name = file_safe_name(path.stem, "model") + ".bin"
-    doc = build_document(scene, options, report, embed=embed, bin_name=bin_name)
+    bin_name = outputs.bin_name(path)
+    doc = build_document(scene, options, report, embed=embed, bin_name=bin_name,
+                         texture_folder=outputs.texture_folder_name(path))
     try:
         with staged_output(path) as stage:
             if embed:

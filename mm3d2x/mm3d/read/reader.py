@@ -13,9 +13,10 @@ from pathlib import Path
 
 import numpy as np
 
-from ...report import CorruptDataError, InputError, MM3DError, Report
+from ...confine import DEFAULT_MAX_FILE_SIZE, Confinement, read_input_file
+from ...report import CorruptDataError, MM3DError, Report
 from ...scene import EditorData, Influences, Scene, SourceInfo, Texture
-from ...textures import resolve_texture
+from ...textures import TextureLookup, find_texture, texture_problem
 from .. import layout as L
 from .anims import read_frame_clips, read_frame_points, read_skeletal
 from .elements import (
@@ -58,12 +59,16 @@ def read_mm3d(
     base_dir: Path | None = None,
     texture_dirs: Sequence[Path] = (),
     report: Report | None = None,
+    policy: Confinement | None = None,
 ) -> Scene:
     """Decode an MM3D file (format 1.x, ``MISFIT3D`` magic) into a scene.
 
     ``source`` is a path or the file's bytes. Textures are resolved against
     ``base_dir`` (default: the file's folder) and then ``texture_dirs``; missing ones
-    are kept with ``resolved=None`` and a ``texture-missing`` warning.
+    are kept with ``resolved=None`` and a ``texture-missing`` warning. ``policy``
+    decides which files may be opened (default: the model's folder and
+    ``texture_dirs``); a refused texture is kept unresolved with a
+    ``texture-refused`` warning.
     Raises a :class:`~mm3d2x.report.FormatError` subclass on bad input.
     """
     path: Path | None = None
@@ -71,13 +76,11 @@ def read_mm3d(
         data = bytes(source)
     else:
         path = Path(source)
-        try:
-            data = path.read_bytes()
-        except OSError as exc:
-            raise InputError(f"cannot read the file: {exc.strerror or exc}",
-                             file=str(path)) from None
+        data = read_input_file(path, policy.max_file_size if policy else DEFAULT_MAX_FILE_SIZE)
         if base_dir is None:
             base_dir = path.parent
+    if policy is None:
+        policy = Confinement.build(base_dir, texture_dirs)
     if report is None:
         report = Report(file=str(path) if path is not None else None)
     ctx = ReadContext(data=data, file=report.file or (str(path) if path else None),
@@ -85,7 +88,7 @@ def read_mm3d(
     try:
         # Signalling NaNs and the like are data here, not numerical accidents.
         with np.errstate(all="ignore"):
-            scene = _decode(ctx, base_dir, texture_dirs)
+            scene = _decode(ctx, base_dir, texture_dirs, policy)
     except MM3DError:
         raise
     except (MemoryError, RecursionError) as exc:
@@ -100,7 +103,8 @@ def read_mm3d(
     return scene
 
 
-def _decode(ctx: ReadContext, base_dir: Path | None, texture_dirs: Sequence[Path]) -> Scene:
+def _decode(ctx: ReadContext, base_dir: Path | None, texture_dirs: Sequence[Path],
+            policy: Confinement) -> Scene:
     table = read_table(ctx)
     sec = table.sections
     scene = Scene()
@@ -129,7 +133,7 @@ def _decode(ctx: ReadContext, base_dir: Path | None, texture_dirs: Sequence[Path
         editor.group_flags = np.array([g.flags for g in stored_groups], dtype=np.int64)
         _warn_shared_triangles(ctx, scene)
     if e := at(L.EXTERNAL_TEXTURES):
-        scene.textures = _textures(ctx, read_texture_paths(ctx, e), base_dir, texture_dirs,
+        scene.textures = _textures(ctx, read_texture_paths(ctx, e), base_dir, texture_dirs, policy,
                                    e.offset)
     if e := at(L.MATERIALS):
         scene.materials, editor.material_texture_indices = read_materials(
@@ -168,19 +172,20 @@ def _decode(ctx: ReadContext, base_dir: Path | None, texture_dirs: Sequence[Path
 
 
 def _textures(ctx: ReadContext, paths: list[str], base_dir: Path | None,
-              texture_dirs: Sequence[Path], offset: int) -> list[Texture]:
+              texture_dirs: Sequence[Path], policy: Confinement, offset: int) -> list[Texture]:
     textures = []
-    looked_up: dict[str, Path | None] = {}  # old writers repeat paths
+    looked_up: dict[str, TextureLookup] = {}  # old writers repeat paths
     for i, stored in enumerate(paths):
         if stored not in looked_up:
             try:
-                looked_up[stored] = resolve_texture(stored, base_dir, texture_dirs)
+                looked_up[stored] = find_texture(stored, base_dir, policy, texture_dirs)
             except (OSError, ValueError):
-                looked_up[stored] = None  # a path the file system cannot even look up
-        found = looked_up[stored]
-        if found is None:
-            ctx.warn("texture-missing", f"texture {i} {stored!r} not found", offset)
-        textures.append(Texture(path=stored, resolved=found))
+                looked_up[stored] = TextureLookup(None)  # the file system cannot look it up
+        lookup = looked_up[stored]
+        if lookup.path is None:
+            code, message = texture_problem(lookup, f"texture {i}", stored)
+            ctx.warn(code, message, offset)
+        textures.append(Texture(path=stored, resolved=lookup.path))
     return textures
 
 

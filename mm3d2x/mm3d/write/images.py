@@ -10,6 +10,7 @@ from pathlib import Path
 
 from ...images import ImageError, export_image_from_bytes
 from ...naming import unique_file_names
+from ...outputs import texture_folder_name
 from ...scene import MaterialShading, Scene, Texture
 from .base import Ctx
 
@@ -26,17 +27,12 @@ class CarriedImage:
 
 
 def carried_images(ctx: Ctx, scene: Scene, target: Path) -> list[CarriedImage]:
-    """The image files to write beside ``target`` for textures that carry bytes and
-    have no file on disk, used by a textured material. PNG and JPEG bytes are kept as
-    they are, other formats become PNG; names are file-safe and unique, never the
-    model's own name, another texture's file in the same folder, nor a file there
-    that holds other content (images never replace the user's files)."""
+    """The image files to write for textures that carry bytes and have no file on disk,
+    used by a textured material: ``OUT_textures/NAME`` beside ``target``, a folder the
+    output owns (see :mod:`mm3d2x.outputs`). PNG and JPEG bytes are kept as they are,
+    other formats become PNG; names are file-safe and unique."""
     used = {m.texture for m in scene.materials
             if m.shading == MaterialShading.TEXTURED and m.texture is not None}
-    folder = _real(target.parent)
-    reserved = [target.name] + [
-        Path(t.resolved).name for t in scene.textures
-        if t.resolved is not None and _real(Path(t.resolved).parent) == folder]
     wanted: list[tuple[int, str, bytes]] = []
     for index, tex in enumerate(scene.textures):
         if index not in used or tex.data is None or _has_file(tex):
@@ -49,31 +45,10 @@ def carried_images(ctx: Ctx, scene: Scene, target: Path) -> list[CarriedImage]:
             continue
         stem = Path(tex.path.replace("\\", "/")).stem or f"texture_{index}"
         wanted.append((index, stem + image.suffix, image.data))
-    out = []
-    for index, name, data in wanted:
-        file_name = _free_name(target.parent, reserved, name, data)
-        reserved.append(file_name)
-        out.append(CarriedImage(index, file_name, data))
-    return out
-
-
-def _free_name(folder: Path, taken: list[str], wanted: str, data: bytes) -> str:
-    """A safe name for ``wanted`` not in ``taken`` (case-insensitively) and not an
-    existing file of other content (a file holding these very bytes may be replaced)."""
-    skipped = list(taken)
-    while True:
-        name = unique_file_names(skipped + [wanted])[-1]
-        existing = folder / name
-        if not existing.exists() or _holds(existing, data):
-            return name
-        skipped.append(name)
-
-
-def _holds(path: Path, data: bytes) -> bool:
-    try:
-        return path.is_file() and path.stat().st_size == len(data) and path.read_bytes() == data
-    except OSError:
-        return False
+    folder = texture_folder_name(target)
+    names = unique_file_names([name for _, name, _ in wanted])
+    return [CarriedImage(index, f"{folder}/{name}", data)
+            for (index, _, data), name in zip(wanted, names, strict=True)]
 
 
 def with_image_paths(scene: Scene, images: list[CarriedImage]) -> Scene:
@@ -84,7 +59,7 @@ def with_image_paths(scene: Scene, images: list[CarriedImage]) -> Scene:
     out = copy.copy(scene)
     out.textures = list(scene.textures)
     for img in images:
-        out.textures[img.texture] = Texture(".\\" + img.file_name, None,
+        out.textures[img.texture] = Texture(".\\" + img.file_name.replace("/", "\\"), None,
                                             scene.textures[img.texture].data)
     return out
 

@@ -9,9 +9,10 @@ from pathlib import Path
 import numpy as np
 from pxr import Ar, Gf, Sdf, Usd, UsdGeom, UsdShade
 
+from ...confine import Confinement, RefusedError, is_url
 from ...report import Report
 from ...scene import Material, MaterialShading, Texture
-from ...textures import resolve_texture
+from ...textures import TextureLookup, find_texture, texture_problem
 from ..write.materials import roughness_to_shininess
 
 
@@ -74,23 +75,42 @@ def corner_uvs(mesh: UsdGeom.Mesh, corners: np.ndarray, face_of_tri: np.ndarray,
     return data[index]
 
 
-def _resolve_asset(asset: Sdf.AssetPath | None, search_dir: Path,
-                   extra_dirs: Sequence[Path] = ()) -> tuple[str, Path | None, bytes | None]:
+def _resolve_asset(asset: Sdf.AssetPath | None, search_dir: Path, policy: Confinement,
+                   extra_dirs: Sequence[Path] = ()) -> tuple[str, Path | None, bytes | None,
+                                                          RefusedError | None]:
     """The stored text of a texture asset, a file on disk holding it, and its bytes when
     USD resolves it to something that is no file of its own (an image inside a usdz),
-    read through USD's asset resolver. Assets USD cannot resolve are looked for like
-    MM3D textures: ``search_dir``, then ``extra_dirs``."""
+    read through USD's asset resolver; last, why it was not opened. Only what
+    ``policy`` admits is opened; assets USD cannot resolve are looked for like MM3D
+    textures: ``search_dir``, then ``extra_dirs``."""
     if asset is None:
-        return "", None, None
+        return "", None, None, None
     stored = asset.path
+    if is_url(stored):
+        return stored, None, None, policy.url_refusal(stored)
     resolved = asset.resolvedPath
-    if resolved and Path(resolved).is_file():
-        return stored, Path(resolved), None
+    package, inner = _package_parts(resolved)
+    if inner is not None:  # an image inside a .usdz: the package itself must be admitted
+        problem = policy.refusal(package, stored)
+        if problem is not None:
+            return stored, None, None, problem
+        return stored, None, _asset_bytes(resolved), None
     if resolved:
-        data = _asset_bytes(resolved)
-        if data is not None:
-            return stored, None, data
-    return stored, resolve_texture(stored, search_dir, extra_dirs), None
+        problem = policy.refusal(resolved, stored)
+        if problem is not None:
+            return stored, None, None, problem
+        if Path(resolved).is_file():
+            return stored, Path(resolved), None, None
+    lookup = find_texture(stored, search_dir, policy, extra_dirs)
+    return stored, lookup.path, None, lookup.refused
+
+
+def _package_parts(resolved: str) -> tuple[str, str | None]:
+    """``/a/b.usdz[tex.png]`` → (``/a/b.usdz``, ``tex.png``); other paths → (path, None)."""
+    if resolved.endswith("]") and "[" in resolved:
+        outer, _, inner = resolved.partition("[")
+        return outer, inner[:-1]
+    return resolved, None
 
 
 def _asset_bytes(resolved: str) -> bytes | None:
@@ -120,6 +140,7 @@ class MaterialReader:
     search_dir: Path
     report: Report
     extra_dirs: Sequence[Path] = ()
+    policy: Confinement = field(default_factory=Confinement)
     materials: list[Material] = field(default_factory=list)
     textures: list[Texture] = field(default_factory=list)
     _index: dict[str, int | None] = field(default_factory=dict)
@@ -134,13 +155,16 @@ class MaterialReader:
             self._index[key] = self._convert(material)
         return self._index[key]
 
-    def _texture(self, stored: str, resolved: Path | None, data: bytes | None = None) -> int:
+    def _texture(self, stored: str, resolved: Path | None, data: bytes | None = None,
+                 refused: RefusedError | None = None) -> int:
         key = stored or str(resolved)
         if key not in self._texture_index:
             self._texture_index[key] = len(self.textures)
             self.textures.append(Texture(stored, resolved, data))
             if resolved is None and data is None:
-                self.report.warn("usd-texture-missing", f"texture {stored!r} not found")
+                code, message = texture_problem(TextureLookup(None, refused), "texture", stored)
+                self.report.warn("usd-texture-missing" if code == "texture-missing" else code,
+                                 message)
         return self._texture_index[key]
 
     def _convert(self, material: UsdShade.Material) -> int | None:
@@ -154,12 +178,13 @@ class MaterialReader:
         clamp_s = clamp_t = False
         if texture_shader is not None and texture_shader.GetIdAttr().Get() == "UsdUVTexture":
             file_input = texture_shader.GetInput("file")
-            stored, resolved, data = _resolve_asset(file_input.Get() if file_input else None,
-                                              self.search_dir, self.extra_dirs)
+            stored, resolved, data, refused = _resolve_asset(
+                file_input.Get() if file_input else None, self.search_dir, self.policy,
+                self.extra_dirs)
             if stored:
                 if isinstance(custom, dict) and custom.get("texturePath"):
                     stored = str(custom["texturePath"])
-                tex_index = self._texture(stored, resolved, data)
+                tex_index = self._texture(stored, resolved, data, refused)
             wrap_s, _ = _input_value(texture_shader, "wrapS")
             wrap_t, _ = _input_value(texture_shader, "wrapT")
             clamp_s, clamp_t = wrap_s == "clamp", wrap_t == "clamp"

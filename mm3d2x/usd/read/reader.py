@@ -28,6 +28,7 @@ import numpy as np
 from pxr import Tf, Usd, UsdGeom, UsdShade, UsdSkel
 
 from ... import anim
+from ...confine import policy_for
 from ...options import Options
 from ...report import FormatError, Report
 from ...scene import (
@@ -135,7 +136,8 @@ class _StageReader:
             report.info("usd-z-up", "stage is Z-up; turned to Y-up")
         layer_data = stage.GetRootLayer().customLayerData.get("mm3d2x")
         self.own = layer_data if isinstance(layer_data, dict) and "clips" in layer_data else None
-        self.materials = MaterialReader(base_dir or path.parent, report, options.texture_dir)
+        self.materials = MaterialReader(base_dir or path.parent, report, options.texture_dir,
+                                        policy_for(base_dir or path.parent, options))
         self.predicate = Usd.TraverseInstanceProxies(Usd.PrimDefaultPredicate)
         stage.SetEditTarget(stage.GetSessionLayer())
 

@@ -49,7 +49,8 @@ def roughness_to_shininess(roughness: float) -> float:
     return float(max(0.0, 2.0 / (r * r) - 2.0))
 
 
-def collect_textures(scene: Scene, report: Report) -> dict[int, TextureFile]:
+def collect_textures(scene: Scene, report: Report,
+                     folder: str = TEXTURE_FOLDER) -> dict[int, TextureFile]:
     """Load every texture a textured material uses (its file, else the bytes the source
     carried); missing ones are reported and left
     out (their materials are written untextured)."""
@@ -79,7 +80,7 @@ def collect_textures(scene: Scene, report: Report) -> dict[int, TextureFile]:
     stems = [Path(scene.textures[i].path.replace("\\", "/")).stem or "texture" for i in loaded]
     names = prim_names(stems)
     return {
-        index: TextureFile(f"{TEXTURE_FOLDER}/{name}{image.suffix}", image)
+        index: TextureFile(f"{folder}/{name}{image.suffix}", image)
         for (index, image), name in zip(loaded.items(), names, strict=False)
     }
 

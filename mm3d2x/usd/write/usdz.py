@@ -5,7 +5,6 @@ moved into place atomically. Textures are PNG or JPEG already (others were re-en
 
 from __future__ import annotations
 
-import tempfile
 from pathlib import Path
 
 from pxr import Sdf, Tf, UsdUtils
@@ -22,15 +21,16 @@ def write_usdz(scene: Scene, path: Path, *, options: Options, report: Report) ->
     from .writer import write_layer
 
     path = Path(path)
-    with tempfile.TemporaryDirectory(prefix="mm3d2x-usdz-") as work:
+    # The layer and textures are staged beside the output too (not in $TMPDIR): a killed
+    # run leaves nothing elsewhere, and the next run removes what it left here.
+    with staged_output(path) as staging:
         try:
-            layer = write_layer(scene, Path(work), prim_name(path.stem or "model") + ".usdc",
+            layer = write_layer(scene, staging.scratch, prim_name(path.stem or "model") + ".usdc",
                                 options=options, report=report)
-            with staged_output(path) as staging:
-                out = staging.file(path.name)
-                package = (UsdUtils.CreateNewARKitUsdzPackage if options.arkit
-                           else UsdUtils.CreateNewUsdzPackage)
-                if not package(Sdf.AssetPath(str(layer)), str(out)) or not out.is_file():
-                    raise OutputError("packaging the usdz failed", file=str(path))
+            out = staging.file(path.name)
+            package = (UsdUtils.CreateNewARKitUsdzPackage if options.arkit
+                       else UsdUtils.CreateNewUsdzPackage)
+            if not package(Sdf.AssetPath(str(layer)), str(out)) or not out.is_file():
+                raise OutputError("packaging the usdz failed", file=str(path))
         except Tf.ErrorException as exc:
             raise OutputError(f"USD error: {str(exc).strip().splitlines()[-1]}", file=str(path)) from exc

@@ -88,9 +88,11 @@ def metadata_dictionary(scene: Scene) -> dict[str, Vt.StringArray]:
 
 
 def write_layer(
-    scene: Scene, folder: Path, layer_name: str, *, options: Options, report: Report
+    scene: Scene, folder: Path, layer_name: str, *, options: Options, report: Report,
+    texture_folder: str = _materials.TEXTURE_FOLDER,
 ) -> Path:
-    """Write the layer ``folder/layer_name`` and its textures into ``folder``."""
+    """Write the layer ``folder/layer_name`` and its textures into
+    ``folder/texture_folder``."""
     _check_scene(scene)
     clips = _selected_clips(scene, options)
     layer_path = folder / layer_name
@@ -107,7 +109,7 @@ def write_layer(
     stage.SetDefaultPrim(root.GetPrim())
 
     # Materials and textures.
-    textures = _materials.collect_textures(scene, report)
+    textures = _materials.collect_textures(scene, report, texture_folder)
     for tex in textures.values():
         target = folder / tex.relative_path
         target.parent.mkdir(parents=True, exist_ok=True)
@@ -187,6 +189,7 @@ def write_layer(
 def write_scene(scene: Scene, path: Path, *, options: Options, report: Report) -> None:
     """Write ``scene`` as .usda / .usdc / .usd (with textures beside it) or .usdz."""
     from ...atomic import staged_output
+    from ...outputs import texture_folder_name
     from .usdz import write_usdz
 
     path = Path(path)
@@ -195,6 +198,7 @@ def write_scene(scene: Scene, path: Path, *, options: Options, report: Report) -
         return
     with staged_output(path) as staging:
         try:
-            write_layer(scene, staging.folder, path.name, options=options, report=report)
+            write_layer(scene, staging.folder, path.name, options=options, report=report,
+                        texture_folder=texture_folder_name(path))
         except Tf.ErrorException as exc:
             raise OutputError(f"USD error: {str(exc).strip().splitlines()[-1]}", file=str(path)) from exc
