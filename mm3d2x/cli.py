@@ -1,4 +1,5 @@
-"""Command line: ``mm3d2x IN OUT [options]`` and ``mm3d2x info FILE [--json]``.
+"""Command line: ``mm3d2x IN OUT [options]``, ``mm3d2x info FILE [--json]`` and
+``mm3d2x preview MODEL OUT.png [options]``.
 
 Exit codes: 0 success (warnings allowed), 1 bad input, 2 usage, 3 output not writable.
 """
@@ -76,6 +77,56 @@ def _info_parser() -> argparse.ArgumentParser:
     p.add_argument("--texture-dir", action="append", default=[], metavar="DIR", type=Path)
     p.add_argument("--no-legacy-loop", dest="legacy_loop", action="store_false")
     return p
+
+
+def _preview_parser() -> argparse.ArgumentParser:
+    p = _Parser(prog="mm3d2x preview",
+                description="Render a contact sheet of a model to a PNG: the rest pose, then "
+                "K frames of each clip, textured, lit and labelled (needs the 'preview' "
+                "extra: pip install 'mm3d2x[preview]').")
+    p.add_argument("model", metavar="MODEL", help="model to show (.mm3d, .glb, .gltf, .usd[acz])")
+    p.add_argument("output", metavar="OUT.png", help="PNG file to write")
+    p.add_argument("--clips", metavar="SEL,...",
+                   help="only these clips: ids (skeletal_0, frame_1), names, skeletal:NAME "
+                   "or frame:NAME (default: every clip)")
+    p.add_argument("--frames", type=int, default=4, metavar="K",
+                   help="frames shown per clip, spread evenly, first and last included (default 4)")
+    p.add_argument("--size", default="256x256", metavar="WxH",
+                   help="size of each picture in pixels (default 256x256)")
+    p.add_argument("--texture-dir", action="append", default=[], metavar="DIR", type=Path,
+                   help="extra folder searched for textures after the model's own (repeatable)")
+    p.add_argument("--no-legacy-loop", dest="legacy_loop", action="store_false",
+                   help="pre-1.7 files: do not loop clips (today's program) instead of looping them")
+    p.add_argument("-q", "--quiet", action="store_true", help="print nothing but errors")
+    return p
+
+
+def _run_preview(argv: Sequence[str]) -> int:
+    args = _preview_parser().parse_args(argv)
+    report = Report(file=args.model)
+    try:
+        if Path(args.output).suffix.lower() != ".png":
+            raise UsageError("the preview is a PNG: OUT must end in .png", file=args.output)
+        from .preview import parse_size, render_preview
+
+        size = parse_size(args.size)
+        try:
+            scene, report = read(args.model, texture_dir=args.texture_dir,
+                                 legacy_loop=args.legacy_loop)
+        except OSError as exc:
+            raise MM3DError(f"cannot read: {exc.strerror or exc}", file=args.model) from exc
+        clips = [c for c in args.clips.split(",") if c] if args.clips else None
+        try:
+            render_preview(scene, args.output, clips=clips, frames=args.frames, size=size,
+                           legacy_loop=args.legacy_loop)
+        except OSError as exc:
+            raise OutputError(f"cannot write: {exc.strerror or exc}", file=args.output) from exc
+    except MM3DError as exc:
+        _print_report(report, quiet=args.quiet, verbose=False)
+        print(f"mm3d2x: error: {exc}", file=sys.stderr)
+        return exc.exit_code
+    _print_report(report, quiet=args.quiet, verbose=False)
+    return EXIT_OK
 
 
 def _print_report(report: Report, *, quiet: bool, verbose: bool) -> None:
@@ -175,6 +226,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         if args and args[0] == "info":
             return _run_info(args[1:])
+        if args and args[0] == "preview":
+            return _run_preview(args[1:])
         if args and args[0] == "convert":
             args = args[1:]
         return _run_convert(args)
