@@ -90,3 +90,31 @@ def sample_path(request: pytest.FixtureRequest) -> Path:
 def shared_dir() -> Path:
     require(SHARED_SAMPLES.is_dir(), str(SHARED_SAMPLES))
     return SHARED
+
+
+@pytest.fixture(autouse=True)
+def code_violations(monkeypatch: pytest.MonkeyPatch):  # type: ignore[no-untyped-def]
+    """Fail any test during which the package emits a report code that
+    mm3d2x/codes.py does not declare, or emits one with another severity.
+
+    Collected and failed after the test, so library code that catches exceptions
+    cannot hide a violation."""
+    from mm3d2x.codes import REGISTRY
+    from mm3d2x.report import Report
+
+    found: list[str] = []
+    record = Report.add
+
+    def checked(self: Report, severity: str, code: str, message: str, **where: object) -> None:
+        declared = REGISTRY.get(code)
+        if declared is None:
+            found.append(f"report code {code!r} is not declared in mm3d2x/codes.py")
+        elif declared.severity != severity:
+            found.append(f"report code {code!r} emitted as {severity}, declared "
+                         f"{declared.severity}")
+        record(self, severity, code, message, **where)  # type: ignore[arg-type]
+
+    monkeypatch.setattr(Report, "add", checked)
+    yield found
+    if found:
+        pytest.fail("; ".join(found))

@@ -303,11 +303,11 @@ def test_forward_parent_reference_is_evaluated_topologically() -> None:
 @pytest.mark.parametrize(
     ("parents", "code", "expected"),
     [
-        ((-1, 1, 1), "joint-parent-self", [-1, -1, 1]),
+        ((-1, 1, 1), "joint-parent-self-rooted", [-1, -1, 1]),
         ((-1, 2, 1), "joint-parent-cycle", [-1, -1, 1]),
         ((2, 0, 1), "joint-parent-cycle", [-1, 0, 1]),
-        ((-1, -5, 0), "joint-parent-invalid", [-1, -1, 0]),
-        ((-1, 7, 0), "joint-parent-invalid", [-1, -1, 0]),
+        ((-1, -5, 0), "joint-parent-invalid-rooted", [-1, -1, 0]),
+        ((-1, 7, 0), "joint-parent-invalid-rooted", [-1, -1, 0]),
     ],
 )
 def test_bad_parents_become_roots_with_errors(parents, code, expected) -> None:

@@ -127,7 +127,7 @@ def test_data_uri_image_is_carried(tmp_path: Path) -> None:
     scene, report = mm3d2x.read(path)
     tex = _textured(scene)
     assert tex.data == png and tex.resolved is None
-    assert not report.has("gltf.image_missing")
+    assert not report.has("texture-missing")
 
 
 def test_usdz_image_is_carried() -> None:
@@ -204,7 +204,7 @@ def test_glb_to_mm3d_writes_the_image_beside_it(fox: tuple[Scene, bytes], tmp_pa
     write_mm3d(scene, out / "fox.mm3d", report)
     name = _textured(scene).path
     assert sorted(p.name for p in out.iterdir()) == sorted(["fox.mm3d", name])
-    (entry,) = [e for e in report if e.code == "mm3d-images-written"]
+    (entry,) = [e for e in report if e.code == "images-written-beside"]
     assert name in entry.message and entry.severity == "info"
     back = read_mm3d(out / "fox.mm3d", report=Report())
     tex = _textured(back)
@@ -259,7 +259,7 @@ def test_mm3d_undecodable_image_keeps_only_its_path(tmp_path: Path) -> None:
     report = Report()
     write_mm3d(scene, tmp_path / "m.mm3d", report)
     assert sorted(p.name for p in tmp_path.iterdir()) == ["m.mm3d"]
-    assert report.has("mm3d-texture-unwritable") and not report.has("mm3d-images-written")
+    assert report.has("texture-unreadable") and not report.has("images-written-beside")
     assert read_mm3d(tmp_path / "m.mm3d", report=Report()).textures[0].path == "skin.png"
 
 

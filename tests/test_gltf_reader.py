@@ -56,7 +56,7 @@ def test_rest_geometry_matches_trimesh(name: str, read_foreign: dict) -> None:
         # Its inverse bind matrices bind the mesh in a space rotated against the mesh
         # node's transform: renderers draw the skin's result, trimesh the node
         # transform (it ignores skins). We follow the renderers and say so.
-        assert report.has("gltf.bind_space")
+        assert report.has("skin-bind-space")
         assert np.abs(_rows(ours) - _rows(theirs)).max() > 0.01 * size
         return
     np.testing.assert_allclose(_rows(ours), _rows(theirs), atol=1e-6 * size)
@@ -181,8 +181,8 @@ def test_fox_has_its_three_named_clips(read_foreign: dict) -> None:
 
 def test_morph_animation_becomes_a_frame_clip(read_foreign: dict) -> None:
     scene, report = read_foreign["Horse.glb"]
-    assert report.has("gltf.attributes_dropped")  # COLOR_0
-    assert report.has("gltf.default_weights")  # its rest weights are not all zero
+    assert report.has("attributes-dropped")  # COLOR_0
+    assert report.has("morph-weights-ignored")  # its rest weights are not all zero
     data = GltfData(foreign("Horse.glb"))
     assert len(scene.frame_clips) == 1 and not scene.skeletal_clips
     clip = scene.frame_clips[0]
@@ -199,7 +199,7 @@ def test_morph_animation_becomes_a_frame_clip(read_foreign: dict) -> None:
 
 def test_reports_what_is_dropped(read_foreign: dict) -> None:
     scene, report = read_foreign["CesiumMan.glb"]
-    assert not report.has("gltf.embedded_images")  # the image is carried, not dropped
+    assert not report.has("texture-missing") and not report.has("texture-unreadable")
     assert scene.textures and scene.textures[0].path.endswith(".jpg")
     data = GltfData(foreign("CesiumMan.glb"))  # pygltflib's reading, independent of ours
     (image,) = data.g.images
@@ -322,14 +322,14 @@ def test_interpolation_modes_are_resampled(interpolation: str, tmp_path: Path) -
         ours = anim.vertex_positions(scene, clip, t)
         (_n, _p, theirs, _a), = posed_primitives(data, 0, t)
         np.testing.assert_allclose(ours, theirs, atol=1e-6, err_msg=f"frame {f}")
-    assert not report.has("gltf.animated_scale")
+    assert not report.has("animated-scale-dropped")
 
 
 def test_animated_scale_is_reported(tmp_path: Path) -> None:
     path = tmp_path / "strip.gltf"
     path.write_text(json.dumps(_handmade("LINEAR", animated_scale=True)))
     _scene, report = mm3d2x.read(path)
-    assert report.has("gltf.animated_scale")
+    assert report.has("animated-scale-dropped")
 
 
 # -- bad input -------------------------------------------------------------------------------
@@ -378,7 +378,7 @@ def test_compressed_geometry_is_refused(tmp_path: Path) -> None:
     doc["extensionsRequired"] = []
     path.write_text(json.dumps(doc))
     _scene, report = mm3d2x.read(path)
-    assert report.has("gltf.extensions_ignored")
+    assert report.has("extensions-ignored")
 
 
 def test_rigidly_animated_meshes_become_joints(tmp_path: Path) -> None:
@@ -397,7 +397,7 @@ def test_rigidly_animated_meshes_become_joints(tmp_path: Path) -> None:
     path = tmp_path / "rigid.gltf"
     path.write_text(json.dumps(doc))
     scene, report = mm3d2x.read(path, fps=24)
-    assert not report.has("gltf.node_animation_dropped")
+    assert not report.has("node-animation-dropped")
     assert [j.name for j in scene.joints] == ["tip"]
     clip = scene.skeletal_clips[0]
     data = GltfData(path)

@@ -294,7 +294,7 @@ def test_missing_texture_is_a_warning(box: Scene, tmp_path: Path) -> None:
     box.materials.append(Material("broken index", shading=MaterialShading.TEXTURED, texture=7))
     box.groups[2].material = 3
     tree, report = _write(box, tmp_path / "m.glb")
-    assert report.has("gltf.texture_missing")
+    assert report.has("texture-missing") and report.has("material-no-texture")
     assert "baseColorTexture" not in tree["materials"][0]["pbrMetallicRoughness"]
     assert "baseColorTexture" not in tree["materials"][3]["pbrMetallicRoughness"]
     assert_valid(tmp_path / "m.glb")
@@ -302,7 +302,7 @@ def test_missing_texture_is_a_warning(box: Scene, tmp_path: Path) -> None:
     bad.write_bytes(b"garbage")
     box.textures[0] = Texture("bad.tga", bad)
     _tree, report = _write(box, tmp_path / "m2.glb")
-    assert report.has("gltf.texture_unreadable")
+    assert report.has("texture-unreadable")
 
 
 # -- mesh --------------------------------------------------------------------------------------
@@ -414,7 +414,7 @@ def test_skeletal_animations(box: Scene, tmp_path: Path) -> None:
     tree, report = _write(box, path)
     names = [a["name"] for a in tree["animations"]]
     assert names == ["walk", "spin", "wave"]
-    assert report.has("gltf.empty_clip")  # "empty" has 0 frames
+    assert report.has("clip-empty")  # "empty" has 0 frames
     walk = tree["animations"][0]
     ex = walk["extras"]
     assert (ex["fps"], ex["frame_count"], ex["loop"], ex["clip_id"]) == (10.0, 8, False,
@@ -475,7 +475,7 @@ def test_frame_clip_morph_targets(box: Scene, tmp_path: Path) -> None:
     tree3, report = _write(box, tmp_path / "n.glb", vertex_anim="none")
     assert "targets" not in tree3["meshes"][0]["primitives"][0]
     assert [a["name"] for a in tree3["animations"]] == ["walk", "spin"]
-    assert report.has("gltf.frame_clip_skipped")
+    assert report.has("frame-clip-skipped")
     tree4, _ = _write(box, tmp_path / "mn.glb", morph_normals=True)
     assert all("NORMAL" in t for t in tree4["meshes"][0]["primitives"][0]["targets"])
 
@@ -484,7 +484,7 @@ def test_many_targets_warn_and_weights_go_sparse(tmp_path: Path) -> None:
     scene, _ = mm3d2x.read(shared_sample("md2_faerie"))
     path = tmp_path / "f.glb"
     tree, report = _write(scene, path)
-    assert report.has("gltf.many_targets")
+    assert report.has("morph-targets-many")
     total = sum(c.frame_count for c in scene.frame_clips)
     assert len(tree["meshes"][0]["primitives"][0]["targets"]) == total
     for a in tree["animations"]:
@@ -539,7 +539,7 @@ def test_asset_extras_and_dropped_editor_data(tmp_path: Path) -> None:
     assert ex["source_format"] == scene.source.format
     assert ex["source_version"] == scene.source.version
     assert ex["converter"] == f"mm3d2x {mm3d2x.__version__}"
-    entry = next(e for e in report.entries if e.code == "gltf.editor_data_dropped")
+    entry = next(e for e in report.entries if e.code == "editor-data-dropped")
     assert entry.severity == "info" and "projection" in entry.message
     assert "canvas" in entry.message
 
@@ -666,7 +666,7 @@ def test_non_finite_numbers_are_written_as_zero(box: Scene, tmp_path: Path) -> N
     box.skeletal_clips[0].keys[1].rotation.values[1, 2] = np.nan
     box.materials[0].diffuse = np.array([np.nan, 0.5, 2.0, 1.0])
     tree, report = _write(box, tmp_path / "nan.glb")
-    assert report.has("gltf.non_finite")
+    assert report.has("non-finite-zeroed")
     assert np.isnan(box.positions[0]).all()  # the caller's scene is left alone
     assert tree["materials"][0]["pbrMetallicRoughness"]["baseColorFactor"] == [0, 0.5, 1, 1]
     assert_valid(tmp_path / "nan.glb")

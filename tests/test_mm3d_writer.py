@@ -372,7 +372,7 @@ def test_frame_data_is_written_for_exactly_the_current_vertices() -> None:
     (wave,) = type_a_elements(payloads(encode_mm3d(scene, report))[L.FRAME_ANIMS])
     data = np.frombuffer(wave[15:], "<f4").reshape(2, 4, 3)
     assert (data[:, :3] == 1).all() and (data[:, 3] == 0).all()
-    assert report.has("mm3d-frame-data-resized")
+    assert report.has("frame-data-resized")
 
 
 def test_long_fixed_names_are_cut_at_a_character_boundary() -> None:
@@ -381,7 +381,7 @@ def test_long_fixed_names_are_cut_at_a_character_boundary() -> None:
     report = Report()
     rec = records(payloads(encode_mm3d(scene, report))[L.JOINTS | L.UNIFORM_BIT], L.JOINT_DTYPE)
     assert rec["name"][0] == ("é" * 19).encode()  # 38 bytes: a 39th would split a character
-    assert report.has("mm3d-name-clipped")
+    assert report.has("name-clipped")
 
 
 def test_texture_paths_are_restored_relative_to_the_output(tmp_path: Path) -> None:

@@ -54,7 +54,7 @@ def test_foreign_poses_match_usdskel(name: str) -> None:
     stage = Usd.Stage.Open(str(path))
     assert len(scene.skeletal_clips) == 1 and scene.joints
     clip = scene.skeletal_clips[0]
-    assert clip.fps == 30.0 and report.has("usd-animation-resampled")
+    assert clip.fps == 30.0 and report.has("animation-resampled")
     # The animation's first time code is the clip's time 0.
     anim_prim = next(p for p in stage.Traverse() if p.IsA(UsdSkel.Animation))
     start = min(UsdSkel.Animation(anim_prim).GetRotationsAttr().GetTimeSamples() or [0.0])
@@ -72,7 +72,7 @@ def test_foreign_poses_match_usdskel(name: str) -> None:
 def test_handmade_quad_against_the_formula() -> None:
     scene, report = read(foreign("handmade_skinned_quad.usda"))
     assert scene.vertex_count == 6 and scene.triangle_count == 4  # two quads, fanned
-    assert report.has("usd-triangulated")
+    assert report.has("polygons-triangulated")
     assert [j.name for j in scene.joints] == ["root", "tip"] and scene.joints[1].parent == 0
     # Time code 24 (one second): the tip joint at (0, 1, 0) has turned 90° about +Z, so
     # the top row, fully on the tip, is (x, 2) → (0, 1) + Rz(90°)·(x, 1) = (−1, 1 + x).
@@ -154,8 +154,8 @@ def test_zup_ngon_transform_and_drops(tmp_path: Path) -> None:
     assert np.allclose(scene.positions, expected, atol=1e-6)
     # Face-varying st: triangle corners take the pentagon's corners 0, k, k+1.
     assert np.allclose(scene.uvs[1], [[0, 1], [4, 5], [6, 7]])
-    assert report.has("usd-faces-dropped") and report.has("usd-z-up")
-    assert any(e.code == "usd-prim-dropped" and "Cube" in e.message for e in report)
+    assert report.has("faces-degenerate-dropped") and report.has("up-axis-z")
+    assert any(e.code == "content-dropped" and "Cube" in e.message for e in report)
     assert not scene.joints and not scene.skeletal_clips
 
 
@@ -242,7 +242,7 @@ def test_unresolved_texture_found_in_texture_dir(tmp_path: Path) -> None:
     moved = tmp_path / "elsewhere"
     (out / "textures").rename(moved)
     lost, report = read(out / "s.usda")
-    assert lost.textures[0].resolved is None and report.has("usd-texture-missing")
+    assert lost.textures[0].resolved is None and report.has("texture-missing")
     found, _ = read(out / "s.usda", texture_dir=[moved])
     assert found.textures[0].resolved == moved / "wood.png"
 

@@ -411,7 +411,7 @@ def test_missing_texture_warns_and_untextured(tmp_path: Path) -> None:
     scene = rigged_scene(tmp_path)
     scene.textures[0].resolved = None
     stage, report = write(scene, tmp_path / "m.usda")
-    assert report.has("usd-texture-missing")
+    assert report.has("texture-missing")
     surface = _surface(stage, "skin_tex")
     assert not surface.GetInput("diffuseColor").HasConnectedSource()
     assert not (tmp_path / "textures").exists()

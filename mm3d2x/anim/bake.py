@@ -357,7 +357,7 @@ def bake_frame_clip(
     times = frame_times(count, fps)
     if count == 0:
         if report is not None:
-            report.info("frame-clip-empty", f"frame clip {clip.name!r} has no frames",
+            report.info("clip-empty", f"frame clip {clip.name!r} has no frames",
                         section="frame animations")
         frames = np.array([-1], dtype=np.int64)
         points = rest_point_matrices(scene)[None]

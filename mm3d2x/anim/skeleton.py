@@ -35,13 +35,13 @@ def joint_parents(scene: Scene, report: Report | None = None) -> np.ndarray:
         if p == j:
             parents[j] = -1
             if report is not None:
-                report.error("joint-parent-self",
+                report.error("joint-parent-self-rooted",
                              f"joint {j} ({names[j]!r}) is its own parent; made a root",
                              section="joints")
         elif p < -1 or p >= count:
             parents[j] = -1
             if report is not None:
-                report.error("joint-parent-invalid",
+                report.error("joint-parent-invalid-rooted",
                              f"joint {j} ({names[j]!r}) has parent index {p}; made a root",
                              section="joints")
         elif p > j and report is not None:

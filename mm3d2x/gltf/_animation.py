@@ -48,7 +48,7 @@ def strictly_increasing_times(times: np.ndarray, report: Report, name: str) -> n
     # the running maximum).
     keep = np.concatenate([[True], t32[1:] > np.maximum.accumulate(t32)[:-1]])
     if not keep.all():
-        report.warn("gltf.times_collapsed",
+        report.warn("sample-times-collapsed",
                     f"clip {name!r}: {int((~keep).sum())} sample(s) collapse in float32 "
                     "and were dropped")
     return np.flatnonzero(keep)
@@ -102,7 +102,7 @@ class AnimationWriter:
         """One animation from the clip's dense bake: every baked joint, plus the
         points that follow several joints."""
         if clip.frame_count <= 0:
-            self.report.info("gltf.empty_clip",
+            self.report.info("clip-empty",
                              f"skeletal clip {clip.name!r} has no frames; not written")
             return
         bake = anim.bake_skeletal(self.scene, clip, legacy_loop=self.options.legacy_loop,
@@ -131,7 +131,7 @@ class AnimationWriter:
             self._channels(samplers, channels, input_acc, self.layout.joint_nodes[0], rest_t,
                            rest_q, "LINEAR")
         if not channels:
-            self.report.info("gltf.empty_clip",
+            self.report.info("clip-empty",
                              f"skeletal clip {clip.name!r} animates nothing (no joints); "
                              "not written")
             return
@@ -177,7 +177,7 @@ class AnimationWriter:
             self._point_channels(samplers, channels, input_acc, world,
                                  np.arange(len(self.scene.points)), interpolation)
         if not channels:
-            self.report.info("gltf.empty_clip",
+            self.report.info("clip-empty",
                              f"frame clip {clip.name!r} animates nothing (no mesh, no points); "
                              "not written")
             return

@@ -28,7 +28,7 @@ def report_dropped(scene: Scene, report: Report) -> None:
     if selected:
         pieces.append("selection (" + ", ".join(selected) + ")")
     if pieces:
-        report.info("gltf.editor_data_dropped", "editor data not written: " + "; ".join(pieces))
+        report.info("editor-data-dropped", "editor data not written: " + "; ".join(pieces))
     _report_approximations(scene, report)
 
 
@@ -38,17 +38,17 @@ def _report_approximations(scene: Scene, report: Report) -> None:
     if scene.joints and len(infl) == scene.vertex_count and len(infl):
         used = infl.joints >= 0
         if np.any(infl.kinds[used] != 0):
-            report.info("gltf.influence_kinds",
+            report.info("influence-kinds-dropped",
                         "influence kinds (automatic / remainder) are not kept: glTF stores "
                         "the resolved weights only")
         ignored = used & (infl.weights <= anim.WEIGHT_EPSILON)
         if ignored.any():
-            report.info("gltf.influences_ignored",
+            report.info("influence-weight-negligible",
                         f"{int(ignored.sum())} influence(s) with weight <= "
                         f"{anim.WEIGHT_EPSILON:g} not written (skinning ignores them)")
         total = np.where(used, infl.weights, 0).sum(axis=1)
         if np.any(np.abs(total[used.any(axis=1)] - 1.0) > 1e-6):
-            report.info("gltf.weights_normalised",
+            report.info("weights-normalised",
                         "vertex weights written normalised (MM3D normalises them when "
                         "skinning; the stored values are not kept)")
     if scene.groups:
@@ -57,11 +57,11 @@ def _report_approximations(scene: Scene, report: Report) -> None:
             t = g.triangles[(g.triangles >= 0) & (g.triangles < scene.triangle_count)]
             np.add.at(counts, np.unique(t), 1)
         if np.any(counts > 1):
-            report.info("gltf.group_overlap",
+            report.info("group-overlap-written-once",
                         f"{int((counts > 1).sum())} triangle(s) in several groups: written "
                         "once, in the last group (as drawn)")
     if any(c.keys for c in scene.skeletal_clips):
-        report.info("gltf.keys_baked",
+        report.info("keys-baked",
                     "skeletal keys are written as per-frame samples (the sparse key lists "
                     "are not kept)")
 

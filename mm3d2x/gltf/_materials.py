@@ -131,7 +131,7 @@ class MaterialWriter:
 
     def _texture_of(self, mat: Material) -> tuple[int, ExportImage] | None:
         if mat.texture is None or not (0 <= mat.texture < len(self.scene.textures)):
-            self.report.warn("gltf.texture_missing",
+            self.report.warn("material-no-texture",
                              f"material {mat.name!r} is textured but names no texture; "
                              "written without one")
             return None
@@ -160,12 +160,12 @@ class MaterialWriter:
         try:
             image = texture_image(tex)
         except ImageError as exc:
-            self.report.warn("gltf.texture_unreadable",
+            self.report.warn("texture-unreadable",
                              f"texture {tex.path!r} cannot be used ({exc.reason}); "
                              "written without it")
         else:
             if image is None:
-                self.report.warn("gltf.texture_missing",
+                self.report.warn("texture-missing",
                                  f"texture {tex.path!r} not found; its materials are written "
                                  "without a texture")
             else:

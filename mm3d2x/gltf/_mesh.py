@@ -48,7 +48,7 @@ def weld_mesh(scene: Scene, normals: np.ndarray, scale: float, report: Report) -
     tris = np.asarray(scene.triangles, dtype=np.int64).reshape(-1, 3)
     valid = np.all((tris >= 0) & (tris < scene.vertex_count), axis=1)
     if not valid.all():
-        report.warn("gltf.bad_triangle",
+        report.warn("triangle-index-out-of-range",
                     f"{int((~valid).sum())} triangle(s) with vertex indices out of range skipped")
     groups = scene.triangle_groups()
     # Primitive order: groups in scene order, then the ungrouped triangles.
@@ -89,7 +89,7 @@ def weld_mesh(scene: Scene, normals: np.ndarray, scale: float, report: Report) -
         group = r if r < len(scene.groups) else -1
         material = scene.groups[group].material if group >= 0 else None
         if material is not None and not (0 <= material < len(scene.materials)):
-            report.warn("gltf.bad_material",
+            report.warn("group-material-missing",
                         f"group {scene.groups[group].name!r} names missing material {material}")
             material = None
         prims.append(Primitive(group, material, v0, v1,
@@ -124,7 +124,7 @@ def _clean_normals(scene: Scene, normals: np.ndarray, order: np.ndarray,
         still = ~np.isfinite(length) | (length < 1e-30)
         n[still] = (0.0, 1.0, 0.0)
         length[still] = 1.0
-        report.info("gltf.normal_fallback",
+        report.info("normal-fallback",
                     f"{int(bad.sum())} corner normal(s) undefined (degenerate triangles); "
                     "face normal or +Y used")
     return (n / length[:, None]).astype(np.float32)

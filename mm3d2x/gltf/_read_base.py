@@ -62,7 +62,7 @@ class ReaderBase:
         """World matrices with scale removed (MM3D transforms are rigid)."""
         t, q, s = anim.decompose_matrix(world)
         if np.any(np.abs(s - 1.0) > 1e-4):
-            self.report.warn("gltf.scaled_joint",
+            self.report.warn("joint-scale-dropped",
                              f"{what} carry scale; MM3D joints are rigid: scale dropped")
         return anim.compose_matrix(t, q)
 

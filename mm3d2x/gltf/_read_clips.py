@@ -57,13 +57,13 @@ class ClipsPart(GeometryPart):
                                                           times, loop, scene, geo))
         moved_meshes = dropped_nodes & set(self._mesh_nodes())
         if dropped_nodes:
-            self.report.warn("gltf.node_animation_dropped",
+            self.report.warn("node-animation-dropped",
                              f"animation of {len(dropped_nodes)} node(s) that are neither "
                              "joints nor their ancestors dropped"
                              + (" (including mesh nodes: MM3D animates meshes only through "
                                 "joints)" if moved_meshes else ""))
         if scaled_any:
-            self.report.warn("gltf.animated_scale", "animated scale dropped (MM3D joints "
+            self.report.warn("animated-scale-dropped", "animated scale dropped (MM3D joints "
                              "only rotate and translate)")
 
     def _mesh_nodes(self) -> list[int]:

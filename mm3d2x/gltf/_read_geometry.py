@@ -84,7 +84,7 @@ class GeometryPart(SkeletonPart):
                     joints[weights <= 0] = -1
                     weights[joints < 0] = 0.0
                     if "JOINTS_1" in attrs:
-                        self.report.warn("gltf.influences_dropped",
+                        self.report.warn("influence-limit",
                                          "JOINTS_1/WEIGHTS_1 dropped: MM3D keeps 4 influences "
                                          "per vertex", section=f"meshes[{n['mesh']}]")
                 elif rigid_joint >= 0:
@@ -108,16 +108,16 @@ class GeometryPart(SkeletonPart):
                 if deltas is not None and not skinned:
                     unskinned_targets += 1
         if dropped_modes:
-            self.report.warn("gltf.primitives_dropped",
+            self.report.warn("primitives-dropped",
                              f"{dropped_modes} point/line primitive(s) dropped (MM3D holds "
                              "triangles only)")
         dropped_attrs.discard("TANGENT")
         if dropped_attrs:
-            self.report.info("gltf.attributes_dropped",
+            self.report.info("attributes-dropped",
                              "vertex attributes MM3D cannot hold dropped: "
                              + ", ".join(sorted(dropped_attrs)))
         if parts and not self.own:
-            self.report.info("gltf.normals_recomputed",
+            self.report.info("normals-recomputed",
                              "normals are not stored in MM3D; they are recomputed")
         return self._assemble_geometry(scene, parts, material_map, defaults)
 

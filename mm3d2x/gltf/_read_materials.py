@@ -44,7 +44,7 @@ class MaterialsPart(ReaderBase):
                 stored = urllib.parse.unquote(uri)
                 resolved = resolve_texture(stored, self.doc.base_dir, self.options.texture_dir)
                 if resolved is None:
-                    self.report.warn("gltf.image_missing", f"image file {stored!r} not found",
+                    self.report.warn("texture-missing", f"image file {stored!r} not found",
                                      section=f"images[{i}]")
                 textures.append(Texture(stored, resolved))
             else:
@@ -58,7 +58,7 @@ class MaterialsPart(ReaderBase):
         try:
             data, _ = self.doc.image_bytes(i)
         except GltfFormatError as exc:
-            self.report.warn("gltf.image_unreadable",
+            self.report.warn("texture-unreadable",
                              f"embedded image cannot be read ({exc.reason})",
                              section=f"images[{i}]")
             data = None
@@ -98,7 +98,7 @@ class MaterialsPart(ReaderBase):
             if tex_ref is not None:
                 tex = textures[int(tex_ref["index"])]
                 if int(tex_ref.get("texCoord", 0)) != 0:
-                    self.report.info("gltf.texcoord_set",
+                    self.report.info("texcoord-set-other",
                                      f"material {m.name!r} uses TEXCOORD_{tex_ref['texCoord']}; "
                                      "read with TEXCOORD_0", section=f"materials[{i}]")
                 source = tex.get("source")

@@ -29,7 +29,7 @@ class SkeletonPart(ReaderBase):
         first = used[0]
         others = sorted(set(used) - {first})
         if others:
-            self.report.warn("gltf.extra_skins",
+            self.report.warn("skeleton-extra-dropped",
                              f"{len(others)} more skin(s) used; MM3D has one skeleton: "
                              "their meshes are read unskinned (rest pose)")
         return first
@@ -129,7 +129,7 @@ class SkeletonPart(ReaderBase):
         size = max(1.0, float(np.abs(self.rest_world[joints][:, :3, 3]).max(initial=0.0)))
         spread = np.max(np.abs(self.bind_matrices - self.bind_matrices[:1]), axis=(1, 2))
         if np.any(spread > 1e-4 * size):
-            self.report.warn("gltf.ibm_mismatch",
+            self.report.warn("inverse-bind-mismatch",
                              f"{int((spread > 1e-4 * size).sum())} inverse bind matrice(s) "
                              "disagree with the joints' rest transforms; the rest shape is "
                              "the skin's rest-pose result, animation may differ slightly",
@@ -142,7 +142,7 @@ class SkeletonPart(ReaderBase):
             np.max(np.abs(self.bind_matrices[0] - self.rest_world[m])) <= 1e-4 * size
             for m in mesh_nodes)
         if mesh_nodes and not self.bind_in_node_space:
-            self.report.info("gltf.bind_space",
+            self.report.info("skin-bind-space",
                              "the skin binds the mesh in a space other than its node's "
                              "transform; rest geometry follows the skin, as renderers draw it",
                              section=f"skins[{self.skin_index}]")

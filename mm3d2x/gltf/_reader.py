@@ -57,10 +57,10 @@ class _SceneReader(MaterialsPart, ClipsPart):
     def _report_unsupported(self) -> None:
         for kind in ("cameras",):
             if self.tree.get(kind):
-                self.report.info("gltf.dropped", f"{len(self.tree[kind])} {kind} dropped")
+                self.report.info("content-dropped", f"{len(self.tree[kind])} {kind} dropped")
         used = list(self.tree.get("extensionsUsed", []))
         if used:
-            self.report.info("gltf.extensions_ignored",
+            self.report.info("extensions-ignored",
                              "extensions not interpreted: " + ", ".join(sorted(used)))
         meshes = self.doc.items("meshes")
         weighted = [i for i, n in enumerate(self.nodes) if "mesh" in n and self.reachable[i]
@@ -68,7 +68,7 @@ class _SceneReader(MaterialsPart, ClipsPart):
                                                     or meshes[int(n["mesh"])].get("weights")
                                                     or []))]
         if weighted and not self.own:
-            self.report.info("gltf.default_weights",
+            self.report.info("morph-weights-ignored",
                              "node morph weights of the rest pose ignored (base shape used)")
         if self.doc.items("skins") and len(self.doc.items("skins")) > 1 and self.skin_index is None:
-            self.report.warn("gltf.extra_skins", "skins without skinned meshes ignored")
+            self.report.warn("skeleton-extra-dropped", "skins without skinned meshes ignored")

@@ -47,6 +47,6 @@ def finite_scene(scene: Scene, report: Report) -> Scene:
         point_positions=_clean(c.point_positions, counter)) for c in scene.frame_clips]
     if counter[0] == 0:
         return scene
-    report.warn("gltf.non_finite",
+    report.warn("non-finite-zeroed",
                 f"{counter[0]} non-finite number(s) (NaN/inf) in the scene written as 0")
     return out

@@ -96,7 +96,7 @@ def build_document(scene: Scene, options: Options, report: Report, *, embed: boo
     used_weights = weights[welded.source_vertex] if weights is not None else None
     skinned = used_weights is not None and bool(np.any(used_weights > 0)) and bool(welded.primitives)
     if scene.joints and not skinned and welded.primitives:
-        report.info("gltf.unskinned", "no vertex is weighted to a joint; mesh written unskinned")
+        report.info("mesh-unskinned", "no vertex is weighted to a joint; mesh written unskinned")
     with_rest = skinned and used_weights is not None and needs_rest_root(scene, parents,
                                                                           used_weights)
 
@@ -123,7 +123,7 @@ def build_document(scene: Scene, options: Options, report: Report, *, embed: boo
     plans = _morph_plans(scene, selected, options, report)
     target_count = sum(p.count for p in plans)
     if target_count > MORPH_TARGET_COMFORT:
-        report.warn("gltf.many_targets",
+        report.warn("morph-targets-many",
                     f"{target_count} morph targets (one per frame); many viewers handle "
                     f"at most {MORPH_TARGET_COMFORT}")
 
@@ -207,15 +207,15 @@ def _morph_plans(scene: Scene, selected: list[tuple[str, Any]], options: Options
         if not isinstance(clip, FrameClip):
             continue
         if options.vertex_anim == "none":
-            report.info("gltf.frame_clip_skipped",
+            report.info("frame-clip-skipped",
                         f"frame clip {clip.name!r} not written (vertex_anim=none)")
             continue
         frames = min(int(clip.frame_count), int(clip.positions.shape[0]))
         if frames <= 0:
-            report.info("gltf.empty_clip", f"frame clip {clip.name!r} has no frames; not written")
+            report.info("clip-empty", f"frame clip {clip.name!r} has no frames; not written")
             continue
         if clip.positions.shape[1:] != (scene.vertex_count, 3):
-            report.warn("gltf.bad_frame_clip",
+            report.warn("frame-clip-incomplete",
                         f"frame clip {clip.name!r} does not hold every vertex; not written")
             continue
         plans.append(MorphPlan(cid, clip, offset, frames))

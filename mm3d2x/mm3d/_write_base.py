@@ -100,7 +100,7 @@ def asciiz(ctx: Ctx, text: str, what: str, section: str, *, limit: int = ASCIIZ_
             raise ctx.fail(section, f"{what} is {len(data)} bytes long; at most {limit} "
                                     "can be read back")
         data = _cut_utf8(data, limit)
-        ctx.warn("mm3d-text-clipped", f"{what} clipped to {len(data)} bytes", section)
+        ctx.warn("text-clipped", f"{what} clipped to {len(data)} bytes", section)
     return data + b"\0"
 
 
@@ -112,7 +112,7 @@ def fixed_names(ctx: Ctx, names: Iterable[str], what: str, section: str) -> np.n
         data = utf8(ctx, name, f"{what} {i} name", section)
         if len(data) > FIXED_NAME - 1:
             data = _cut_utf8(data, FIXED_NAME - 1)
-            ctx.warn("mm3d-name-clipped", f"{what} {i} name {name!r} clipped to "
+            ctx.warn("name-clipped", f"{what} {i} name {name!r} clipped to "
                      f"{len(data)} bytes (the field holds 39)", section)
         out.append(data)
     return np.array(out, dtype=f"S{FIXED_NAME}") if out else np.zeros(0, f"S{FIXED_NAME}")
@@ -139,7 +139,7 @@ def f32(ctx: Ctx, values: np.ndarray, what: str, section: str) -> np.ndarray:
         out = arr.astype(np.float32)
     overflow = np.isinf(out) & np.isfinite(arr)
     if overflow.any():
-        ctx.warn("mm3d-float-overflow", f"{int(overflow.sum())} {what} value(s) exceed the "
+        ctx.warn("float-overflow", f"{int(overflow.sum())} {what} value(s) exceed the "
                  "float32 range; written as infinity", section)
     return out
 

@@ -44,7 +44,7 @@ def carried_images(ctx: Ctx, scene: Scene, target: Path) -> list[CarriedImage]:
         try:
             image = export_image_from_bytes(tex.data, tex.path or f"texture {index}")
         except ImageError as exc:
-            ctx.warn("mm3d-texture-unwritable", f"texture {index} {tex.path!r}: its image "
+            ctx.warn("texture-unreadable", f"texture {index} {tex.path!r}: its image "
                      f"cannot be decoded ({exc.reason}); only its path is stored", _SECTION)
             continue
         stem = Path(tex.path.replace("\\", "/")).stem or f"texture_{index}"

@@ -154,7 +154,7 @@ def texture_table(ctx: Ctx, scene: Scene, paths: list[str]) -> tuple[list[str], 
     for m in unbound:
         old = int(kept[m]) if kept.shape == (len(scene.materials),) else -1
         stored[m] = old if len(table) <= old <= 0xFFFFFFFF else len(table)
-        ctx.warn("mm3d-material-no-texture", f"material {m} ({scene.materials[m].name!r}) "
+        ctx.warn("material-no-texture", f"material {m} ({scene.materials[m].name!r}) "
                  "is textured but has no texture; stored with an index past the texture "
                  "list", sec)
     return table, stored
@@ -200,7 +200,7 @@ def texture_coordinates(ctx: Ctx, scene: Scene) -> list[Section]:
         if uvs.size == 0:
             uvs = np.broadcast_to(DEFAULT_UVS, (t, 3, 2))
             if t:
-                ctx.info("mm3d-default-uvs", "the scene has no texture coordinates; the "
+                ctx.info("texcoords-default", "the scene has no texture coordinates; the "
                          "program's defaults are written", sec)
         else:
             raise ctx.fail(sec, f"uvs have shape {uvs.shape}, not ({t}, 3, 2)")
@@ -269,7 +269,7 @@ def canvas_backgrounds(ctx: Ctx, scene: Scene) -> list[Section]:
         if not 0 <= int(bg.view) < _CANVAS_VIEWS:
             raise ctx.fail(sec, f"background {i} is for view {bg.view}; views are 0..5")
         if int(bg.view) in by_view:
-            ctx.warn("mm3d-background-replaced", f"background {i} replaces an earlier one "
+            ctx.warn("background-replaced", f"background {i} replaces an earlier one "
                      f"for view {bg.view}", sec)
         by_view[int(bg.view)] = bg
     elements = []

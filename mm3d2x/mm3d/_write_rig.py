@@ -226,7 +226,7 @@ def _fit_frames(ctx: Ctx, data: np.ndarray, frames: int, count: int, pad: np.nda
     if have == count:
         return arr
     if have:
-        ctx.warn("mm3d-frame-data-resized", f"{what} has data for {have} objects, the "
+        ctx.warn("frame-data-resized", f"{what} has data for {have} objects, the "
                  f"model has {count}; written for {count}", sec)
     out = np.broadcast_to(pad, (frames, count, 3)).copy()
     keep = min(have, count)

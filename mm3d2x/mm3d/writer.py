@@ -52,7 +52,7 @@ def encode_mm3d(scene: Scene, report: Report | None = None, *,
     point_infl = rig.influence_table(ctx, scene.point_influences, len(scene.points),
                                      "point", len(scene.joints))
     if scene.editor.model_flags:
-        ctx.info("mm3d-model-flags-dropped", "the reserved model flags are written as 0, "
+        ctx.info("model-flags-dropped", "the reserved model flags are written as 0, "
                  "as the program writes them", "header")
     sections: list[Section] = [
         *mesh.meta(ctx, scene),
@@ -100,7 +100,7 @@ def write_mm3d(scene: Scene, path: Path | str, report: Report | None = None) -> 
             raise OutputError(f"cannot write output: {exc.strerror or exc}",
                               file=str(target)) from exc
     if images:
-        ctx.info("mm3d-images-written", "images the source carried written beside the "
+        ctx.info("images-written-beside", "images the source carried written beside the "
                  "model: " + ", ".join(i.file_name for i in images), "external textures")
 
 
@@ -138,7 +138,7 @@ def _texture_paths(ctx: Ctx, scene: Scene, base_dir: Path | None) -> list[str]:
             found = resolve_texture(stored, base_dir)
             if found is None or not _same_file(found, target):
                 rel = _relative(target, Path(base_dir))
-                ctx.info("mm3d-texture-path-rewritten", f"texture {i} {stored!r} stored as "
+                ctx.info("texture-path-rewritten", f"texture {i} {stored!r} stored as "
                          f"{rel!r} (relative to the output folder)", "external textures")
                 stored = rel
         out.append(stored.replace("/", "\\"))

@@ -159,7 +159,7 @@ def author_clips(
         clip = p.clip
         assert isinstance(clip, SkeletalClip)
         if p.frame_count == 0:
-            report.warn("usd-empty-clip", f"skeletal clip {clip.name!r} has no frames")
+            report.info("clip-empty", f"skeletal clip {clip.name!r} has no frames")
         bake = anim.bake_skeletal(scene, clip, legacy_loop=options.legacy_loop, report=report)
         times = np.asarray(bake.times, np.float64)
         codes = p.start + times * tcps
@@ -175,7 +175,7 @@ def author_clips(
         clip = p.clip
         assert isinstance(clip, FrameClip)
         if p.frame_count == 0 or clip.positions.shape[0] == 0:
-            report.warn("usd-empty-clip", f"frame clip {clip.name!r} has no frames; written as rest")
+            report.info("clip-empty", f"frame clip {clip.name!r} has no frames; written as rest")
             continue
         frame_bake = anim.bake_frame_clip(scene, clip, legacy_loop=options.legacy_loop,
                                           report=report)

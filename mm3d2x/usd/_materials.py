@@ -68,11 +68,11 @@ def collect_textures(scene: Scene, report: Report) -> dict[int, TextureFile]:
         try:
             image = texture_image(tex)
         except (MM3DError, OSError, ValueError) as exc:
-            report.warn("usd-texture-unreadable",
+            report.warn("texture-unreadable",
                         f"texture {tex.path!r} cannot be read ({exc}); written untextured")
             continue
         if image is None:
-            report.warn("usd-texture-missing",
+            report.warn("texture-missing",
                         f"texture {tex.path!r} not found; its materials are written untextured")
             continue
         loaded[index] = image

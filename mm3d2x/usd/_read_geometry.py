@@ -69,7 +69,7 @@ def corner_uvs(mesh: UsdGeom.Mesh, corners: np.ndarray, face_of_tri: np.ndarray,
     else:
         index = np.zeros_like(corners)
     if len(data) == 0 or index.size and index.max() >= len(data):
-        report.warn("usd-uv-size", f"{mesh.GetPath()}: texture coordinates do not match the mesh; dropped")
+        report.warn("texcoords-mismatch-dropped", f"{mesh.GetPath()}: texture coordinates do not match the mesh; dropped")
         return out
     return data[index]
 
@@ -140,7 +140,7 @@ class MaterialReader:
             self._texture_index[key] = len(self.textures)
             self.textures.append(Texture(stored, resolved, data))
             if resolved is None and data is None:
-                self.report.warn("usd-texture-missing", f"texture {stored!r} not found")
+                self.report.warn("texture-missing", f"texture {stored!r} not found")
         return self._texture_index[key]
 
     def _convert(self, material: UsdShade.Material) -> int | None:
@@ -189,7 +189,7 @@ class MaterialReader:
                               tex_index: int | None, clamp_s: bool, clamp_t: bool) -> Material:
         mat = Material(name=prim.GetDisplayName() or prim.GetName())
         if surface is None or surface.GetIdAttr().Get() != "UsdPreviewSurface":
-            self.report.info("usd-material-unsupported",
+            self.report.info("material-unsupported",
                              f"{prim.GetPath()}: not a UsdPreviewSurface; default values used")
             return mat
         diffuse, _ = _input_value(surface, "diffuseColor")

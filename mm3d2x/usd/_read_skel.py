@@ -91,11 +91,11 @@ def read_skeleton(cache: UsdSkel.Cache, skeleton: UsdSkel.Skeleton, up_fix: np.n
     if bind is not None and len(bind) == count:
         bind_skel = usd_to_numpy_matrices(bind)
     else:
-        report.info("usd-no-bind-pose", f"{prim.GetPath()}: no bindTransforms; the rest pose is used")
+        report.info("bind-pose-missing", f"{prim.GetPath()}: no bindTransforms; the rest pose is used")
         bind_skel = usd_to_numpy_matrices(query.ComputeJointSkelTransforms(Usd.TimeCode.Default(), True))
     world, scales = rigid_part(to_model @ bind_skel)
     if np.abs(np.abs(scales) - 1.0).max(initial=0.0) > 1e-4:
-        report.warn("usd-joint-scale", f"{prim.GetPath()}: joint bind transforms carry scale; dropped")
+        report.warn("joint-scale-dropped", f"{prim.GetPath()}: joint bind transforms carry scale; dropped")
     world[:, :3, 3] *= scale
 
     names_attr = skeleton.GetJointNamesAttr().Get()
@@ -187,7 +187,7 @@ def read_influences(query: UsdSkel.SkinningQuery, point_count: int, skel: Skelet
     w = np.where(scene_joint >= 0, w, 0.0)
     scene_joint = np.where(w > 0, scene_joint, -1)
     if k > MAX_INFLUENCES:
-        report.warn("usd-influences-truncated",
+        report.warn("influence-limit",
                     f"{query.GetPrim().GetPath()}: {k} influences per vertex; the 4 strongest kept")
     strongest = np.argsort(-w, axis=1, kind="stable")[:, :MAX_INFLUENCES]
     w = np.take_along_axis(w, strongest, axis=1)

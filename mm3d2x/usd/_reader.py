@@ -132,7 +132,7 @@ class _StageReader:
         self.scale = float(options.scale)
         self.up_fix = _Z_UP_TO_Y_UP if UsdGeom.GetStageUpAxis(stage) == UsdGeom.Tokens.z else np.eye(4)
         if UsdGeom.GetStageUpAxis(stage) == UsdGeom.Tokens.z:
-            report.info("usd-z-up", "stage is Z-up; turned to Y-up")
+            report.info("up-axis-z", "stage is Z-up; turned to Y-up")
         layer_data = stage.GetRootLayer().customLayerData.get("mm3d2x")
         self.own = layer_data if isinstance(layer_data, dict) and "clips" in layer_data else None
         self.materials = MaterialReader(base_dir or path.parent, report, options.texture_dir)
@@ -161,10 +161,10 @@ class _StageReader:
         dropped = {str(s.GetPath()) for s, _, _ in found[1:]} - {str(skeleton.GetPath())}
         dropped |= {str(p.GetPath()) for p in skeletons} - {str(skeleton.GetPath())}
         for path in sorted(dropped):
-            self.report.warn("usd-skeleton-dropped", f"{path}: only one skeleton is kept")
+            self.report.warn("skeleton-extra-dropped", f"{path}: only one skeleton is kept")
         for t in targets:
             if t.HasBlendShapes():
-                self.report.warn("usd-blendshapes-dropped", f"{t.GetPrim().GetPath()}: blend shapes dropped")
+                self.report.warn("blend-shapes-dropped", f"{t.GetPrim().GetPath()}: blend shapes dropped")
         return cache, skeleton, {str(t.GetPrim().GetPath()): t for t in targets}, root_prim
 
     # -- geometry ----------------------------------------------------------------------
@@ -221,9 +221,9 @@ class _StageReader:
         else:
             to_model = self.up_fix @ gf_matrix(xcache.GetLocalToWorldTransform(prim))
             if skel is not None:
-                self.report.info("usd-mesh-unskinned", f"{prim.GetPath()}: not skinned; stays at rest")
+                self.report.info("mesh-unskinned", f"{prim.GetPath()}: not skinned; stays at rest")
         if self.own is None and mesh.GetPointsAttr().GetNumTimeSamples() > 1:
-            self.report.warn("usd-point-animation-dropped",
+            self.report.warn("point-animation-dropped",
                              f"{prim.GetPath()}: time-sampled points dropped (first sample kept)")
         part = _MeshPart(mesh, to_model, 0, 0)
         pts = _points_of(part, Usd.TimeCode.Default(), self.scale)
@@ -231,14 +231,14 @@ class _StageReader:
         counts = np.asarray(mesh.GetFaceVertexCountsAttr().Get() or [], np.int64)
         indices = np.asarray(mesh.GetFaceVertexIndicesAttr().Get() or [], np.int64)
         if counts.sum() != len(indices) or (len(indices) and (indices.min() < 0 or indices.max() >= len(pts))):
-            self.report.warn("usd-mesh-invalid", f"{prim.GetPath()}: inconsistent topology; mesh dropped")
+            self.report.warn("mesh-invalid-dropped", f"{prim.GetPath()}: inconsistent topology; mesh dropped")
             return None
         corners, face_of_tri, kept = triangulate(counts, indices)
         if (~kept).any():
-            self.report.warn("usd-faces-dropped",
+            self.report.warn("faces-degenerate-dropped",
                              f"{prim.GetPath()}: {int((~kept).sum())} faces with fewer than 3 corners dropped")
         if (counts > 3).any():
-            self.report.info("usd-triangulated", f"{prim.GetPath()}: polygons fan-triangulated")
+            self.report.info("polygons-triangulated", f"{prim.GetPath()}: polygons fan-triangulated")
         # Our winding is counter-clockwise in a right-handed frame; flip otherwise.
         if (mesh.GetOrientationAttr().Get() == UsdGeom.Tokens.leftHanded) != (np.linalg.det(to_model[:3, :3]) < 0):
             corners = corners[:, [0, 2, 1]]
@@ -319,8 +319,8 @@ class _StageReader:
         kinds = Counter(p.GetTypeName() for p in self.stage.Traverse(self.predicate)
                         if str(p.GetTypeName()) not in _KNOWN_TYPES)
         for type_name, count in sorted(kinds.items()):
-            self.report.info("usd-prim-dropped", f"{count} {type_name} prim(s) dropped")
-        self.report.info("usd-normals-recomputed", "normals are not read; they are recomputed")
+            self.report.info("content-dropped", f"{count} {type_name} prim(s) dropped")
+        self.report.info("normals-recomputed", "normals are not read; they are recomputed")
 
     # -- points, names, metadata ---------------------------------------------------------
 
@@ -435,7 +435,7 @@ class _StageReader:
                                     model_joint_transforms(skel, codes))
         name = query.GetPrim().GetDisplayName() or query.GetPrim().GetName()
         scene.skeletal_clips.append(SkeletalClip(name, fps, count, False, keys))
-        self.report.info("usd-animation-resampled",
+        self.report.info("animation-resampled",
                          f"{query.GetPrim().GetPath()}: resampled at {fps:g} fps ({count} frames, "
                          f"time codes {start:g}–{end:g})")
 

@@ -72,9 +72,9 @@ def _report_not_written(scene: Scene, options: Options, report: Report) -> None:
         ("unknown sections", bool(editor.unknown_sections)),
     ) if present]
     if dropped:
-        report.info("usd-editor-data-dropped", "editor-only data not written: " + ", ".join(dropped))
+        report.info("editor-data-dropped", "editor-only data not written: " + ", ".join(dropped))
     if options.arkit and options.usd_clips == "variants" and len(list(scene.clips())) > 1:
-        report.info("usd-arkit-variants", "Quick Look plays only the selected clip variant")
+        report.info("arkit-variants", "Quick Look plays only the selected clip variant")
 
 
 def metadata_dictionary(scene: Scene) -> dict[str, Vt.StringArray]:
