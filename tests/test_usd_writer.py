@@ -411,14 +411,14 @@ def test_missing_texture_warns_and_untextured(tmp_path: Path) -> None:
     scene = rigged_scene(tmp_path)
     scene.textures[0].resolved = None
     stage, report = write(scene, tmp_path / "m.usda")
-    assert report.has("usd-texture-missing")
+    assert report.has("texture-missing")
     surface = _surface(stage, "skin_tex")
     assert not surface.GetInput("diffuseColor").HasConnectedSource()
     assert not (tmp_path / "textures").exists()
 
 
 def test_output_is_all_or_nothing(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
-    from mm3d2x.usd import _writer
+    from mm3d2x.usd.write import writer as _writer
 
     out = tmp_path / "o"
     out.mkdir()
