@@ -7,13 +7,17 @@ only ever added within one schema version.
 from __future__ import annotations
 
 import math
+import os
 from typing import Any
 
 from . import anim
 from .report import Report
-from .scene import MaterialShading, Scene, SkeletalClip
+from .scene import MaterialShading, Scene, SkeletalClip, Texture
 
 INFO_SCHEMA = 1
+
+#: How the text listing names each ``format`` of the JSON document.
+_FORMAT_NAMES = {"mm3d": "MM3D", "gltf": "glTF", "usd": "USD"}
 
 _COUNT_KEYS = (
     "vertices",
@@ -31,6 +35,15 @@ _COUNT_KEYS = (
 def _finite(value: float) -> float | None:
     """JSON has no NaN/inf: such stored values are shown as null."""
     return float(value) if math.isfinite(value) else None
+
+
+def _texture_state(texture: Texture) -> dict[str, Any]:
+    """``path`` as stored, ``resolved`` (absolute) file, ``found``, ``embedded``: an image
+    the source file carries inside itself is found without a file of its own."""
+    resolved = os.path.abspath(texture.resolved) if texture.resolved is not None else None
+    embedded = texture.data is not None
+    return {"path": texture.path, "resolved": resolved,
+            "found": resolved is not None or embedded, "embedded": embedded}
 
 
 def _actual_counts(scene: Scene) -> dict[str, int]:
@@ -85,11 +98,7 @@ def describe(scene: Scene, report: Report, *, legacy_loop: bool = True) -> dict[
             entry["translation_keys"] = sum(len(k.translation) for k in clip.keys.values())
             entry["animated_joints"] = sorted(int(j) for j in clip.keys)
         clips.append(entry)
-    textures = [
-        {"index": i, "path": t.path, "resolved": str(t.resolved) if t.resolved else None,
-         "found": t.resolved is not None}
-        for i, t in enumerate(scene.textures)
-    ]
+    textures = [{"index": i, **_texture_state(t)} for i, t in enumerate(scene.textures)]
     materials = []
     for i, m in enumerate(scene.materials):
         tex = scene.textures[m.texture] if m.texture is not None else None
@@ -104,12 +113,7 @@ def describe(scene: Scene, report: Report, *, legacy_loop: bool = True) -> dict[
                 "clamp_t": m.clamp_t,
                 "texture": None
                 if tex is None
-                else {
-                    "index": m.texture,
-                    "path": tex.path,
-                    "resolved": str(tex.resolved) if tex.resolved else None,
-                    "found": tex.resolved is not None,
-                },
+                else {"index": m.texture, **_texture_state(tex)},
             }
         )
     groups = [
@@ -149,7 +153,7 @@ def describe(scene: Scene, report: Report, *, legacy_loop: bool = True) -> dict[
     return {
         "schema": INFO_SCHEMA,
         "file": str(scene.source.path) if scene.source.path else report.file,
-        "format": scene.source.format,
+        "format": scene.source.format.lower(),
         "version": scene.source.version,
         "name": scene.name,
         "counts": counts,
@@ -196,7 +200,7 @@ def format_text(doc: dict[str, Any]) -> str:
     """A readable summary of :func:`describe`'s document."""
     c = doc["counts"]
     out = [
-        f"{doc['file']}: {doc['format'].upper()} {doc['version']}",
+        f"{doc['file']}: {_FORMAT_NAMES.get(doc['format'], doc['format'])} {doc['version']}",
         "  counts: " + ", ".join(f"{k.replace('_', ' ')} {c[k]}" for k in _COUNT_KEYS),
     ]
     if doc["sections"]:
@@ -229,7 +233,8 @@ def format_text(doc: dict[str, Any]) -> str:
             tex = m["texture"]
             t = ""
             if tex is not None:
-                t = f", texture {tex['path']!r} " + ("found" if tex["found"] else "MISSING")
+                state = "embedded" if tex["embedded"] else "found" if tex["found"] else "MISSING"
+                t = f", texture {tex['path']!r} {state}"
             out.append(f"    [{m['index']}] {m['name']!r} ({m['shading']}){t}")
     if doc["points"]:
         out.append("  points: " + ", ".join(repr(p["name"]) for p in doc["points"]))

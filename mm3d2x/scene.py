@@ -291,7 +291,7 @@ class SectionInfo:
 
 @dataclass
 class SourceInfo:
-    """Where a scene came from."""
+    """Where a scene came from: ``format`` is ``"mm3d"``, ``"gltf"`` or ``"usd"``."""
 
     format: str = ""
     version: str = ""

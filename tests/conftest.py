@@ -46,6 +46,13 @@ def shared_sample(folder: str) -> Path:
     return path
 
 
+def foreign(name: str) -> Path:
+    """A model from ../shared/foreign-samples (written by other tools)."""
+    path = FOREIGN_SAMPLES / name
+    require(path.is_file(), str(path))
+    return path
+
+
 def sample_export(folder: str, name: str) -> Path:
     """A reference export beside a sample (``.gz`` variants are accepted)."""
     base = SHARED_SAMPLES / folder

@@ -7,10 +7,12 @@ import json
 import shutil
 import subprocess
 import sys
+import zipfile
 from pathlib import Path
 
 import pytest
-from conftest import BUNDLED_SAMPLES, require, shared_sample
+from conftest import BUNDLED_SAMPLES, foreign, require, shared_sample
+from pygltflib import GLTF2
 
 from mm3d2x.cli import main
 
@@ -108,6 +110,51 @@ def test_info_reports_missing_texture(capsys: pytest.CaptureFixture[str]) -> Non
     assert found[".\\engineflare1.jpg0000"] is False
     assert found[".\\SpiderTex.jpg"] is True
     assert any(w["code"] == "texture-missing" for w in doc["warnings"])
+
+
+def test_info_resolved_is_absolute(monkeypatch: pytest.MonkeyPatch,
+                                   capsys: pytest.CaptureFixture[str]) -> None:
+    sample = shared_sample("obj_spider")
+    monkeypatch.chdir(sample.parent.parent)  # the model named by a relative path
+    code, out, _ = run_cli("info", str(Path(sample.parent.name, sample.name)), "--json",
+                           capsys=capsys)
+    assert code == 0
+    doc = json.loads(out)
+    assert doc["format"] == "mm3d"
+    texture = next(t for t in doc["textures"] if t["path"] == ".\\SpiderTex.jpg")
+    assert Path(texture["resolved"]).is_absolute()
+    assert Path(texture["resolved"]) == sample.parent.resolve() / "SpiderTex.jpg"
+    assert texture["found"] is True and texture["embedded"] is False
+    material = next(m for m in doc["materials"] if m["texture"] and m["texture"]["found"])
+    assert Path(material["texture"]["resolved"]).is_absolute()
+    missing = next(t for t in doc["textures"] if t["path"] == ".\\engineflare1.jpg0000")
+    assert missing == {"index": missing["index"], "path": ".\\engineflare1.jpg0000",
+                       "resolved": None, "found": False, "embedded": False}
+
+
+@pytest.mark.parametrize(("name", "fmt"), [("CesiumMan.glb", "gltf"),
+                                           ("CesiumMan_usdwg.usdz", "usd")])
+def test_info_embedded_images_are_found(name: str, fmt: str,
+                                        capsys: pytest.CaptureFixture[str]) -> None:
+    """Images inside the file (a .glb buffer, a .usdz member) are found and embedded;
+    the format name is lower-case, as for MM3D."""
+    path = foreign(name)
+    if fmt == "gltf":  # the container's own account of its image, read independently
+        images = GLTF2().load(str(path)).images
+        assert images and all(i.bufferView is not None and not i.uri for i in images)
+    else:
+        with zipfile.ZipFile(path) as package:
+            assert any(n.lower().endswith((".png", ".jpg", ".jpeg")) for n in package.namelist())
+    code, out, _ = run_cli("info", str(path), "--json", capsys=capsys)
+    assert code == 0
+    doc = json.loads(out)
+    assert doc["format"] == fmt
+    assert doc["textures"]
+    for texture in doc["textures"]:
+        assert texture["found"] is True and texture["embedded"] is True
+    assert not any(w["code"] == "texture-missing" for w in doc["warnings"])
+    code, out, _ = run_cli("info", str(path), capsys=capsys)
+    assert code == 0 and {"gltf": "glTF", "usd": "USD"}[fmt] in out.splitlines()[0]
 
 
 def test_info_bad_file_exits_1_with_one_line(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:

@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import FOREIGN_SAMPLES, require
+from conftest import foreign
 from PIL import Image
 from pxr import Usd, UsdShade
 from test_gltf_roundtrip import GltfData
@@ -28,12 +28,6 @@ from mm3d2x.mm3d.read.reader import read_mm3d
 from mm3d2x.mm3d.write.writer import encode_mm3d, write_mm3d
 from mm3d2x.report import MM3DError, Report
 from mm3d2x.scene import Scene, Texture
-
-
-def foreign(name: str) -> Path:
-    path = FOREIGN_SAMPLES / name
-    require(path.is_file(), str(path))
-    return path
 
 
 def pixels(data: bytes | Path) -> np.ndarray:

@@ -13,7 +13,7 @@ from typing import Any
 
 import numpy as np
 import pytest
-from conftest import FOREIGN_SAMPLES, require
+from conftest import foreign
 from test_gltf_roundtrip import GltfData, posed_primitives
 
 import mm3d2x
@@ -23,12 +23,6 @@ from mm3d2x.scene import Scene
 
 FOREIGN = ["BrainStem.glb", "CesiumMan.glb", "Fox.glb", "Horse.glb", "RiggedFigure.glb",
            "RiggedSimple.glb", "SimpleSkin.gltf"]
-
-
-def foreign(name: str) -> Path:
-    path = FOREIGN_SAMPLES / name
-    require(path.is_file(), str(path))
-    return path
 
 
 @pytest.fixture(scope="module")

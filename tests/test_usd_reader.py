@@ -8,7 +8,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import FOREIGN_SAMPLES, require
+from conftest import foreign
 from pxr import Gf, Sdf, Usd, UsdGeom, UsdSkel, Vt
 
 import mm3d2x
@@ -19,12 +19,6 @@ from mm3d2x.usd import read_scene
 
 FOREIGN = ["CesiumMan_usdwg.usdz", "RiggedSimple_usdwg.usdz", "RiggedFigure_usdwg.usdz",
            "handmade_skinned_quad.usda"]
-
-
-def foreign(name: str) -> Path:
-    path = FOREIGN_SAMPLES / name
-    require(path.is_file(), str(path))
-    return path
 
 
 def read(path: Path | bytes, **options: object) -> tuple[mm3d2x.Scene, Report]:

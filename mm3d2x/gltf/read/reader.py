@@ -34,7 +34,7 @@ class _SceneReader(MaterialsPart, ClipsPart):
     def read(self) -> Scene:
         """The whole scene: textures, materials, joints, geometry, points, clips, metadata."""
         scene = Scene(name=self._model_name())
-        scene.source = SourceInfo(format="glTF", version=str(self.tree["asset"].get("version")),
+        scene.source = SourceInfo(format="gltf", version=str(self.tree["asset"].get("version")),
                                   path=None if self.doc.name == "<bytes>" else Path(self.doc.name))
         scene.textures, texture_of_image = self._textures()
         scene.materials, default_materials, material_map = self._materials(texture_of_image)
