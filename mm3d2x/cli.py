@@ -54,6 +54,12 @@ def _convert_parser() -> argparse.ArgumentParser:
     a.add_argument("--morph-normals", action="store_true", help="glTF: also write NORMAL morph targets")
     a.add_argument("--fps", type=float, default=30.0,
                    help="frame rate for resampling glTF/USD animations on import (default 30)")
+    w = p.add_argument_group("glTF web delivery")
+    w.add_argument("--quantize", action="store_true",
+                   help="glTF: store vertex data as 16-bit integers (KHR_mesh_quantization)")
+    w.add_argument("--compress", choices=("none", "draco"), default="none",
+                   help="glTF: compress mesh geometry; 'draco' (KHR_draco_mesh_compression) "
+                   "needs the draco extra: pip install 'mm3d2x[draco]'")
     u = p.add_argument_group("USD")
     u.add_argument("--usd-clips", choices=("timeline", "variants"), default="timeline",
                    help="all clips end to end on one timeline (default) or one variant per clip")
@@ -140,6 +146,8 @@ def _run_convert(argv: Sequence[str]) -> int:
             meters_per_unit=args.meters_per_unit,
             usd_step_hold=args.usd_step_hold,
             arkit=args.arkit,
+            quantize=args.quantize,
+            compress=args.compress,
         )
         from .api import backend_for
 

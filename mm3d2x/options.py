@@ -14,6 +14,7 @@ from .report import UsageError
 NormalsMode = Literal["final", "vn"]
 VertexAnimMode = Literal["step", "linear", "none"]
 UsdClipLayout = Literal["timeline", "variants"]
+MeshCompression = Literal["none", "draco"]
 
 
 @dataclass
@@ -36,6 +37,10 @@ class Options:
     legacy_loop: bool = True
     #: Frame rate used when resampling foreign animations (glTF/USD import).
     fps: float = 30.0
+    #: glTF: store vertex data as KHR_mesh_quantization integers.
+    quantize: bool = False
+    #: glTF: compress mesh geometry (``draco``: KHR_draco_mesh_compression).
+    compress: MeshCompression = "none"
     #: USD: all clips on one timeline, or one variant per clip.
     usd_clips: UsdClipLayout = "timeline"
     #: USD stage metersPerUnit.
@@ -65,6 +70,11 @@ class Options:
             raise UsageError(f"vertex_anim must be step, linear or none, not {self.vertex_anim!r}")
         if self.usd_clips not in ("timeline", "variants"):
             raise UsageError(f"usd_clips must be timeline or variants, not {self.usd_clips!r}")
+        if self.compress not in ("none", "draco"):
+            raise UsageError(f"compress must be none or draco, not {self.compress!r}")
+        if self.quantize and self.compress == "draco":
+            raise UsageError("--quantize and --compress draco exclude each other: Draco "
+                             "quantises the geometry it compresses")
         if not (self.fps > 0 and self.fps < float("inf")):
             raise UsageError(f"fps must be a positive number, not {self.fps!r}")
         if not (self.meters_per_unit > 0):

@@ -368,8 +368,8 @@ def test_accessor_past_its_buffer_is_reported(tmp_path: Path) -> None:
 
 def test_compressed_geometry_is_refused(tmp_path: Path) -> None:
     doc = _handmade("LINEAR")
-    doc["extensionsUsed"] = doc["extensionsRequired"] = ["KHR_draco_mesh_compression"]
-    path = tmp_path / "draco.gltf"
+    doc["extensionsUsed"] = doc["extensionsRequired"] = ["EXT_meshopt_compression"]
+    path = tmp_path / "meshopt.gltf"
     path.write_text(json.dumps(doc))
     with pytest.raises(MM3DError) as info:
         mm3d2x.read(path)

@@ -19,9 +19,11 @@ _NORMALIZED_SCALE = {np.dtype(np.int8): 127.0, np.dtype(np.uint8): 255.0,
 
 
 #: Required extensions that change how geometry is stored: without a decoder the
-#: accessors would read as zeros, so such files are refused.
-_GEOMETRY_EXTENSIONS = {"KHR_draco_mesh_compression", "EXT_meshopt_compression",
-                        "EXT_mesh_gpu_instancing", "KHR_meshopt_compression"}
+#: accessors would read as zeros, so such files are refused. (KHR_draco_mesh_compression
+#: is decoded when DracoPy is installed; KHR_mesh_quantization needs nothing.)
+_GEOMETRY_EXTENSIONS = {"EXT_meshopt_compression", "EXT_mesh_gpu_instancing",
+                        "KHR_meshopt_compression"}
+_DRACO = "KHR_draco_mesh_compression"
 
 
 class GltfFormatError(FormatError):
@@ -176,10 +178,20 @@ def parse_gltf(source: Path | bytes, base_dir: Path | None) -> GltfFile:
     if not version.startswith("2."):
         raise GltfFormatError(f"glTF version {version!r} is not supported (2.x only)",
                               file=name, section="asset")
-    blocking = sorted(set(tree.get("extensionsRequired", [])) & _GEOMETRY_EXTENSIONS)
+    required = set(tree.get("extensionsRequired", []))
+    blocking = sorted(required & _GEOMETRY_EXTENSIONS)
     if blocking:
         raise GltfFormatError("requires extension(s) this reader cannot decode: "
-                              + ", ".join(blocking), file=name, section="extensionsRequired")
+                              + ", ".join(blocking) + " (decompress it first, e.g. "
+                              "gltf-transform copy IN OUT)", file=name,
+                              section="extensionsRequired")
+    if _DRACO in required:
+        try:
+            import DracoPy  # noqa: F401
+        except ImportError:
+            raise GltfFormatError(f"requires {_DRACO}, which needs DracoPy: pip install "
+                                  "'mm3d2x[draco]'", file=name,
+                                  section="extensionsRequired") from None
     buffers = []
     for i, buf in enumerate(tree.get("buffers", [])):
         uri = buf.get("uri")
@@ -203,7 +215,53 @@ def parse_gltf(source: Path | bytes, base_dir: Path | None) -> GltfFile:
         if len(buffers[-1]) < int(buf.get("byteLength", 0)):
             raise GltfFormatError("buffer shorter than its byteLength", file=name,
                                   section=f"buffers[{i}]")
-    return GltfFile(tree, buffers, name, base_dir)
+    doc = GltfFile(tree, buffers, name, base_dir)
+    if _DRACO in tree.get("extensionsUsed", []):
+        _decode_draco(doc)
+    return doc
+
+
+def _decode_draco(doc: GltfFile) -> None:
+    """Decode every Draco-compressed primitive into the accessor cache, as the
+    extension says: its accessors take the decoded data, not their bufferViews."""
+    try:
+        from ._draco import decode_primitive
+    except ImportError:  # pragma: no cover - the module itself always imports
+        return
+    accessors = doc.items("accessors")
+    for mi, mesh in enumerate(doc.items("meshes")):
+        for pi, prim in enumerate(mesh.get("primitives", []) if isinstance(mesh, dict) else []):
+            ext = (prim.get("extensions") or {}).get(_DRACO) if isinstance(prim, dict) else None
+            if not isinstance(ext, dict):
+                continue
+            section = f"meshes[{mi}].primitives[{pi}]"
+            try:
+                data, _stride = doc.view_bytes(int(ext["bufferView"]))
+                ids = {str(k): int(v) for k, v in dict(ext.get("attributes", {})).items()}
+                attrs = prim.get("attributes", {})
+                decoded, triangles = decode_primitive(data, ids)
+            except ImportError:
+                return  # not required and no decoder: the uncompressed fallback is read
+            except (KeyError, TypeError, ValueError) as exc:
+                raise doc.error(f"bad Draco data ({exc})", section) from exc
+            for name, values in decoded.items():
+                if name in attrs:
+                    doc._cache[int(attrs[name])] = _decoded_values(
+                        accessors[int(attrs[name])], values)
+            if "indices" in prim:
+                doc._cache[int(prim["indices"])] = triangles.reshape(-1)
+
+
+def _decoded_values(acc: dict[str, Any], values: np.ndarray) -> np.ndarray:
+    """Decoded Draco values as :meth:`GltfFile.accessor` returns them."""
+    dtype = np.dtype(DTYPE_OF_COMPONENT.get(int(acc.get("componentType", 5126)), np.float32))
+    if values.dtype.kind == "f":
+        out = values.astype(np.float64)
+    elif acc.get("normalized") and dtype in _NORMALIZED_SCALE:
+        out = np.maximum(values.astype(np.float64) / _NORMALIZED_SCALE[dtype], -1.0)
+    else:
+        out = values.astype(np.int64)
+    return out.reshape(-1) if out.shape[1] == 1 else out
 
 
 def _parse_json(data: bytes, name: str) -> Any:

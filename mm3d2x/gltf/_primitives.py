@@ -11,9 +11,10 @@ from ..naming import gltf_safe_name
 from ..options import Options
 from ..scene import Scene
 from ._animation import MorphPlan
-from ._buffer import ARRAY_BUFFER, ELEMENT_ARRAY_BUFFER, GltfBuilder, smallest_index_dtype
+from ._buffer import ARRAY_BUFFER, GltfBuilder
 from ._mesh import WeldedMesh
 from ._skin import NodeLayout, skin_attributes
+from ._vertex_storage import PlainStorage, PrimitiveData
 
 #: Custom vertex attribute holding the scene vertex index of every glTF vertex, so a
 #: reader can rebuild shared vertices exactly (application-specific: leading "_").
@@ -35,39 +36,40 @@ def decode_vertex_ids(pairs: np.ndarray) -> np.ndarray:
 
 def mesh_json(b: GltfBuilder, scene: Scene, welded: WeldedMesh, material_index: list[int],
               default_index: int | None, plans: list[MorphPlan], options: Options,
-              skin_slots: NodeLayout | None) -> dict[str, Any]:
+              skin_slots: NodeLayout | None, storage: PlainStorage) -> dict[str, Any]:
     """The glTF mesh: one primitive per welded primitive (POSITION with exact bounds,
     NORMAL, TEXCOORD_0, skin attributes, the vertex-id attribute, smallest index
-    type) and one morph target per exported frame on every primitive."""
+    type; stored as ``storage`` says) and one morph target per exported frame on
+    every primitive."""
     skin_data = None
     if skin_slots is not None:
         rest_slot = len(scene.joints) if skin_slots.rest_root is not None else None
         skin_data = skin_attributes(scene, welded.source_vertex, rest_slot,
                                     skin_slots.skin_joint_count)
     primitives = []
+    bases = []
     for prim in welded.primitives:
         sl = slice(prim.start, prim.stop)
-        attrs = {
-            "POSITION": b.add_accessor(welded.positions[sl], target=ARRAY_BUFFER, min_max=True),
-            "NORMAL": b.add_accessor(welded.normals[sl], target=ARRAY_BUFFER),
-            "TEXCOORD_0": b.add_accessor(welded.uvs[sl], target=ARRAY_BUFFER),
-        }
+        extra: dict[str, np.ndarray] = {}
         if skin_data is not None:
-            attrs["JOINTS_0"] = b.add_accessor(skin_data[0][sl], target=ARRAY_BUFFER)
-            attrs["WEIGHTS_0"] = b.add_accessor(skin_data[1][sl], target=ARRAY_BUFFER)
-        attrs[VERTEX_ID_ATTRIBUTE] = b.add_accessor(
-            encode_vertex_ids(welded.source_vertex[sl]), target=ARRAY_BUFFER)
-        idx_type = smallest_index_dtype(prim.stop - prim.start - 1)
-        primitives.append({
-            "attributes": attrs,
-            "indices": b.add_accessor(prim.indices.reshape(-1).astype(idx_type),
-                                      target=ELEMENT_ARRAY_BUFFER),
+            extra["JOINTS_0"] = skin_data[0][sl]
+            extra["WEIGHTS_0"] = skin_data[1][sl]
+        extra[VERTEX_ID_ATTRIBUTE] = encode_vertex_ids(welded.source_vertex[sl])
+        stored = storage.primitive(b, PrimitiveData(
+            welded.positions[sl], welded.normals[sl], welded.uvs[sl], extra, prim.indices))
+        bases.append(stored.base)
+        primitive: dict[str, Any] = {
+            "attributes": stored.attributes,
+            "indices": stored.indices,
             "material": material_index[prim.material] if prim.material is not None
             else default_index,
             "mode": 4,
             "extras": {"group": prim.group},
-        })
-    _add_targets(b, scene, welded, plans, options, primitives)
+        }
+        if stored.extensions:
+            primitive["extensions"] = stored.extensions
+        primitives.append(primitive)
+    _add_targets(b, scene, welded, plans, options, primitives, storage, bases)
     mesh: dict[str, Any] = {"name": gltf_safe_name(scene.name, "mesh"), "primitives": primitives}
     if plans:
         mesh["weights"] = [0.0] * sum(p.count for p in plans)
@@ -77,24 +79,22 @@ def mesh_json(b: GltfBuilder, scene: Scene, welded: WeldedMesh, material_index: 
 
 
 def _add_targets(b: GltfBuilder, scene: Scene, welded: WeldedMesh, plans: list[MorphPlan],
-                 options: Options, primitives: list[dict[str, Any]]) -> None:
-    """POSITION (and NORMAL) deltas from the base, one frame at a time."""
+                 options: Options, primitives: list[dict[str, Any]], storage: PlainStorage,
+                 bases: list[np.ndarray]) -> None:
+    """POSITION (and NORMAL) deltas from the stored base, one frame at a time."""
     scale = float(options.scale)
-    base = welded.positions.astype(np.float64)
     base_normals = welded.normals.astype(np.float64)
     for plan in plans:
         for f in range(plan.count):
             frame = np.asarray(plan.clip.positions[f], np.float64)[welded.source_vertex] * scale
-            delta = (frame - base).astype(np.float32)
             ndelta = None
             if options.morph_normals:
                 n = anim.frame_vertex_normals(scene, plan.clip, f)[welded.source_vertex]
                 ndelta = (np.nan_to_num(np.asarray(n, np.float64)) - base_normals
                           ).astype(np.float32)
-            for prim, out in zip(welded.primitives, primitives, strict=True):
+            for prim, out, base in zip(welded.primitives, primitives, bases, strict=True):
                 sl = slice(prim.start, prim.stop)
-                target = {"POSITION": b.add_accessor(delta[sl], target=ARRAY_BUFFER,
-                                                     min_max=True)}
+                target = {"POSITION": storage.target(b, base, frame[sl])}
                 if ndelta is not None:
                     target["NORMAL"] = b.add_accessor(ndelta[sl], target=ARRAY_BUFFER)
                 out.setdefault("targets", []).append(target)

@@ -37,6 +37,7 @@ from ._skin import (
     scaled,
     trs_json,
 )
+from ._vertex_storage import vertex_storage
 
 #: Name of the synthetic never-animated root joint.
 REST_ROOT_NAME = "mm3d_rest_root"
@@ -127,17 +128,20 @@ def build_document(scene: Scene, options: Options, report: Report, *, embed: boo
                     f"{target_count} morph targets (one per frame); many viewers handle "
                     f"at most {MORPH_TARGET_COMFORT}")
 
+    storage = vertex_storage(options.quantize, options.compress,
+                             [welded.positions] + _frame_positions(plans, welded, scale))
     if mesh_node is not None:
         mesh = mesh_json(b, scene, welded, material_index, default_index, plans, options,
-                          skin_slots=layout if skinned else None)
+                         skin_slots=layout if skinned else None, storage=storage)
+        nodes[mesh_node].update(storage.node_transform(skinned))
         nodes[mesh_node]["mesh"] = b.add("meshes", mesh)
         nodes[mesh_node]["extras"] = {ROLE: "mesh", "name": scene.name,
                                       "groups": group_extras(scene)}
         if skinned:
             skin = {"joints": layout.joint_nodes + ([layout.rest_root]
                                                     if layout.rest_root is not None else []),
-                    "inverseBindMatrices": b.add_accessor(inverse_bind_matrices(layout),
-                                                          type_="MAT4"),
+                    "inverseBindMatrices": b.add_accessor(
+                        storage.bind_matrices(inverse_bind_matrices(layout)), type_="MAT4"),
                     "name": names[0]}
             if len(layout.root_nodes) == 1:
                 skin["skeleton"] = layout.root_nodes[0]
@@ -154,12 +158,21 @@ def build_document(scene: Scene, options: Options, report: Report, *, embed: boo
 
     report_dropped(scene, report)
     tree = _assemble(b, scene, root_nodes)
+    if storage.extensions_used and mesh_node is not None:
+        tree["extensionsUsed"] = list(storage.extensions_used)
+        tree["extensionsRequired"] = list(storage.extensions_required)
     if b.length:
         buffer: dict[str, Any] = {"byteLength": b.length}
         if not embed:
             buffer["uri"] = urllib.parse.quote(bin_name or "buffer.bin")
         tree["buffers"] = [buffer]
     return Document(tree, b.chunks(), b.length, mats.files.files)
+
+
+def _frame_positions(plans: list[MorphPlan], welded: Any, scale: float) -> list[np.ndarray]:
+    """Every exported frame's positions of the glTF vertices, scaled."""
+    return [np.asarray(p.clip.positions[:p.count], np.float64)[:, welded.source_vertex] * scale
+            for p in plans]
 
 
 def _vertex_weights(scene: Scene) -> np.ndarray | None:

@@ -1,0 +1,180 @@
+"""The format-level encodings behind ``--quantize`` and ``--compress draco``:
+KHR_mesh_quantization grids and normalised integers, and Draco primitives through
+DracoPy (decoded back by DracoPy here; by Google's npm decoder in test_web_delivery)."""
+
+from __future__ import annotations
+
+import importlib.util
+import sys
+
+import numpy as np
+import pytest
+from conftest import require
+
+from mm3d2x.gltf import _draco, _quantize
+from mm3d2x.gltf._document import GltfFormatError, parse_gltf
+
+
+def _need_dracopy() -> None:
+    require(importlib.util.find_spec("DracoPy") is not None,
+            "DracoPy (the draco extra: pip install -e '.[draco]')")
+
+
+def _random_mesh(n: int = 300, seed: int = 1) -> dict[str, np.ndarray]:
+    rng = np.random.default_rng(seed)
+    normals = rng.normal(size=(n, 3))
+    normals /= np.linalg.norm(normals, axis=1, keepdims=True)
+    weights = rng.random((n, 4)).astype(np.float32)
+    weights /= weights.sum(axis=1, keepdims=True)
+    return {
+        "POSITION": (rng.random((n, 3)) * [4.0, 9.0, 2.0] - [1.0, 0.5, 7.0]).astype(np.float32),
+        "NORMAL": normals.astype(np.float32),
+        "TEXCOORD_0": rng.random((n, 2)).astype(np.float32),
+        "JOINTS_0": rng.integers(0, 40, (n, 4)).astype(np.uint8),
+        "WEIGHTS_0": weights,
+        "_MM3D_VERTEX": np.stack([np.arange(n), np.arange(n) % 3], axis=1).astype(np.uint16),
+    }
+
+
+def _triangles(n: int) -> np.ndarray:
+    rng = np.random.default_rng(7)
+    return np.stack([rng.permutation(n)[: (n // 3) * 3].reshape(-1, 3) for _ in range(2)]
+                    ).reshape(-1, 3)
+
+
+# -- KHR_mesh_quantization -------------------------------------------------------------
+
+def test_grid_covers_every_point_set_within_half_a_step() -> None:
+    rng = np.random.default_rng(3)
+    rest = rng.random((500, 3)) * 10 - 5
+    frame = rest * 1.7 + [3.0, -2.0, 0.5]
+    grid = _quantize.position_grid([rest, frame])
+    for points in (rest, frame):
+        q = grid.quantize(points)
+        assert q.dtype == np.int16
+        assert np.abs(q.astype(np.int64)).max() <= _quantize.GRID_LIMIT
+        back = grid.dequantize(q)
+        assert np.linalg.norm(back - points, axis=1).max() <= grid.max_error
+    # The box's widest axis uses the whole signed 16-bit range.
+    widest = np.abs(np.concatenate([grid.quantize(rest), grid.quantize(frame)])).max()
+    assert widest >= _quantize.GRID_LIMIT - 1
+    # The transform a consumer applies (float32 node values) is the one quantised with.
+    stored = grid.stored()
+    assert np.array_equal(stored.origin, grid.origin) and stored.step == grid.step
+    m = grid.matrix()
+    q = grid.quantize(frame[:5]).astype(np.float64)
+    assert np.allclose((m[:3, :3] @ q.T).T + m[:3, 3], grid.dequantize(q))
+
+
+def test_grid_of_a_flat_or_empty_model() -> None:
+    flat = _quantize.position_grid([np.zeros((4, 3))])
+    assert flat.step == 1.0 and np.all(flat.quantize(np.zeros((4, 3))) == 0)
+    assert _quantize.position_grid([]).step == 1.0
+
+
+def test_grid_deltas_are_whole_steps_between_quantised_frames() -> None:
+    grid = _quantize.position_grid([np.array([[0.0, 0, 0], [10.0, 10, 10]])])
+    base = np.array([[1.0, 2.0, 3.0]])
+    frame = np.array([[5.0, 2.0, 1.0]])
+    delta = _quantize.grid_deltas(grid, base, frame)
+    assert np.array_equal(grid.quantize(base) + delta, grid.quantize(frame))
+    assert _quantize.fits_int16(delta)
+    assert not _quantize.fits_int16(np.array([40000]))
+    assert not _quantize.fits_int16(np.array([-32768]))
+
+
+def test_normalised_integers_decode_within_half_a_unit() -> None:
+    rng = np.random.default_rng(5)
+    n = rng.normal(size=(1000, 3))
+    n /= np.linalg.norm(n, axis=1, keepdims=True)
+    q = _quantize.normalized_int16(n)
+    assert q.dtype == np.int16
+    assert np.abs(q / 32767.0 - n).max() <= 0.5 / 32767 + 1e-12
+    uv = rng.random((1000, 2))
+    u = _quantize.normalized_uint16(uv)
+    assert u is not None and u.dtype == np.uint16
+    assert np.abs(u / 65535.0 - uv).max() <= 0.5 / 65535 + 1e-12
+    assert _quantize.normalized_uint16(np.array([[0.5, 1.5]])) is None
+    assert _quantize.normalized_uint16(np.array([[-0.1, 0.5]])) is None
+
+
+def test_rows_are_padded_to_four_bytes() -> None:
+    data, stride = _quantize.padded_rows(np.arange(9, dtype=np.int16).reshape(3, 3))
+    assert stride == 8 and len(data) == 24
+    rows = np.frombuffer(data, np.int16).reshape(3, 4)
+    assert np.array_equal(rows[:, :3], np.arange(9).reshape(3, 3)) and not rows[:, 3].any()
+    data, stride = _quantize.padded_rows(np.zeros((2, 2), np.uint16))
+    assert stride == 4 and len(data) == 8
+
+
+# -- KHR_draco_mesh_compression ----------------------------------------------------------
+
+def test_draco_primitive_round_trips_within_its_quantisation() -> None:
+    _need_dracopy()
+    arrays = _random_mesh()
+    tris = _triangles(300)
+    bits = _draco.DracoBits()
+    packed = _draco.encode_primitive(arrays, tris, bits)
+    assert sorted(packed.attribute_ids) == sorted(arrays)
+    assert len(set(packed.attribute_ids.values())) == len(arrays)
+    decoded, faces = _draco.decode_primitive(packed.data, packed.attribute_ids)
+    assert np.array_equal(faces, tris)  # the vertex order is kept
+    pos = arrays["POSITION"].astype(np.float64)
+    err = np.linalg.norm(decoded["POSITION"] - pos, axis=1).max()
+    assert err <= bits.position_error(pos)
+    assert err > 0  # Draco did quantise: the bound above is not vacuous
+    normal_step = 2.0 / (2 ** bits.normal - 1)
+    assert np.abs(decoded["NORMAL"] - arrays["NORMAL"]).max() <= 2 * normal_step
+    uv_step = 1.0 / (2 ** bits.texcoord - 1)
+    assert np.abs(decoded["TEXCOORD_0"] - arrays["TEXCOORD_0"]).max() <= uv_step
+    # Generic attributes are lossless.
+    for name in ("JOINTS_0", "WEIGHTS_0", "_MM3D_VERTEX"):
+        assert np.array_equal(decoded[name].astype(arrays[name].dtype), arrays[name]), name
+    assert len(packed.data) < sum(a.nbytes for a in arrays.values()) + tris.size * 2
+
+
+def test_draco_decoding_refuses_bad_data() -> None:
+    _need_dracopy()
+    with pytest.raises(ValueError):
+        _draco.decode_primitive(b"DRACO\x02\x02garbage", {"POSITION": 0})
+    packed = _draco.encode_primitive(_random_mesh(30), _triangles(30), _draco.DracoBits())
+    with pytest.raises(ValueError, match="no attribute 99"):
+        _draco.decode_primitive(packed.data, {"POSITION": 99})
+
+
+def test_draco_missing_extra_is_a_usage_error(monkeypatch: pytest.MonkeyPatch) -> None:
+    from mm3d2x.report import UsageError
+
+    monkeypatch.setitem(sys.modules, "DracoPy", None)
+    with pytest.raises(UsageError, match=r"mm3d2x\[draco\]"):
+        _draco.dracopy()
+
+
+# -- the reader's answers to compressed inputs ----------------------------------------
+
+def _tree(required: list[str]) -> bytes:
+    import json
+
+    return json.dumps({"asset": {"version": "2.0"}, "extensionsUsed": required,
+                       "extensionsRequired": required}).encode()
+
+
+def test_reader_refuses_meshopt_naming_the_way_out() -> None:
+    with pytest.raises(GltfFormatError, match="EXT_meshopt_compression.*decompress"):
+        parse_gltf(_tree(["EXT_meshopt_compression"]), None)
+
+
+def test_reader_needs_dracopy_for_required_draco(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setitem(sys.modules, "DracoPy", None)
+    with pytest.raises(GltfFormatError, match=r"KHR_draco_mesh_compression.*mm3d2x\[draco\]"):
+        parse_gltf(_tree(["KHR_draco_mesh_compression"]), None)
+
+
+def test_quantize_and_draco_exclude_each_other() -> None:
+    from mm3d2x.options import Options
+    from mm3d2x.report import UsageError
+
+    with pytest.raises(UsageError, match="exclude each other"):
+        Options.from_kwargs(quantize=True, compress="draco")
+    with pytest.raises(UsageError, match="compress must be"):
+        Options.from_kwargs(compress="zip")
