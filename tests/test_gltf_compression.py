@@ -11,8 +11,9 @@ import numpy as np
 import pytest
 from conftest import require
 
-from mm3d2x.gltf import _draco, _quantize
-from mm3d2x.gltf._document import GltfFormatError, parse_gltf
+from mm3d2x.gltf import draco as _draco
+from mm3d2x.gltf.read.document import GltfFormatError, parse_gltf
+from mm3d2x.gltf.write import quantize as _quantize
 
 
 def _need_dracopy() -> None:
