@@ -8,7 +8,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import FOREIGN_SAMPLES, require
+from conftest import foreign
 from pxr import Gf, Sdf, Usd, UsdGeom, UsdSkel, Vt
 
 import mm3d2x
@@ -19,12 +19,6 @@ from mm3d2x.usd import read_scene
 
 FOREIGN = ["CesiumMan_usdwg.usdz", "RiggedSimple_usdwg.usdz", "RiggedFigure_usdwg.usdz",
            "handmade_skinned_quad.usda"]
-
-
-def foreign(name: str) -> Path:
-    path = FOREIGN_SAMPLES / name
-    require(path.is_file(), str(path))
-    return path
 
 
 def read(path: Path | bytes, **options: object) -> tuple[mm3d2x.Scene, Report]:
@@ -54,7 +48,7 @@ def test_foreign_poses_match_usdskel(name: str) -> None:
     stage = Usd.Stage.Open(str(path))
     assert len(scene.skeletal_clips) == 1 and scene.joints
     clip = scene.skeletal_clips[0]
-    assert clip.fps == 30.0 and report.has("usd-animation-resampled")
+    assert clip.fps == 30.0 and report.has("animation-resampled")
     # The animation's first time code is the clip's time 0.
     anim_prim = next(p for p in stage.Traverse() if p.IsA(UsdSkel.Animation))
     start = min(UsdSkel.Animation(anim_prim).GetRotationsAttr().GetTimeSamples() or [0.0])
@@ -72,7 +66,7 @@ def test_foreign_poses_match_usdskel(name: str) -> None:
 def test_handmade_quad_against_the_formula() -> None:
     scene, report = read(foreign("handmade_skinned_quad.usda"))
     assert scene.vertex_count == 6 and scene.triangle_count == 4  # two quads, fanned
-    assert report.has("usd-triangulated")
+    assert report.has("polygons-triangulated")
     assert [j.name for j in scene.joints] == ["root", "tip"] and scene.joints[1].parent == 0
     # Time code 24 (one second): the tip joint at (0, 1, 0) has turned 90° about +Z, so
     # the top row, fully on the tip, is (x, 2) → (0, 1) + Rz(90°)·(x, 1) = (−1, 1 + x).
@@ -154,8 +148,8 @@ def test_zup_ngon_transform_and_drops(tmp_path: Path) -> None:
     assert np.allclose(scene.positions, expected, atol=1e-6)
     # Face-varying st: triangle corners take the pentagon's corners 0, k, k+1.
     assert np.allclose(scene.uvs[1], [[0, 1], [4, 5], [6, 7]])
-    assert report.has("usd-faces-dropped") and report.has("usd-z-up")
-    assert any(e.code == "usd-prim-dropped" and "Cube" in e.message for e in report)
+    assert report.has("faces-degenerate-dropped") and report.has("up-axis-z")
+    assert any(e.code == "content-dropped" and "Cube" in e.message for e in report)
     assert not scene.joints and not scene.skeletal_clips
 
 
@@ -242,7 +236,7 @@ def test_unresolved_texture_found_in_texture_dir(tmp_path: Path) -> None:
     moved = tmp_path / "elsewhere"
     (out / "s_textures").rename(moved)
     lost, report = read(out / "s.usda")
-    assert lost.textures[0].resolved is None and report.has("usd-texture-missing")
+    assert lost.textures[0].resolved is None and report.has("texture-missing")
     found, _ = read(out / "s.usda", texture_dir=[moved])
     assert found.textures[0].resolved == moved / "wood.png"
 

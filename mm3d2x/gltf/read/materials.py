@@ -46,8 +46,7 @@ class MaterialsPart(ReaderBase):
                                       self.options.texture_dir)
                 if lookup.path is None:
                     code, message = texture_problem(lookup, "image file", stored)
-                    self.report.warn("gltf.image_missing" if code == "texture-missing" else code,
-                                     message, section=f"images[{i}]")
+                    self.report.warn(code, message, section=f"images[{i}]")
                 textures.append(Texture(stored, lookup.path))
             else:
                 textures.append(self._embedded_texture(i, img))
@@ -60,7 +59,7 @@ class MaterialsPart(ReaderBase):
         try:
             data, _ = self.doc.image_bytes(i)
         except GltfFormatError as exc:
-            self.report.warn("gltf.image_unreadable",
+            self.report.warn("texture-unreadable",
                              f"embedded image cannot be read ({exc.reason})",
                              section=f"images[{i}]")
             data = None
@@ -100,7 +99,7 @@ class MaterialsPart(ReaderBase):
             if tex_ref is not None:
                 tex = textures[int(tex_ref["index"])]
                 if int(tex_ref.get("texCoord", 0)) != 0:
-                    self.report.info("gltf.texcoord_set",
+                    self.report.info("texcoord-set-other",
                                      f"material {m.name!r} uses TEXCOORD_{tex_ref['texCoord']}; "
                                      "read with TEXCOORD_0", section=f"materials[{i}]")
                 source = tex.get("source")

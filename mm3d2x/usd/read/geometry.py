@@ -70,7 +70,7 @@ def corner_uvs(mesh: UsdGeom.Mesh, corners: np.ndarray, face_of_tri: np.ndarray,
     else:
         index = np.zeros_like(corners)
     if len(data) == 0 or index.size and index.max() >= len(data):
-        report.warn("usd-uv-size", f"{mesh.GetPath()}: texture coordinates do not match the mesh; dropped")
+        report.warn("texcoords-mismatch-dropped", f"{mesh.GetPath()}: texture coordinates do not match the mesh; dropped")
         return out
     return data[index]
 
@@ -163,8 +163,7 @@ class MaterialReader:
             self.textures.append(Texture(stored, resolved, data))
             if resolved is None and data is None:
                 code, message = texture_problem(TextureLookup(None, refused), "texture", stored)
-                self.report.warn("usd-texture-missing" if code == "texture-missing" else code,
-                                 message)
+                self.report.warn(code, message)
         return self._texture_index[key]
 
     def _convert(self, material: UsdShade.Material) -> int | None:
@@ -214,7 +213,7 @@ class MaterialReader:
                               tex_index: int | None, clamp_s: bool, clamp_t: bool) -> Material:
         mat = Material(name=prim.GetDisplayName() or prim.GetName())
         if surface is None or surface.GetIdAttr().Get() != "UsdPreviewSurface":
-            self.report.info("usd-material-unsupported",
+            self.report.info("material-unsupported",
                              f"{prim.GetPath()}: not a UsdPreviewSurface; default values used")
             return mat
         diffuse, _ = _input_value(surface, "diffuseColor")
