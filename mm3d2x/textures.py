@@ -116,8 +116,9 @@ def find_texture(stored: str, base_dir: Path | None, policy: Confinement,
     return TextureLookup(None, refused)
 
 
-def texture_problem(lookup: TextureLookup, what: str, stored: str) -> tuple[str, str]:
-    """The report code and message for a texture that was not opened."""
+def texture_problem(lookup: TextureLookup, what: str, stored: str) -> tuple[bool, str]:
+    """For a texture that was not opened: whether it was refused (``texture-refused``;
+    else ``texture-missing``) and the message."""
     if lookup.refused is None or lookup.refused.refusal == "nowhere":
-        return "texture-missing", f"{what} {stored!r} not found"
-    return "texture-refused", f"{what}: {lookup.refused.reason}"
+        return False, f"{what} {stored!r} not found"
+    return True, f"{what}: {lookup.refused.reason}"

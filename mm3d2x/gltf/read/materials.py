@@ -45,8 +45,11 @@ class MaterialsPart(ReaderBase):
                 lookup = find_texture(stored, self.doc.base_dir, self.doc.policy,
                                       self.options.texture_dir)
                 if lookup.path is None:
-                    code, message = texture_problem(lookup, "image file", stored)
-                    self.report.warn(code, message, section=f"images[{i}]")
+                    refused, message = texture_problem(lookup, "image file", stored)
+                    if refused:
+                        self.report.warn("texture-refused", message, section=f"images[{i}]")
+                    else:
+                        self.report.warn("texture-missing", message, section=f"images[{i}]")
                 textures.append(Texture(stored, lookup.path))
             else:
                 textures.append(self._embedded_texture(i, img))

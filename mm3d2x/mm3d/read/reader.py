@@ -183,8 +183,11 @@ def _textures(ctx: ReadContext, paths: list[str], base_dir: Path | None,
                 looked_up[stored] = TextureLookup(None)  # the file system cannot look it up
         lookup = looked_up[stored]
         if lookup.path is None:
-            code, message = texture_problem(lookup, f"texture {i}", stored)
-            ctx.warn(code, message, offset)
+            refused, message = texture_problem(lookup, f"texture {i}", stored)
+            if refused:
+                ctx.warn("texture-refused", message, offset)
+            else:
+                ctx.warn("texture-missing", message, offset)
         textures.append(Texture(path=stored, resolved=lookup.path))
     return textures
 

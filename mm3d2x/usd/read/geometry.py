@@ -162,8 +162,12 @@ class MaterialReader:
             self._texture_index[key] = len(self.textures)
             self.textures.append(Texture(stored, resolved, data))
             if resolved is None and data is None:
-                code, message = texture_problem(TextureLookup(None, refused), "texture", stored)
-                self.report.warn(code, message)
+                is_refused, message = texture_problem(TextureLookup(None, refused), "texture",
+                                                      stored)
+                if is_refused:
+                    self.report.warn("texture-refused", message)
+                else:
+                    self.report.warn("texture-missing", message)
         return self._texture_index[key]
 
     def _convert(self, material: UsdShade.Material) -> int | None:
