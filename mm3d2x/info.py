@@ -11,7 +11,7 @@ from typing import Any
 
 from . import anim
 from .report import Report
-from .scene import MaterialShading, Scene, SkeletalClip
+from .scene import Interpolation, MaterialShading, Scene, SkeletalClip
 
 INFO_SCHEMA = 1
 
@@ -31,6 +31,16 @@ _COUNT_KEYS = (
 def _finite(value: float) -> float | None:
     """JSON has no NaN/inf: such stored values are shown as null."""
     return float(value) if math.isfinite(value) else None
+
+
+def _uniform_times(times: object) -> bool:
+    """Whether frame i is at time i (always so when a clip stores no time table)."""
+    if times is None:
+        return True
+    import numpy as np
+
+    t = np.asarray(times, dtype=np.float64)
+    return bool(np.array_equal(t, np.arange(t.size, dtype=np.float64)))
 
 
 def _actual_counts(scene: Scene) -> dict[str, int]:
@@ -64,6 +74,7 @@ def describe(scene: Scene, report: Report, *, legacy_loop: bool = True) -> dict[
             "effective_parent": int(parents[i]),
             "rotation": [float(v) for v in j.rotation],
             "translation": [float(v) for v in j.translation],
+            "scale": [float(v) for v in j.scale],
         }
         for i, j in enumerate(scene.joints)
     ]
@@ -79,11 +90,19 @@ def describe(scene: Scene, report: Report, *, legacy_loop: bool = True) -> dict[
             "duration": anim.clip_duration(clip, scratch),
             "loop": bool(clip.loop),
             "effective_loop": anim.effective_loop(scene, clip, legacy_loop=legacy_loop),
+            "playback": clip.playback.value,
+            "length": None if clip.length is None else _finite(clip.length),
+            "uniform_frame_times": _uniform_times(clip.frame_times),
         }
         if isinstance(clip, SkeletalClip):
             entry["rotation_keys"] = sum(len(k.rotation) for k in clip.keys.values())
             entry["translation_keys"] = sum(len(k.translation) for k in clip.keys.values())
+            entry["scale_keys"] = sum(len(k.scale) for k in clip.keys.values())
+            entry["step_keys"] = sum(int((t.modes() == Interpolation.STEP).sum())
+                                     for k in clip.keys.values()
+                                     for t in (k.rotation, k.translation, k.scale))
             entry["animated_joints"] = sorted(int(j) for j in clip.keys)
+            entry["vertex_frames"] = clip.morph is not None
         clips.append(entry)
     textures = [
         {"index": i, "path": t.path, "resolved": str(t.resolved) if t.resolved else None,
@@ -151,6 +170,7 @@ def describe(scene: Scene, report: Report, *, legacy_loop: bool = True) -> dict[
         "file": str(scene.source.path) if scene.source.path else report.file,
         "format": scene.source.format,
         "version": scene.source.version,
+        "magic": scene.source.magic or None,
         "name": scene.name,
         "counts": counts,
         "sections": sections,
@@ -161,6 +181,14 @@ def describe(scene: Scene, report: Report, *, legacy_loop: bool = True) -> dict[
         "textures": textures,
         "points": points,
         "metadata": [[k, v] for k, v in scene.metadata],
+        "uv_animations": [
+            {"name": u.name, "groups": [int(g) for g in u.groups], "fps": _finite(u.fps),
+             "length": _finite(u.length), "loop": u.loop,
+             "keys": len(u.rotation) + len(u.scale) + len(u.translation)}
+            for u in scene.uv_animations
+        ],
+        "corner_colors": scene.corner_colors is not None,
+        "additive_materials": [i for i, m in enumerate(scene.materials) if m.additive],
         "warnings": [
             {
                 "severity": e.severity,
@@ -195,8 +223,9 @@ def _joint_tree_lines(doc: dict[str, Any]) -> list[str]:
 def format_text(doc: dict[str, Any]) -> str:
     """A readable summary of :func:`describe`'s document."""
     c = doc["counts"]
+    magic = f" ({doc['magic']})" if doc.get("magic") else ""
     out = [
-        f"{doc['file']}: {doc['format'].upper()} {doc['version']}",
+        f"{doc['file']}: {doc['format'].upper()} {doc['version']}{magic}",
         "  counts: " + ", ".join(f"{k.replace('_', ' ')} {c[k]}" for k in _COUNT_KEYS),
     ]
     if doc["sections"]:
@@ -218,6 +247,16 @@ def format_text(doc: dict[str, Any]) -> str:
             keys = ""
             if cl["kind"] == "skeletal":
                 keys = f", {cl['rotation_keys']} rotation + {cl['translation_keys']} translation keys"
+                if cl["scale_keys"]:
+                    keys += f" + {cl['scale_keys']} scale keys"
+                if cl["step_keys"]:
+                    keys += f" ({cl['step_keys']} stepped)"
+                if cl["vertex_frames"]:
+                    keys += ", with vertex frames"
+            if cl["playback"] != "nlerp-loop":
+                keys += f", per-key interpolation, length {cl['length']:g} frames"
+                if not cl["uniform_frame_times"]:
+                    keys += ", uneven frame times"
             fps = cl["fps"] if cl["fps"] is not None else "invalid"
             out.append(
                 f"    {cl['id']:<12} {cl['kind']:<8} {cl['name']!r}: {cl['frames']} frames @ {fps} fps, "
@@ -235,6 +274,13 @@ def format_text(doc: dict[str, Any]) -> str:
         out.append("  points: " + ", ".join(repr(p["name"]) for p in doc["points"]))
     if doc["metadata"]:
         out.append("  metadata: " + ", ".join(f"{k}={v}" for k, v in doc["metadata"]))
+    for u in doc.get("uv_animations", []):
+        out.append(f"  uv animation {u['name']!r}: groups {u['groups']}, {u['keys']} keys, "
+                   f"{u['length']} frames @ {u['fps']} fps")
+    if doc.get("corner_colors"):
+        out.append("  triangle corner colours: yes")
+    if doc.get("additive_materials"):
+        out.append(f"  additive materials: {doc['additive_materials']}")
     if doc["warnings"]:
         out.append(f"  warnings ({len(doc['warnings'])}):")
         for w in doc["warnings"]:

@@ -22,7 +22,7 @@ from __future__ import annotations
 import copy
 from collections.abc import Iterator
 from dataclasses import dataclass, field
-from enum import IntEnum
+from enum import Enum, IntEnum
 from pathlib import Path
 from typing import ClassVar, Literal
 
@@ -91,6 +91,8 @@ class Material:
     texture: int | None = None
     clamp_s: bool = False
     clamp_t: bool = False
+    #: Drawn by adding its colour to what is behind it (additive blending).
+    additive: bool = False
 
 
 def default_material() -> Material:
@@ -113,23 +115,33 @@ class Group:
     smooth_angle: int = DEFAULT_SMOOTH_ANGLE
 
 
+def _ones3() -> np.ndarray:
+    return np.ones(3, dtype=np.float64)
+
+
 @dataclass
 class Joint:
-    """A bone: rest transform relative to its parent (``parent`` -1 for a root)."""
+    """A bone: rest transform relative to its parent (``parent`` -1 for a root).
+
+    The rest local matrix is ``T(translation) · R(rotation) · S(scale)``.
+    """
 
     name: str
     parent: int = -1
     rotation: np.ndarray = field(default_factory=lambda: _f64((3,)))
     translation: np.ndarray = field(default_factory=lambda: _f64((3,)))
+    scale: np.ndarray = field(default_factory=_ones3)
 
 
 @dataclass
 class Point:
-    """A named oriented marker (an attachment tag); transform in model space."""
+    """A named oriented marker (an attachment tag); transform in model space,
+    ``T(position) · R(rotation) · S(scale)``."""
 
     name: str
     rotation: np.ndarray = field(default_factory=lambda: _f64((3,)))
     position: np.ndarray = field(default_factory=lambda: _f64((3,)))
+    scale: np.ndarray = field(default_factory=_ones3)
 
 
 @dataclass
@@ -160,38 +172,88 @@ class Influences:
         return (self.joints >= 0).sum(axis=1)
 
 
+class Interpolation(IntEnum):
+    """How a key is reached from the key before it (the later key of a segment decides)."""
+
+    #: Hold the earlier key's value until this key's time.
+    STEP = 2
+    #: Blend from the earlier key (component-wise; rotations by slerp).
+    LINEAR = 3
+
+
+class Playback(Enum):
+    """The rules a clip's keys are played by.
+
+    ``NLERP_LOOP``: every key linear, rotations by normalised quaternion lerp, the rest
+    pose before a track's first key, and a looping clip blends from its last key to its
+    first across the loop point; frame clips show frame ``floor(t·fps)`` as stored.
+
+    ``PER_KEY``: each key's :class:`Interpolation` (the later key of a segment decides),
+    rotations by slerp; before the first key a non-looping clip ramps from the rest
+    value at t = 0 when that key is linear (else holds the rest value) and a looping clip
+    holds the first key; after the last key a looping clip blends to the first key over
+    ``first + length − last``. Frame clips blend between their frames by the same rules,
+    per vertex.
+    """
+
+    NLERP_LOOP = "nlerp-loop"
+    PER_KEY = "per-key"
+
+
 @dataclass
 class KeyTrack:
-    """Sparse keys of one joint: ``frames`` ascending unique, ``values`` (K, 3)."""
+    """Sparse keys of one channel: ``frames`` ascending unique frame indices of the
+    clip, ``values`` (K, 3), ``interpolation`` (K,) :class:`Interpolation` values or
+    ``None`` when every key is linear."""
 
     frames: np.ndarray = field(default_factory=lambda: _i64((0,)))
     values: np.ndarray = field(default_factory=lambda: _f64((0, 3)))
+    interpolation: np.ndarray | None = None
 
     def __len__(self) -> int:
         return int(self.frames.shape[0])
 
+    def modes(self) -> np.ndarray:
+        """(K,) interpolation of every key (LINEAR where none is stored)."""
+        if self.interpolation is None:
+            return np.full(len(self), int(Interpolation.LINEAR), dtype=np.int8)
+        return np.asarray(self.interpolation, dtype=np.int8)
+
 
 @dataclass
 class JointKeys:
-    """Rotation (Euler delta, radians) and translation (delta) keys of one joint.
+    """Rotation (Euler delta, radians), translation (delta) and scale (factor) keys of
+    one joint, or the absolute pose keys of one point.
 
-    Keys are deltas on the joint's rest transform: ``local(t) = rest · key(t)``.
+    Joint keys are deltas on the joint's rest transform: ``local(t) = rest · key(t)``
+    with ``key = T · R · S``; a channel without keys is the identity.
     """
 
     rotation: KeyTrack = field(default_factory=KeyTrack)
     translation: KeyTrack = field(default_factory=KeyTrack)
+    scale: KeyTrack = field(default_factory=KeyTrack)
 
 
 @dataclass
 class SkeletalClip:
     """A skeletal animation: ``frame_count`` frames at ``fps`` (as stored: may be
-    invalid, the evaluator substitutes), ``loop`` as stored, sparse keys per joint."""
+    invalid, the evaluator substitutes), ``loop`` as stored, sparse keys per joint.
+
+    Timing: frame ``i`` is at ``frame_times[i]`` (in frames; ``None`` means ``i``) and
+    the clip lasts ``length`` frames (``None`` means ``frame_count``); seconds are
+    frames / fps. ``morph``: vertex frames the clip also plays (morphed first, then
+    skinned), with its own point keys; ``None`` for a purely skeletal clip.
+    """
 
     name: str
     fps: float = 30.0
     frame_count: int = 0
     loop: bool = False
     keys: dict[int, JointKeys] = field(default_factory=dict)
+    frame_times: np.ndarray | None = None
+    length: float | None = None
+    playback: Playback = Playback.NLERP_LOOP
+    morph: FrameClip | None = None
 
     kind: ClassVar[ClipKind] = "skeletal"
 
@@ -200,8 +262,15 @@ class SkeletalClip:
 class FrameClip:
     """A vertex animation: absolute positions of every vertex in every frame.
 
-    ``positions`` (F, V, 3) float32; ``point_rotations`` / ``point_positions``
-    (F, P, 3) give each point's absolute pose per frame.
+    ``positions`` (F, V, 3) float32; ``point_rotations`` / ``point_positions`` /
+    ``point_scales`` (F, P, 3) give each point's absolute pose per frame (scales
+    ``None``: 1). Timing as in :class:`SkeletalClip`.
+
+    ``key_modes`` (F, V) int8, ``None`` for a clip whose every frame is a key of every
+    vertex: 0 where frame f holds no key of vertex v (its position there is the value
+    the keys around it give), else the :class:`Interpolation` the key is reached by.
+    ``point_keys``: the points' sparse absolute keys (per point index) the per-frame
+    poses were sampled from, when the source stores keys rather than frames.
     """
 
     name: str
@@ -211,8 +280,47 @@ class FrameClip:
     positions: np.ndarray = field(default_factory=lambda: np.zeros((0, 0, 3), np.float32))
     point_rotations: np.ndarray = field(default_factory=lambda: _f64((0, 0, 3)))
     point_positions: np.ndarray = field(default_factory=lambda: _f64((0, 0, 3)))
+    point_scales: np.ndarray | None = None
+    frame_times: np.ndarray | None = None
+    length: float | None = None
+    playback: Playback = Playback.NLERP_LOOP
+    key_modes: np.ndarray | None = None
+    point_keys: dict[int, JointKeys] | None = None
 
     kind: ClassVar[ClipKind] = "frame"
+
+
+@dataclass
+class UvTrack:
+    """Keys of one texture-transform channel: ``times`` (K,) ascending, in frames;
+    ``values`` (K, n); ``interpolation`` (K,) :class:`Interpolation` values."""
+
+    times: np.ndarray = field(default_factory=lambda: _f64((0,)))
+    values: np.ndarray = field(default_factory=lambda: _f64((0, 2)))
+    interpolation: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int8))
+
+    def __len__(self) -> int:
+        return int(self.times.shape[0])
+
+
+@dataclass
+class UvAnimation:
+    """An animated 2-D texture transform of some groups' texture coordinates.
+
+    At time t the coordinates are rotated by ``rotation`` (radians), scaled by
+    ``scale`` (su, sv) and translated by ``translation`` (tu, tv). It runs on the clip
+    being played: t seconds → ``t · fps`` frames, wrapped by ``length`` frames when
+    ``loop``.
+    """
+
+    name: str
+    groups: np.ndarray = field(default_factory=lambda: _i64((0,)))
+    fps: float = 30.0
+    length: float = 0.0
+    loop: bool = False
+    rotation: UvTrack = field(default_factory=lambda: UvTrack(values=_f64((0, 1))))
+    scale: UvTrack = field(default_factory=UvTrack)
+    translation: UvTrack = field(default_factory=UvTrack)
 
 
 Clip = SkeletalClip | FrameClip
@@ -274,6 +382,8 @@ class EditorData:
     triangle_projections: np.ndarray = field(default_factory=lambda: _i64((0,)))
     canvas_backgrounds: list[CanvasBackground] = field(default_factory=list)
     unknown_sections: list[RawSection] = field(default_factory=list)
+    #: Display colours of joints and points: (kind 1 joint / 2 point, index, RGBA).
+    object_colors: list[tuple[int, int, np.ndarray]] = field(default_factory=list)
 
 
 @dataclass
@@ -295,6 +405,8 @@ class SourceInfo:
 
     format: str = ""
     version: str = ""
+    #: The file's magic text where the format has several (MM3D: MISFIT3D, MM3D2020).
+    magic: str = ""
     path: Path | None = None
     sections: list[SectionInfo] = field(default_factory=list)
     #: Element counts as the source's section headers state them.
@@ -319,6 +431,9 @@ class Scene:
     point_influences: Influences = field(default_factory=lambda: Influences.empty(0))
     skeletal_clips: list[SkeletalClip] = field(default_factory=list)
     frame_clips: list[FrameClip] = field(default_factory=list)
+    uv_animations: list[UvAnimation] = field(default_factory=list)
+    #: (T, 3, 4) RGBA colour of every triangle corner, ``None`` when the source has none.
+    corner_colors: np.ndarray | None = None
     #: Ordered key/value pairs; keys may repeat.
     metadata: list[tuple[str, str]] = field(default_factory=list)
     editor: EditorData = field(default_factory=EditorData)
@@ -394,12 +509,17 @@ def scaled(scene: Scene, factor: float) -> Scene:
         joint.translation = joint.translation * f
     for point in out.points:
         point.position = point.position * f
+    frame_clips = list(out.frame_clips)
     for clip in out.skeletal_clips:
         for keys in clip.keys.values():
             keys.translation.values = keys.translation.values * f
-    for fclip in out.frame_clips:
+        if clip.morph is not None:
+            frame_clips.append(clip.morph)
+    for fclip in frame_clips:
         fclip.positions = (fclip.positions.astype(np.float64) * f).astype(np.float32)
         fclip.point_positions = fclip.point_positions * f
+        for keys in (fclip.point_keys or {}).values():
+            keys.translation.values = keys.translation.values * f
     for proj in out.editor.projections:
         proj.position = proj.position * f
         proj.up = proj.up * f

@@ -212,9 +212,13 @@ def test_errors_name_file_section_and_offset(tmp_path: Path) -> None:
     assert str(err).startswith(f"{path}, section vertices, offset 34: ")
 
 
-def test_mm3d2020_magic() -> None:
-    err = fails(build(TRI_VERTS, magic=b"MM3D2020"), UnsupportedVersionError)
-    assert "MM3D2020 (the fork's newer format) is not supported yet" in str(err)
+@pytest.mark.parametrize("version", [(1, 7), (2, 2), (3, 0), (0, 1)])
+def test_mm3d2020_unknown_version(version: tuple[int, int]) -> None:
+    # The MM3D2020 magic exists only as 2.0 and 2.1; its writer rejects the rest.
+    err = fails(build(TRI_VERTS, magic=b"MM3D2020", version=version),
+                UnsupportedVersionError)
+    assert f"MM3D2020 version {version[0]}.{version[1]}" in str(err)
+    assert (err.section, err.offset) == ("header", 8)
 
 
 @pytest.mark.parametrize("major", [0, 2, 255])

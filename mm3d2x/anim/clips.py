@@ -30,16 +30,21 @@ def clip_fps(clip: Clip, report: Report | None = None) -> float:
 
 
 def clip_duration(clip: Clip, report: Report | None = None) -> float:
-    """``T = frame_count / fps`` seconds."""
-    return max(int(clip.frame_count), 0) / clip_fps(clip, report)
+    """``T = length / fps`` seconds (the length defaults to the frame count)."""
+    length = getattr(clip, "length", None)
+    frames = max(int(clip.frame_count), 0) if length is None else max(float(length), 0.0)
+    return frames / clip_fps(clip, report)
 
 
 def _mm3d_minor_version(scene: Scene) -> int | None:
+    """Minor version of an MM3D 1.x source (the versions without stored loop bits)."""
     if scene.source.format.lower() != "mm3d":
         return None
     parts = str(scene.source.version).strip().split(".")
     try:
-        return int(parts[1]) if len(parts) > 1 else None
+        if len(parts) < 2 or int(parts[0]) != 1:
+            return None
+        return int(parts[1])
     except ValueError:
         return None
 
@@ -88,7 +93,8 @@ def animated_joints(scene: Scene) -> np.ndarray:
     found: set[int] = set()
     for clip in scene.skeletal_clips:
         for j, keys in clip.keys.items():
-            if 0 <= int(j) < count and (len(keys.rotation) or len(keys.translation)):
+            if 0 <= int(j) < count and (len(keys.rotation) or len(keys.translation)
+                                        or len(keys.scale)):
                 found.add(int(j))
     return np.array(sorted(found), dtype=np.int64)
 

@@ -69,3 +69,56 @@ def frame_point_matrices(scene: Scene, clip: FrameClip, frame: int) -> np.ndarra
     out = rest.copy()
     out[:stored] = euler_matrix4(rot[frame, :stored], pos[frame, :stored])
     return out
+
+
+def per_key_frame_positions(scene: Scene, clip: FrameClip, times: np.ndarray, *,
+                            legacy_loop: bool = True) -> np.ndarray:
+    """(n, V, 3) vertices of a :attr:`~mm3d2x.scene.Playback.PER_KEY` frame clip at
+    each time (seconds): every vertex blended between its own keys (MM3D2020 §8)."""
+    from .keyed import DenseTracks, clip_length, evaluate_dense, frame_times_of, playback_frames
+
+    base = np.asarray(scene.positions, dtype=np.float64).reshape(-1, 3)
+    t = np.asarray(times, dtype=np.float64).reshape(-1)
+    count = int(clip.frame_count)
+    stored = np.asarray(clip.positions)
+    if count <= 0 or stored.shape[:2] != (count, base.shape[0]):
+        return np.broadcast_to(base, (t.size,) + base.shape).copy()
+    wrap = effective_loop(scene, clip, legacy_loop=legacy_loop)
+    length = clip_length(clip.length, count)
+    modes = (np.full(stored.shape[:2], 3, np.int8) if clip.key_modes is None
+             else np.asarray(clip.key_modes, dtype=np.int8))
+    dense = DenseTracks(frame_times_of(clip.frame_times, count),
+                        stored.astype(np.float64), modes, base)
+    return evaluate_dense(dense, playback_frames(t, clip_fps(clip), length, wrap), length,
+                          wrap)
+
+
+def per_key_point_matrices(scene: Scene, clip: FrameClip, t: float, *,
+                           legacy_loop: bool = True) -> np.ndarray:
+    """(P, 4, 4) absolute point transforms of a per-key frame clip at ``t`` seconds,
+    from the points' keys (channels without keys keep the point's own values)."""
+    from .keyed import clip_length, dense_from_tracks, evaluate_dense, frame_times_of
+    from .keyed import playback_frames
+    from .rotations import compose_matrix
+
+    if not clip.point_keys or not scene.points:
+        f = frame_index(scene, clip, t, legacy_loop=legacy_loop)
+        return rest_point_matrices(scene) if f is None else frame_point_matrices(scene, clip, f)
+    count = int(clip.frame_count)
+    wrap = effective_loop(scene, clip, legacy_loop=legacy_loop)
+    length = clip_length(clip.length, count)
+    tf = playback_frames(np.array([t]), clip_fps(clip), length, wrap)
+    from ..scene import JointKeys
+
+    keys = [clip.point_keys.get(i, JointKeys()) for i in range(len(scene.points))]
+    rests = {
+        "rotation": np.array([p.rotation for p in scene.points], np.float64),
+        "translation": np.array([p.position for p in scene.points], np.float64),
+        "scale": np.array([p.scale for p in scene.points], np.float64),
+    }
+    out = {}
+    for kind, rest in rests.items():
+        dense = dense_from_tracks([getattr(k, kind) for k in keys], count, rest)
+        dense.times = frame_times_of(clip.frame_times, count)
+        out[kind] = evaluate_dense(dense, tf, length, wrap, rotation=kind == "rotation")[0]
+    return compose_matrix(out["translation"], out["rotation"], out["scale"])

@@ -10,8 +10,15 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..scene import Scene, SkeletalClip
+from ..scene import Playback, Scene, SkeletalClip
 from .clips import clip_fps, effective_loop, snap_frames, wrap_skeletal_frames
+from .keyed import (
+    clip_length,
+    dense_from_tracks,
+    evaluate_dense,
+    frame_times_of,
+    playback_frames,
+)
 from .rotations import (
     compose_matrix,
     euler_to_matrix,
@@ -19,16 +26,19 @@ from .rotations import (
     quat_multiply,
     quat_nlerp,
 )
-from .skeleton import compose_hierarchy, joint_parents
+from .skeleton import compose_hierarchy, joint_parents, rest_local_matrices, rest_scales
 
 
 @dataclass
 class LocalPose:
     """Local joint transforms at n times: ``translations`` (n, J, 3), ``rotations``
-    (n, J, 4) quaternions (x, y, z, w); rest · key composed (spec 5.4)."""
+    (n, J, 4) quaternions (x, y, z, w), ``scales`` (n, J, 3) or ``None`` for 1; rest ·
+    key composed (spec 5.4). Exact as TRS unless a joint's rest scale is non-uniform
+    and it turns (then :func:`skeletal_world_matrices` is the reference)."""
 
     translations: np.ndarray
     rotations: np.ndarray
+    scales: np.ndarray | None = None
 
 
 @dataclass
@@ -145,10 +155,46 @@ def rest_local_trs(scene: Scene) -> tuple[np.ndarray, np.ndarray]:
     return trans, euler_to_quat(rot)
 
 
+def per_key_deltas(
+    scene: Scene, clip: SkeletalClip, times: np.ndarray, *, legacy_loop: bool = True
+) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+    """Key translations, quaternions and scales (``None``: no scale keys) of a
+    :attr:`~mm3d2x.scene.Playback.PER_KEY` clip at each time (seconds)."""
+    times = np.asarray(times, dtype=np.float64).reshape(-1)
+    n, count = times.shape[0], len(scene.joints)
+    tk = np.zeros((n, count, 3))
+    qk = np.zeros((n, count, 4))
+    qk[..., 3] = 1.0
+    frame_count = int(clip.frame_count)
+    joints = [j for j in sorted(int(k) for k in clip.keys) if 0 <= j < count]
+    has_scale = any(len(clip.keys[j].scale) for j in joints)
+    sk = np.ones((n, count, 3)) if has_scale else None
+    if frame_count <= 0 or not joints or n == 0:
+        return tk, qk, sk
+    loop = effective_loop(scene, clip, legacy_loop=legacy_loop)
+    length = clip_length(clip.length, frame_count)
+    t = playback_frames(times, clip_fps(clip), length, loop)
+    frame_times = frame_times_of(clip.frame_times, frame_count)
+    cols = np.array(joints, dtype=np.int64)
+    channels: list[tuple[str, np.ndarray | None, float]] = [
+        ("translation", tk, 0.0), ("rotation", qk, 0.0), ("scale", sk, 1.0)]
+    for kind, target, rest in channels:
+        if target is None:
+            continue
+        dense = dense_from_tracks([getattr(clip.keys[j], kind) for j in joints],
+                                  frame_count, np.full((len(joints), 3), rest))
+        dense.times = frame_times
+        target[:, cols] = evaluate_dense(dense, t, length, loop, rotation=kind == "rotation")
+    return tk, qk, sk
+
+
 def key_deltas(
     scene: Scene, clip: SkeletalClip, times: np.ndarray, *, legacy_loop: bool = True
 ) -> tuple[np.ndarray, np.ndarray]:
     """(n, J, 3) key translations and (n, J, 4) key quaternions (identity = no delta)."""
+    if clip.playback is Playback.PER_KEY:
+        tk, qk, _ = per_key_deltas(scene, clip, times, legacy_loop=legacy_loop)
+        return tk, qk
     times = np.asarray(times, dtype=np.float64).reshape(-1)
     n, count = times.shape[0], len(scene.joints)
     tk = np.zeros((n, count, 3))
@@ -173,24 +219,42 @@ def skeletal_local_pose(
 ) -> LocalPose:
     """Local TRS of every joint at each time (seconds). Past the end of a
     non-looping clip the last pose holds."""
-    tk, qk = key_deltas(scene, clip, times, legacy_loop=legacy_loop)
+    sk: np.ndarray | None = None
+    if clip.playback is Playback.PER_KEY:
+        tk, qk, sk = per_key_deltas(scene, clip, times, legacy_loop=legacy_loop)
+    else:
+        tk, qk = key_deltas(scene, clip, times, legacy_loop=legacy_loop)
     t_rest, q_rest = rest_local_trs(scene)
     if not scene.joints:
         return LocalPose(tk, qk)
     r_rest = euler_to_matrix(np.array([j.rotation for j in scene.joints], dtype=np.float64))
+    s_rest = rest_scales(scene)
+    if s_rest is not None:
+        tk = tk * s_rest[None]
+        sk = s_rest[None] * (1.0 if sk is None else sk)
     translations = t_rest[None] + np.einsum("jab,njb->nja", r_rest, tk)
     rotations = quat_multiply(q_rest[None], qk)
-    return LocalPose(translations=translations, rotations=rotations)
+    return LocalPose(translations=translations, rotations=rotations, scales=sk)
 
 
 def local_to_world(scene: Scene, pose: LocalPose) -> np.ndarray:
     """(n, J, 4, 4) model-space transforms from local TRS (topological order)."""
-    local = compose_matrix(pose.translations, pose.rotations)
+    local = compose_matrix(pose.translations, pose.rotations, pose.scales)
     return compose_hierarchy(joint_parents(scene), local)
 
 
 def skeletal_world_matrices(
     scene: Scene, clip: SkeletalClip, times: np.ndarray, *, legacy_loop: bool = True
 ) -> np.ndarray:
-    """(n, J, 4, 4) model-space joint transforms at each time."""
-    return local_to_world(scene, skeletal_local_pose(scene, clip, times, legacy_loop=legacy_loop))
+    """(n, J, 4, 4) model-space joint transforms at each time:
+    ``world = parent world · rest local · key`` (spec 5.4; MM3D2020 §9)."""
+    if rest_scales(scene) is None:
+        return local_to_world(scene, skeletal_local_pose(scene, clip, times,
+                                                         legacy_loop=legacy_loop))
+    # A rest scale: rest · key as matrices (T·R·S with a non-uniform S is not TRS).
+    if clip.playback is Playback.PER_KEY:
+        tk, qk, sk = per_key_deltas(scene, clip, times, legacy_loop=legacy_loop)
+    else:
+        (tk, qk), sk = key_deltas(scene, clip, times, legacy_loop=legacy_loop), None
+    local = rest_local_matrices(scene)[None] @ compose_matrix(tk, qk, sk)
+    return compose_hierarchy(joint_parents(scene), local)

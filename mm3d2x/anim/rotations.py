@@ -180,9 +180,26 @@ def rigid_matrix(rotation: np.ndarray, translation: np.ndarray) -> np.ndarray:
     return m
 
 
-def compose_matrix(translation: np.ndarray, rotation: np.ndarray) -> np.ndarray:
-    """(..., 3) translation and (..., 4) quaternion → (..., 4, 4) ``[R | t]``."""
-    return rigid_matrix(quat_to_matrix(rotation), translation)
+def compose_matrix(translation: np.ndarray, rotation: np.ndarray,
+                   scale: np.ndarray | None = None) -> np.ndarray:
+    """(..., 3) translation, (..., 4) quaternion and optional (..., 3) scale →
+    (..., 4, 4) ``T · R · S``."""
+    m = rigid_matrix(quat_to_matrix(rotation), translation)
+    if scale is not None:
+        m[..., :3, :3] = m[..., :3, :3] * _as_f64(scale)[..., None, :]
+    return m
+
+
+def affine_inverse(matrices: np.ndarray) -> np.ndarray:
+    """Inverse of (..., 4, 4) affine matrices (rigid ones exactly as :func:`rigid_inverse`)."""
+    m = _as_f64(matrices)
+    if m.size == 0:
+        return m.copy()
+    basis = m[..., :3, :3]
+    gram = np.swapaxes(basis, -1, -2) @ basis
+    if np.allclose(gram, np.eye(3), rtol=0.0, atol=1e-12):
+        return rigid_inverse(m)
+    return np.linalg.inv(m)
 
 
 def euler_matrix4(rotation: np.ndarray, translation: np.ndarray) -> np.ndarray:

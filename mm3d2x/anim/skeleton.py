@@ -98,13 +98,24 @@ def joint_order(scene: Scene, report: Report | None = None) -> np.ndarray:
     return np.argsort(joint_depths(parents), kind="stable").astype(np.int64)
 
 
+def rest_scales(scene: Scene) -> np.ndarray | None:
+    """(J, 3) rest scales of the joints, ``None`` when every one is 1."""
+    scales = np.array([getattr(j, "scale", np.ones(3)) for j in scene.joints],
+                      dtype=np.float64).reshape(-1, 3)
+    return None if bool((scales == 1.0).all()) else scales
+
+
 def rest_local_matrices(scene: Scene) -> np.ndarray:
-    """(J, 4, 4) ``[R(rotation) | translation]`` of every joint."""
+    """(J, 4, 4) ``T(translation) · R(rotation) · S(scale)`` of every joint."""
     if not scene.joints:
         return np.zeros((0, 4, 4), dtype=np.float64)
     rot = np.array([j.rotation for j in scene.joints], dtype=np.float64).reshape(-1, 3)
     trans = np.array([j.translation for j in scene.joints], dtype=np.float64).reshape(-1, 3)
-    return euler_matrix4(rot, trans)
+    m = euler_matrix4(rot, trans)
+    scales = rest_scales(scene)
+    if scales is not None:
+        m[:, :3, :3] = m[:, :3, :3] * scales[:, None, :]
+    return m
 
 
 def compose_hierarchy(parents: np.ndarray, local: np.ndarray) -> np.ndarray:

@@ -6,7 +6,12 @@ import numpy as np
 
 from ..report import Report
 from ..scene import Influences, Scene
-from .rotations import euler_matrix4, euler_to_matrix, matrix_to_euler, rigid_inverse
+from .rotations import (
+    affine_inverse,
+    euler_matrix4,
+    euler_to_matrix,
+    matrix_to_euler,
+)
 from .skeleton import rest_world_matrices
 
 #: Influence weights at or below this are ignored when skinning vertices.
@@ -33,7 +38,7 @@ def effective_weights(influences: Influences) -> tuple[np.ndarray, np.ndarray]:
 
 def skinning_matrices(scene: Scene, world: np.ndarray) -> np.ndarray:
     """(..., J, 4, 4) ``world · rest_world⁻¹``."""
-    inv_bind = rigid_inverse(rest_world_matrices(scene))
+    inv_bind = affine_inverse(rest_world_matrices(scene))
     return np.asarray(world, dtype=np.float64) @ inv_bind
 
 
@@ -52,13 +57,16 @@ def _blend_slots(mats: np.ndarray, joints: np.ndarray, weights: np.ndarray) -> n
     return acc
 
 
-def skin_positions(scene: Scene, world: np.ndarray) -> np.ndarray:
-    """Linear-blend skinned vertex positions: (J,4,4) → (V,3), (n,J,4,4) → (n,V,3)."""
+def skin_positions(scene: Scene, world: np.ndarray, positions: np.ndarray | None = None
+                   ) -> np.ndarray:
+    """Linear-blend skinned vertex positions: (J,4,4) → (V,3), (n,J,4,4) → (n,V,3).
+    ``positions``: the (V, 3) vertices to skin (default: the rest mesh)."""
     world = np.asarray(world, dtype=np.float64)
     single = world.ndim == 3
     if single:
         world = world[None]
-    rest = np.asarray(scene.positions, dtype=np.float64).reshape(-1, 3)
+    source = scene.positions if positions is None else positions
+    rest = np.asarray(source, dtype=np.float64).reshape(-1, 3)
     n, v_count, j_count = world.shape[0], rest.shape[0], world.shape[1]
     out = np.broadcast_to(rest, (n, v_count, 3)).copy()
     if v_count == 0 or j_count == 0 or len(scene.vertex_influences) != v_count:
@@ -119,22 +127,29 @@ def rest_point_matrices(scene: Scene) -> np.ndarray:
         return np.zeros((0, 4, 4), dtype=np.float64)
     rot = np.array([p.rotation for p in scene.points], dtype=np.float64).reshape(-1, 3)
     pos = np.array([p.position for p in scene.points], dtype=np.float64).reshape(-1, 3)
-    return euler_matrix4(rot, pos)
+    m = euler_matrix4(rot, pos)
+    scl = np.array([getattr(p, "scale", np.ones(3)) for p in scene.points],
+                   dtype=np.float64).reshape(-1, 3)
+    if not bool((scl == 1.0).all()):
+        m[:, :3, :3] = m[:, :3, :3] * scl[:, None, :]
+    return m
 
 
-def pose_points(scene: Scene, world: np.ndarray, report: Report | None = None) -> np.ndarray:
+def pose_points(scene: Scene, world: np.ndarray, report: Report | None = None, *,
+                base: np.ndarray | None = None) -> np.ndarray:
     """(P, 4, 4) or (n, P, 4, 4) model-space point transforms under a skeletal pose.
 
     One influence: rigid, ``S_j · P``. Several: translations averaged by weight and
     each rotation axis blended and normalised, then passed through Euler angles as the
     program does (a warning: no exact node equivalent). Σw ≤ 0: the program moves
-    the point to the origin; here it keeps its rest pose (a warning).
+    the point to the origin; here it keeps its rest pose (a warning). ``base``: the
+    (P, 4, 4) point transforms to skin (default: the rest pose).
     """
     world = np.asarray(world, dtype=np.float64)
     single = world.ndim == 3
     if single:
         world = world[None]
-    rest = rest_point_matrices(scene)
+    rest = rest_point_matrices(scene) if base is None else np.asarray(base, np.float64)
     n, j_count = world.shape[0], world.shape[1]
     out = np.broadcast_to(rest, (n,) + rest.shape).copy()
     if rest.shape[0] == 0 or j_count == 0 or len(scene.point_influences) != rest.shape[0]:

@@ -102,9 +102,10 @@ def read_texture_paths(ctx: ReadContext, entry: Entry) -> list[str]:
     return paths
 
 
-def read_materials(ctx: ReadContext, entry: Entry, texture_count: int
-                   ) -> tuple[list[Material], np.ndarray]:
-    """Materials and the texture index each stores."""
+def read_materials(ctx: ReadContext, entry: Entry, texture_count: int, *,
+                   additive_bit: bool = False) -> tuple[list[Material], np.ndarray]:
+    """Materials and the texture index each stores. ``additive_bit``: flag 0x100 means
+    additive blending (MM3D2020 2.1)."""
     materials = []
     stored_indices = []
     for el in Elements(ctx, entry):
@@ -125,6 +126,7 @@ def read_materials(ctx: ReadContext, entry: Entry, texture_count: int
             shininess=float(values[16]),
             clamp_s=bool(flags & L.CLAMP_S_BIT),
             clamp_t=bool(flags & L.CLAMP_T_BIT),
+            additive=additive_bit and bool(flags & L.MATERIAL_ADDITIVE_BIT),
         )
         if kind == MaterialShading.TEXTURED:
             mat.shading = MaterialShading.TEXTURED
@@ -167,7 +169,8 @@ def read_projection_triangles(ctx: ReadContext, entry: Entry, projection_count: 
     return out
 
 
-def read_canvas_backgrounds(ctx: ReadContext, entry: Entry) -> list[CanvasBackground]:
+def read_canvas_backgrounds(ctx: ReadContext, entry: Entry, *, fork: bool = False
+                            ) -> list[CanvasBackground]:
     """Background images per view (a later one for a view replaces the earlier).
 
     The 1.3.13 writer dropped each path's last character and added a NUL while the
@@ -186,8 +189,9 @@ def read_canvas_backgrounds(ctx: ReadContext, entry: Entry) -> list[CanvasBackgr
         if surplus:
             tail = ctx.data[consumed_end : consumed_end + surplus]
             if tail.strip(b"\0") == b"":
+                writer = "the MM3D2020 writer's bug" if fork else "1.3.13 writer bug"
                 ctx.warn("background-path-cut", f"background {el.index} path {path!r} lost "
-                         "its last character (1.3.13 writer bug); resynchronised on the "
+                         f"its last character ({writer}); resynchronised on the "
                          "element size", path_at)
             else:
                 ctx.warn("element-size-larger", f"background {el.index} declares {surplus} "

@@ -65,13 +65,23 @@ def read_texcoords(ctx: ReadContext, entry: Entry | None, triangle_count: int) -
     return uvs
 
 
-def read_joints(ctx: ReadContext, entry: Entry) -> tuple[list[Joint], np.ndarray]:
-    """Joints with parents checked (byte-swap retry), and their flags."""
-    recs = read_records(ctx, entry, L.JOINT_DTYPE)
+def read_joints(ctx: ReadContext, entry: Entry, *, v2: bool = False, with_scale: bool = False
+                ) -> tuple[list[Joint], np.ndarray]:
+    """Joints with parents checked (byte-swap retry, 1.x only), and their flags.
+
+    ``v2``: an MM3D2020 file (record size by version, parents may follow their
+    children); ``with_scale``: 2.0 records, which end with the rest scale.
+    """
+    dtype = L.JOINT_2020_DTYPE if with_scale else L.JOINT_DTYPE
+    recs = read_records(ctx, entry, dtype, by_version=v2)
     rec = recs.array
     count = len(recs)
     parents = rec["parent"].astype(np.int64)
     too_big = parents >= count
+    if v2 and too_big.any():
+        i = _first_bad(too_big)
+        raise ctx.corrupt(f"joint {i} has parent {int(parents[i])} but there are only "
+                          f"{count} joints", recs.offset_of(i) + 42)
     if too_big.any():
         swapped = rec["parent"].astype("<i4").byteswap().astype(np.int64)
         fixable = too_big & (swapped >= -1) & (swapped < count)
@@ -92,15 +102,17 @@ def read_joints(ctx: ReadContext, entry: Entry) -> tuple[list[Joint], np.ndarray
         ctx.warn("joint-parent-self", "a joint is its own parent; kept as stored",
                  recs.offset_of(_first_bad(parents == index)) + 42)
     forward = parents > index
-    if forward.any():
+    if forward.any() and not v2:  # the fork reorders its hierarchy freely
         ctx.warn("joint-parent-forward", f"{int(forward.sum())} joints name a parent stored "
                  "after them (the program expects parents first); kept as stored",
                  recs.offset_of(_first_bad(forward)) + 42)
     rotations = rec["rotation"].astype(np.float64)
     translations = rec["translation"].astype(np.float64)
+    scales = rec["scale"].astype(np.float64) if with_scale else np.ones((count, 3))
     joints = [
         Joint(name=ctx.fixed_name(rec["name"][i], recs.offset_of(i) + 2, 39),
-              parent=int(parents[i]), rotation=rotations[i], translation=translations[i])
+              parent=int(parents[i]), rotation=rotations[i], translation=translations[i],
+              scale=scales[i])
         for i in range(count)
     ]
     return joints, rec["flags"].astype(np.int64)
@@ -121,26 +133,32 @@ def read_joint_vertices(ctx: ReadContext, entry: Entry, vertex_count: int,
     return vertex, joint
 
 
-def read_points(ctx: ReadContext, entry: Entry, joint_count: int
+def read_points(ctx: ReadContext, entry: Entry, joint_count: int, *, v2: bool = False,
+                with_scale: bool = False
                 ) -> tuple[list[Point], np.ndarray, np.ndarray, np.ndarray]:
     """Points, their flags, stored type fields and stored (deprecated) joint indices.
 
     A joint index past the joints (which the program answers by dropping the point and
-    shifting every later one) keeps the point, unattached, with a warning.
+    shifting every later one) keeps the point, unattached, with a warning. MM3D2020
+    files (``v2``) store -1 there and nothing reads it. ``with_scale`` as for joints.
     """
-    recs = read_records(ctx, entry, L.POINT_DTYPE)
+    dtype = L.POINT_2020_DTYPE if with_scale else L.POINT_DTYPE
+    recs = read_records(ctx, entry, dtype, by_version=v2)
     rec = recs.array
     joint_idx = rec["joint"].astype(np.int64)
     bad = joint_idx >= joint_count
-    if bad.any():
+    if bad.any() and v2:
+        joint_idx = np.where(bad, -1, joint_idx)
+    elif bad.any():
         ctx.warn("point-joint-out-of-range", f"{int(bad.sum())} points name joint indices "
                  f"past the {joint_count} joints; kept unattached",
                  recs.offset_of(_first_bad(bad)) + 46)
     rotations = rec["rotation"].astype(np.float64)
     positions = rec["position"].astype(np.float64)
+    scales = rec["scale"].astype(np.float64) if with_scale else np.ones((len(recs), 3))
     points = [
         Point(name=ctx.fixed_name(rec["name"][i], recs.offset_of(i) + 2, 39),
-              rotation=rotations[i], position=positions[i])
+              rotation=rotations[i], position=positions[i], scale=scales[i])
         for i in range(len(recs))
     ]
     return points, rec["flags"].astype(np.int64), rec["type"].astype(np.int64), joint_idx

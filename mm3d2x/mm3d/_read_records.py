@@ -43,11 +43,14 @@ def _strided(dtype: np.dtype, itemsize: int) -> np.dtype:
     })
 
 
-def read_records(ctx: ReadContext, entry: Entry, dtype: np.dtype) -> Records:
+def read_records(ctx: ReadContext, entry: Entry, dtype: np.dtype, *,
+                 by_version: bool = False) -> Records:
     """All records of a fixed-size section, vectorised.
 
     A declared element size larger than the record is a future extension (the extra
     bytes are skipped, with a warning); a smaller one cannot hold the record (error).
+    ``by_version``: the record size is the one the file's version lays out, whatever
+    the header declares (some MM3D2020 writers declared wrong sizes).
     """
     span = Span(ctx, entry.offset, entry.end)
     span.u16("section flags")
@@ -58,6 +61,10 @@ def read_records(ctx: ReadContext, entry: Entry, dtype: np.dtype) -> Records:
         size = span.u32("element size")
         if count == 0:
             return Records(np.zeros(0, dtype), np.zeros(0, np.int64))
+        if by_version and size != expected:
+            ctx.info("element-size-by-version", f"elements declare {size} bytes; this "
+                     f"version lays out {expected}, which is what is read", size_at)
+            size = expected
         if size < expected:
             raise ctx.corrupt(f"element size {size} is smaller than the {expected}-byte "
                               "record", size_at)

@@ -11,6 +11,15 @@ from ._read_stream import U32, ReadContext
 
 #: Newest minor version this reader was written against.
 KNOWN_MINOR = 7
+#: Newest MM3D2020 minor version (2.0 and 2.1 exist; the fork rejects later ones).
+KNOWN_MINOR_2020 = 1
+#: Sections an MM3D2020 file of each minor version stores, beyond the 1.x ones; the
+#: fork ignores the others (2.0 has no unified animations, 2.1 no legacy ones).
+SECTIONS_2020 = {
+    0: frozenset({L.TRIANGLE_COLORS}),
+    1: frozenset(L.SECTION_NAMES_2020),
+}
+LEGACY_ANIMATION_CODES = frozenset({L.SKELETAL_ANIMS, L.FRAME_ANIMS, L.FRAME_ANIM_POINTS})
 
 
 @dataclass(frozen=True)
@@ -46,10 +55,22 @@ class Table:
     major: int
     minor: int
     model_flags: int
+    #: ``MISFIT3D`` or ``MM3D2020``.
+    magic: str
     entries: list[Entry]
     #: First entry of every known code (the only one the reader uses).
     sections: dict[int, Entry]
     unknown: list[Entry]
+
+    @property
+    def v2(self) -> bool:
+        """An MM3D2020 file (2.0 or 2.1)."""
+        return self.magic == L.MAGIC_2020.decode()
+
+    @property
+    def v21(self) -> bool:
+        """An MM3D2020 2.1 file (unified animations, scale factors)."""
+        return self.v2 and self.minor >= 1
 
 
 def read_table(ctx: ReadContext) -> Table:
@@ -57,23 +78,28 @@ def read_table(ctx: ReadContext) -> Table:
     data = ctx.data
     size = len(data)
     ctx.section = "header"
-    if data[:8] != L.MAGIC[: min(8, size)] or size == 0:
-        if data[:8] == L.MAGIC_2020[: min(8, size)] and size >= 8:
-            raise UnsupportedVersionError(
-                "MM3D2020 (the fork's newer format) is not supported yet",
-                file=ctx.file, section="header", offset=0)
+    head = data[: min(8, size)]
+    if size == 0 or (head != L.MAGIC[: len(head)] and head != L.MAGIC_2020[: len(head)]):
         raise BadMagicError("not an MM3D file (bad magic)", file=ctx.file,
                             section="header", offset=0)
+    if size < 8 and head == L.MAGIC[: len(head)] and head != L.MAGIC_2020[: len(head)]:
+        raise ctx.truncated(f"the 12-byte header is cut off after {size} bytes", 0)
     if size < L.HEADER_SIZE:
         raise ctx.truncated(f"the 12-byte header is cut off after {size} bytes", 0)
+    magic = bytes(data[:8]).decode("ascii")
     major, minor, model_flags, count = data[8], data[9], data[10], data[11]
-    if major != 1:
+    if magic == L.MAGIC_2020.decode():
+        _check_version_2020(ctx, major, minor)
+    elif major != 1:
         raise UnsupportedVersionError(f"unsupported MM3D version {major}.{minor} "
                                       "(only major version 1 is known)",
                                       file=ctx.file, section="header", offset=8)
-    if minor > KNOWN_MINOR:
+    elif minor > KNOWN_MINOR:
         ctx.warn("version-newer", f"file version 1.{minor} is newer than 1.{KNOWN_MINOR}; "
                  "reading it as 1.7", 9)
+    known = dict(L.SECTION_NAMES)
+    if magic == L.MAGIC_2020.decode():
+        known.update({c: L.SECTION_NAMES_2020[c] for c in SECTIONS_2020[minor]})
     ctx.section = "offset table"
     table_end = L.HEADER_SIZE + L.TABLE_ENTRY_SIZE * count
     if table_end > size:
@@ -116,7 +142,7 @@ def read_table(ctx: ReadContext) -> Table:
     for e in entries:
         if e.code == L.END_OF_FILE:
             continue
-        if e.code not in L.SECTION_NAMES:
+        if e.code not in known:
             unknown.append(e)
             continue
         if e.code in sections:
@@ -127,7 +153,15 @@ def read_table(ctx: ReadContext) -> Table:
         if e.dirty and e.code not in L.KNOWN_UNREAD:
             ctx.warn("section-dirty", f"{e.name} section carries the 'dirty' flag "
                      f"(type 0x{e.type_word:04X}); read as usual", L.HEADER_SIZE + 6 * e.index)
-    return Table(major, minor, model_flags, entries, sections, unknown)
+    return Table(major, minor, model_flags, magic, entries, sections, unknown)
+
+
+def _check_version_2020(ctx: ReadContext, major: int, minor: int) -> None:
+    if major != 2 or minor > KNOWN_MINOR_2020:
+        raise UnsupportedVersionError(
+            f"unsupported MM3D2020 version {major}.{minor} (2.0 and 2.1 are known; "
+            "the program that writes this format rejects later ones too)",
+            file=ctx.file, section="header", offset=8)
 
 
 def raw_sections(ctx: ReadContext, table: Table) -> list[RawSection]:
@@ -143,10 +177,11 @@ def section_infos(ctx: ReadContext, table: Table) -> list[SectionInfo]:
     """Every table entry with the counts its header states, for ``mm3d2x info``."""
     data = ctx.data
     infos = []
+    known_codes = set(table.sections) | set(L.SECTION_NAMES)
     for e in table.entries:
         info = SectionInfo(name=e.name, type_word=e.type_word, code=e.code,
                            offset=e.offset, size=e.end - e.offset)
-        if e.code != L.END_OF_FILE and e.code in L.SECTION_NAMES:
+        if e.code != L.END_OF_FILE and e.code in known_codes:
             if e.offset + 6 <= e.end:
                 info.count = U32.unpack_from(data, e.offset + 2)[0]
             if e.uniform and e.offset + 10 <= e.end:

@@ -40,6 +40,13 @@ WEIGHTED_INFLUENCES = 0x0146
 TEXTURE_PROJECTIONS = 0x0168
 TEXTURE_COORDINATES = 0x0121
 END_OF_FILE = 0x3FFF
+# Sections of MM3D2020 only (read only from files of that magic).
+TRIANGLE_COLORS = 0x0029
+SCALE_FACTORS = 0x0180
+OBJECT_COLORS = 0x0181
+ANIMATIONS = 0x0342
+UTILITIES = 0x0352
+UV_ANIMATIONS = 0x0354
 
 SECTION_NAMES: dict[int, str] = {
     META: "meta",
@@ -65,6 +72,16 @@ SECTION_NAMES: dict[int, str] = {
     TEXTURE_PROJECTIONS: "texture projections",
     TEXTURE_COORDINATES: "texture coordinates",
     END_OF_FILE: "end of file",
+}
+
+#: Names of the MM3D2020-only sections (unknown, so kept raw, in MISFIT3D files).
+SECTION_NAMES_2020: dict[int, str] = {
+    TRIANGLE_COLORS: "triangle colors",
+    SCALE_FACTORS: "scale factors",
+    OBJECT_COLORS: "object colors",
+    ANIMATIONS: "animations",
+    UTILITIES: "utilities",
+    UV_ANIMATIONS: "uv animations",
 }
 
 #: Codes the reference program knows but never reads: neither decoded nor preserved.
@@ -141,6 +158,43 @@ PROJECTION_DTYPE = np.dtype(
 KEYFRAME_DTYPE = np.dtype(
     [("joint", "<u4"), ("kind", "u1"), ("value", "<f4", (3,))]
 )
+#: MM3D2020 2.0 joints and points: the 1.x record, then the rest scale.
+JOINT_2020_DTYPE = np.dtype(
+    [
+        ("flags", "<u2"),
+        ("name", "S40"),
+        ("parent", "<i4"),
+        ("rotation", "<f4", (3,)),
+        ("translation", "<f4", (3,)),
+        ("scale", "<f4", (3,)),
+    ]
+)
+POINT_2020_DTYPE = np.dtype(
+    [
+        ("flags", "<u2"),
+        ("name", "S40"),
+        ("type", "<i4"),
+        ("joint", "<i4"),
+        ("rotation", "<f4", (3,)),
+        ("position", "<f4", (3,)),
+        ("scale", "<f4", (3,)),
+    ]
+)
+SCALE_FACTOR_DTYPE = np.dtype([("object", "<u2"), ("index", "<u2"), ("scale", "<f4", (3,))])
+OBJECT_COLOR_DTYPE = np.dtype([("object", "<u2"), ("index", "<u2"), ("rgba", "<f4", (4,))])
+TRIANGLE_COLOR_DTYPE = np.dtype([("triangle", "<u4"), ("rgba", "<f4", (3, 4))])
+#: MM3D2020 2.1 object keyframe: [mode, 0, kind, words], object, frame, 3 floats.
+KEY_2021_DTYPE = np.dtype(
+    [
+        ("mode", "u1"),
+        ("zero", "u1"),
+        ("kind", "u1"),
+        ("words", "u1"),
+        ("object", "<u2"),
+        ("frame", "<u2"),
+        ("value", "<f4", (3,)),
+    ]
+)
 FRAME_POINT_DTYPE = np.dtype([("rotation", "<f4", (3,)), ("position", "<f4", (3,))])
 
 # Influence object types as stored.
@@ -173,8 +227,35 @@ assert TRIANGLE_NORMAL_DTYPE.itemsize == 42 and TEXCOORD_DTYPE.itemsize == 30
 assert JOINT_DTYPE.itemsize == 70 and POINT_DTYPE.itemsize == 74
 assert INFLUENCE_DTYPE.itemsize == 11 and PROJECTION_DTYPE.itemsize == 98
 assert KEYFRAME_DTYPE.itemsize == 17 and SMOOTH_ANGLE_DTYPE.itemsize == 5
+assert JOINT_2020_DTYPE.itemsize == 82 and POINT_2020_DTYPE.itemsize == 86
+assert SCALE_FACTOR_DTYPE.itemsize == 16 and OBJECT_COLOR_DTYPE.itemsize == 20
+assert TRIANGLE_COLOR_DTYPE.itemsize == 52 and KEY_2021_DTYPE.itemsize == 20
+
+# MM3D2020 object types (keys, scale factors, object colours) and key kinds.
+OBJECT_JOINT = 1
+OBJECT_POINT_2020 = 2
+KIND_2021_TRANSLATE = 1
+KIND_2021_ROTATE = 2
+KIND_2021_SCALE = 4
+# MM3D2020 2.1 animation flags: type in bits 0-2, wrap in bit 3.
+ANIM_TYPE_MASK = 0x07
+ANIM_TYPE_SKELETAL = 1
+ANIM_TYPE_FRAME = 2
+ANIM_TYPE_COMPLEX = 3
+ANIM_WRAP_BIT = 0x08
+ANIM_HAS_VERTICES = 0x01
+ANIM_HAS_JOINTS = 0x02
+ANIM_HAS_POINTS = 0x04
+# Interpolation modes as stored.
+MODE_NONE = 0
+MODE_COPY = 1
+MODE_STEP = 2
+MODE_LINEAR = 3
+# Materials: additive blending (MM3D2020 2.1).
+MATERIAL_ADDITIVE_BIT = 0x0100
 
 
 def section_name(code: int) -> str:
     """Human name of a section code (``0x2001`` style for unknown ones)."""
-    return SECTION_NAMES.get(code & CODE_MASK, f"0x{code & CODE_MASK:04X}")
+    code &= CODE_MASK
+    return SECTION_NAMES.get(code) or SECTION_NAMES_2020.get(code) or f"0x{code:04X}"

@@ -17,7 +17,20 @@ from ..report import CorruptDataError, InputError, MM3DError, Report
 from ..scene import EditorData, Influences, Scene, SourceInfo, Texture
 from ..textures import resolve_texture
 from . import layout as L
+from ._read_2020 import (
+    apply_scale_factors,
+    read_object_colors,
+    read_triangle_colors,
+    read_utilities,
+    read_uv_animations,
+)
 from ._read_anims import read_frame_clips, read_frame_points, read_skeletal
+from ._read_anims_2020 import (
+    read_animations_2021,
+    read_frame_clips_2020,
+    read_frame_points_2020,
+    read_skeletal_2020,
+)
 from ._read_elements import (
     read_canvas_backgrounds,
     read_groups,
@@ -41,6 +54,7 @@ from ._read_influences import from_joint_vertices, from_weighted
 from ._read_records import read_records
 from ._read_stream import ReadContext
 from ._read_table import (
+    LEGACY_ANIMATION_CODES,
     Entry,
     Table,
     declared_counts,
@@ -59,7 +73,8 @@ def read_mm3d(
     texture_dirs: Sequence[Path] = (),
     report: Report | None = None,
 ) -> Scene:
-    """Decode an MM3D file (format 1.x, ``MISFIT3D`` magic) into a scene.
+    """Decode an MM3D file into a scene: format 1.x (``MISFIT3D`` magic) or the fork's
+    2.0 / 2.1 (``MM3D2020`` magic).
 
     ``source`` is a path or the file's bytes. Textures are resolved against
     ``base_dir`` (default: the file's folder) and then ``texture_dirs``; missing ones
@@ -107,8 +122,9 @@ def _decode(ctx: ReadContext, base_dir: Path | None, texture_dirs: Sequence[Path
     editor = EditorData(model_flags=table.model_flags)
     scene.editor = editor
     scene.source = SourceInfo(format="mm3d", version=f"{table.major}.{table.minor}",
-                              sections=section_infos(ctx, table),
+                              magic=table.magic, sections=section_infos(ctx, table),
                               declared_counts=declared_counts(ctx, table))
+    v2, v20 = table.v2, table.v2 and not table.v21
 
     def at(code: int) -> Entry | None:
         entry = sec.get(code)
@@ -133,17 +149,23 @@ def _decode(ctx: ReadContext, base_dir: Path | None, texture_dirs: Sequence[Path
                                    e.offset)
     if e := at(L.MATERIALS):
         scene.materials, editor.material_texture_indices = read_materials(
-            ctx, e, len(scene.textures))
+            ctx, e, len(scene.textures), additive_bit=table.v21)
     if stored_groups:
         ctx.section = L.section_name(L.GROUPS)
         resolve_group_materials(ctx, stored_groups, len(scene.materials))
     ctx.section = L.section_name(L.TEXTURE_COORDINATES)
     scene.uvs = read_texcoords(ctx, at(L.TEXTURE_COORDINATES), scene.triangle_count)
     if e := at(L.CANVAS_BACKGROUNDS):
-        editor.canvas_backgrounds = read_canvas_backgrounds(ctx, e)
+        editor.canvas_backgrounds = read_canvas_backgrounds(ctx, e, fork=v2)
     if e := at(L.JOINTS):
-        scene.joints, editor.joint_flags = read_joints(ctx, e)
-    _read_points(ctx, scene, at(L.POINTS))
+        scene.joints, editor.joint_flags = read_joints(ctx, e, v2=v2, with_scale=v20)
+    if e := at(L.POINTS):
+        scene.points, editor.point_flags, editor.point_types, editor.point_joint_indices = \
+            read_points(ctx, e, len(scene.joints), v2=v2, with_scale=v20)
+    if v20:
+        _refuse_prototype(ctx, editor, sec)
+    if e := at(L.SCALE_FACTORS):
+        apply_scale_factors(ctx, e, scene.joints, scene.points)
     if e := at(L.SMOOTHNESS_ANGLES):
         angles = read_smooth_angles(ctx, e, len(scene.groups))
         for group, angle in zip(scene.groups, angles, strict=True):
@@ -155,12 +177,15 @@ def _decode(ctx: ReadContext, base_dir: Path | None, texture_dirs: Sequence[Path
     if e := at(L.PROJECTION_TRIANGLES):
         editor.triangle_projections = read_projection_triangles(
             ctx, e, len(editor.projections), scene.triangle_count)
-    if e := at(L.SKELETAL_ANIMS):
-        scene.skeletal_clips = read_skeletal(ctx, e, len(scene.joints))
-    if e := at(L.FRAME_ANIMS):
-        scene.frame_clips = read_frame_clips(ctx, e, scene.vertex_count, scene.points)
-    if e := at(L.FRAME_ANIM_POINTS):
-        read_frame_points(ctx, e, scene.frame_clips, len(scene.points))
+    if v2:
+        _read_2020_sections(ctx, scene, table)
+    else:
+        if e := at(L.SKELETAL_ANIMS):
+            scene.skeletal_clips = read_skeletal(ctx, e, len(scene.joints))
+        if e := at(L.FRAME_ANIMS):
+            scene.frame_clips = read_frame_clips(ctx, e, scene.vertex_count, scene.points)
+        if e := at(L.FRAME_ANIM_POINTS):
+            read_frame_points(ctx, e, scene.frame_clips, len(scene.points))
     ctx.section = None
     editor.unknown_sections = raw_sections(ctx, table)
     _note_unknown(ctx, table)
@@ -193,12 +218,57 @@ def _warn_shared_triangles(ctx: ReadContext, scene: Scene) -> None:
                  "group; each group draws them", None)
 
 
-def _read_points(ctx: ReadContext, scene: Scene, entry: Entry | None) -> None:
-    editor = scene.editor
-    if entry is None:
-        return
-    scene.points, editor.point_flags, editor.point_types, editor.point_joint_indices = \
-        read_points(ctx, entry, len(scene.joints))
+#: Joint and point flag of the 2020-04 development builds: "scale bytes follow".
+_PROTOTYPE_SCALE_FLAG = 0x0010
+
+
+def _refuse_prototype(ctx: ReadContext, editor: EditorData, sec: dict[int, Entry]) -> None:
+    for code, flags in ((L.JOINTS, editor.joint_flags), (L.POINTS, editor.point_flags)):
+        if flags.size and bool((flags & _PROTOTYPE_SCALE_FLAG).any()):
+            ctx.section = sec[code].name
+            raise ctx.corrupt("flag 0x0010 is set: a development version of MM3D2020 2.0 "
+                              "(2020-03/04) that no released program reads", sec[code].offset)
+
+
+def _read_2020_sections(ctx: ReadContext, scene: Scene, table: Table) -> None:
+    """Animations, colours and utilities of an MM3D2020 file (by its minor version)."""
+    sec = table.sections
+
+    def at(code: int) -> Entry | None:
+        entry = sec.get(code)
+        if entry is not None:
+            ctx.section = entry.name
+        return entry
+
+    base = np.asarray(scene.positions, dtype=np.float64)
+    if table.v21:
+        for code in sorted(LEGACY_ANIMATION_CODES & set(sec)):
+            ctx.section = sec[code].name
+            ctx.warn("section-ignored", f"{sec[code].name} section in a 2.1 file; ignored, "
+                     "as the program does (2.1 keeps animations in one section)",
+                     sec[code].offset)
+        if e := at(L.ANIMATIONS):
+            scene.skeletal_clips, scene.frame_clips = read_animations_2021(
+                ctx, e, base, len(scene.joints), scene.points)
+        # One section holds every kind: the kinds are known only once read.
+        scene.source.declared_counts["skeletal_clips"] = len(scene.skeletal_clips)
+        scene.source.declared_counts["frame_clips"] = len(scene.frame_clips)
+    else:
+        if e := at(L.SKELETAL_ANIMS):
+            scene.skeletal_clips = read_skeletal_2020(ctx, e, len(scene.joints))
+        if e := at(L.FRAME_ANIMS):
+            scene.frame_clips = read_frame_clips_2020(ctx, e, base, scene.points)
+        if e := at(L.FRAME_ANIM_POINTS):
+            read_frame_points_2020(ctx, e, scene.frame_clips, scene.points)
+    if e := at(L.TRIANGLE_COLORS):
+        scene.corner_colors = read_triangle_colors(ctx, e, scene.triangle_count)
+    if e := at(L.OBJECT_COLORS):
+        scene.editor.object_colors = read_object_colors(ctx, e)
+    utilities = []
+    if e := at(L.UTILITIES):
+        utilities = read_utilities(ctx, e, len(scene.groups))
+    if e := at(L.UV_ANIMATIONS):
+        scene.uv_animations = read_uv_animations(ctx, e, utilities)
 
 
 def _read_influences(ctx: ReadContext, scene: Scene, sec: dict[int, Entry]) -> None:
