@@ -10,7 +10,7 @@ from conftest import SAMPLE_FILES, SHARED, SHARED_SAMPLES, require, shared_sampl
 from test_mm3d_reader import _iqe_blends, _parse_obj
 
 from mm3d2x import anim
-from mm3d2x.mm3d.reader import read_mm3d
+from mm3d2x.mm3d.read.reader import read_mm3d
 from mm3d2x.report import Report
 from mm3d2x.scene import FrameClip, Playback, Scene, SkeletalClip
 
