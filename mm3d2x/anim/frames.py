@@ -97,8 +97,13 @@ def per_key_point_matrices(scene: Scene, clip: FrameClip, t: float, *,
                            legacy_loop: bool = True) -> np.ndarray:
     """(P, 4, 4) absolute point transforms of a per-key frame clip at ``t`` seconds,
     from the points' keys (channels without keys keep the point's own values)."""
-    from .keyed import clip_length, dense_from_tracks, evaluate_dense, frame_times_of
-    from .keyed import playback_frames
+    from .keyed import (
+        clip_length,
+        dense_from_tracks,
+        evaluate_dense,
+        frame_times_of,
+        playback_frames,
+    )
     from .rotations import compose_matrix
 
     if not clip.point_keys or not scene.points:

@@ -272,10 +272,10 @@ def resolve_vertex_frames(frames: VertexFrames, base: np.ndarray, times: np.ndar
     positions = np.empty((count, verts, 3), np.float32)
     block = max(1, _FILL_BLOCK // max(count, 1))
     for lo in range(0, verts, block):  # columns are independent: bound the temporaries
-        cols = slice(lo, min(lo + block, verts))
-        dense = DenseTracks(times, values[:, cols], modes[:, cols], base[cols])
+        part = slice(lo, min(lo + block, verts))
+        dense = DenseTracks(times, values[:, part], modes[:, part], base[part])
         filled = evaluate_dense(dense, times, length, wrap)
-        positions[:, cols] = np.where((modes[:, cols] != 0)[..., None], values[:, cols],
+        positions[:, part] = np.where((modes[:, part] != 0)[..., None], values[:, part],
                                       filled)
     return positions, modes
 

@@ -44,6 +44,7 @@ from .fixed import (
     read_vertices,
 )
 from .influences import from_joint_vertices, from_weighted
+from .records import read_records
 from .sections_2020 import (
     apply_scale_factors,
     read_object_colors,
@@ -51,7 +52,6 @@ from .sections_2020 import (
     read_utilities,
     read_uv_animations,
 )
-from .records import read_records
 from .stream import ReadContext
 from .table import (
     LEGACY_ANIMATION_CODES,
