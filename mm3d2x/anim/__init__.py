@@ -29,6 +29,7 @@ from .clips import (
     report_loop_mode,
 )
 from .evaluate import point_transforms, vertex_positions
+from .keyed import DenseTracks, evaluate_dense
 from .frames import (
     FRAME_EPSILON,
     frame_index,
@@ -52,6 +53,7 @@ from .rotations import (
     rigid_inverse,
 )
 from .skeleton import joint_order, joint_parents, rest_local_matrices, rest_world_matrices
+from .uv import animated_uvs, uv_matrices
 from .skinning import (
     WEIGHT_EPSILON,
     effective_weights,
@@ -68,10 +70,12 @@ __all__ = [
     "FALLBACK_SKELETAL_FPS",
     "FRAME_EPSILON",
     "WEIGHT_EPSILON",
+    "DenseTracks",
     "FrameBake",
     "LocalPose",
     "SkeletalBake",
     "animated_joints",
+    "animated_uvs",
     "bake_frame_clip",
     "bake_skeletal",
     "clip_duration",
@@ -81,6 +85,7 @@ __all__ = [
     "effective_loop",
     "report_loop_mode",
     "effective_weights",
+    "evaluate_dense",
     "euler_to_matrix",
     "euler_to_quat",
     "frame_index",
@@ -110,5 +115,6 @@ __all__ = [
     "skin_corner_normals",
     "skin_positions",
     "skinning_matrices",
+    "uv_matrices",
     "vertex_positions",
 ]
