@@ -29,7 +29,6 @@ from .clips import (
     report_loop_mode,
 )
 from .evaluate import point_transforms, vertex_positions
-from .keyed import DenseTracks, evaluate_dense
 from .frames import (
     FRAME_EPSILON,
     frame_index,
@@ -37,6 +36,7 @@ from .frames import (
     frame_point_matrices,
     frame_vertex_normals,
 )
+from .keyed import DenseTracks, evaluate_dense
 from .pose import LocalPose, local_to_world, skeletal_local_pose, skeletal_world_matrices
 from .rotations import (
     compose_matrix,
@@ -53,7 +53,6 @@ from .rotations import (
     rigid_inverse,
 )
 from .skeleton import joint_order, joint_parents, rest_local_matrices, rest_world_matrices
-from .uv import animated_uvs, uv_matrices
 from .skinning import (
     WEIGHT_EPSILON,
     effective_weights,
@@ -63,6 +62,7 @@ from .skinning import (
     skin_positions,
     skinning_matrices,
 )
+from .uv import animated_uvs, uv_matrices
 
 __all__ = [
     "SUBFRAME_TOLERANCE",
