@@ -62,11 +62,16 @@ def _convert_parser() -> argparse.ArgumentParser:
                    help="glTF: compress mesh geometry; 'draco' (KHR_draco_mesh_compression) "
                    "needs the draco extra: pip install 'mm3d2x[draco]'")
     u = p.add_argument_group("USD")
-    u.add_argument("--usd-clips", choices=("timeline", "variants"), default="timeline",
-                   help="all clips end to end on one timeline (default) or one variant per clip")
+    u.add_argument("--usd-clips", choices=("timeline", "variants", "per-prim"), default="timeline",
+                   help="all clips end to end on one timeline (default), one variant per clip "
+                   "(variant set 'clip' on the model prim), or the timeline with one "
+                   "SkelAnimation per skeletal clip under the Skeleton (per-prim)")
     u.add_argument("--meters-per-unit", type=float, default=1.0, help="stage metersPerUnit (default 1)")
     u.add_argument("--no-usd-step-hold", dest="usd_step_hold", action="store_false",
                    help="do not add hold samples before stepped changes")
+    u.add_argument("--no-usd-frame-normals", dest="usd_frame_normals", action="store_false",
+                   help="leave frame-clip normals out (the mesh then holds none; consumers "
+                   "compute them): a much smaller file for vertex-animated models")
     u.add_argument("--arkit", action="store_true", help="usdz: also follow ARKit's rules")
     o = p.add_argument_group("output")
     o.add_argument("--report", type=Path, metavar="FILE.json", help="write the report as JSON")
@@ -196,6 +201,7 @@ def _run_convert(argv: Sequence[str]) -> int:
             usd_clips=args.usd_clips,
             meters_per_unit=args.meters_per_unit,
             usd_step_hold=args.usd_step_hold,
+            usd_frame_normals=args.usd_frame_normals,
             arkit=args.arkit,
             quantize=args.quantize,
             compress=args.compress,

@@ -13,7 +13,7 @@ from .report import UsageError
 
 NormalsMode = Literal["final", "vn"]
 VertexAnimMode = Literal["step", "linear", "none"]
-UsdClipLayout = Literal["timeline", "variants"]
+UsdClipLayout = Literal["timeline", "variants", "per-prim"]
 MeshCompression = Literal["none", "draco"]
 
 
@@ -41,8 +41,12 @@ class Options:
     quantize: bool = False
     #: glTF: compress mesh geometry (``draco``: KHR_draco_mesh_compression).
     compress: MeshCompression = "none"
-    #: USD: all clips on one timeline, or one variant per clip.
+    #: USD: all clips on one timeline, one variant per clip, or the timeline with one
+    #: SkelAnimation prim per skeletal clip (``per-prim``).
     usd_clips: UsdClipLayout = "timeline"
+    #: USD: sample the mesh normals during frame clips (off: the mesh holds no
+    #: normals when frame clips are written; consumers compute them).
+    usd_frame_normals: bool = True
     #: USD stage metersPerUnit.
     meters_per_unit: float = 1.0
     #: USD: hold stepped values with a duplicate sample just before the next frame.
@@ -68,8 +72,9 @@ class Options:
             raise UsageError(f"normals must be 'final' or 'vn', not {self.normals!r}")
         if self.vertex_anim not in ("step", "linear", "none"):
             raise UsageError(f"vertex_anim must be step, linear or none, not {self.vertex_anim!r}")
-        if self.usd_clips not in ("timeline", "variants"):
-            raise UsageError(f"usd_clips must be timeline or variants, not {self.usd_clips!r}")
+        if self.usd_clips not in ("timeline", "variants", "per-prim"):
+            raise UsageError("usd_clips must be timeline, variants or per-prim, not "
+                             f"{self.usd_clips!r}")
         if self.compress not in ("none", "draco"):
             raise UsageError(f"compress must be none or draco, not {self.compress!r}")
         if self.quantize and self.compress == "draco":

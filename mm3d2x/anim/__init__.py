@@ -19,6 +19,7 @@ from .bake import (
     interpolate_samples,
     rest_bbox_diagonal,
 )
+from .bounds import posed_bounds
 from .clips import (
     FALLBACK_FRAME_FPS,
     FALLBACK_SKELETAL_FPS,
@@ -63,6 +64,7 @@ from .skinning import (
 )
 
 __all__ = [
+    "posed_bounds",
     "SUBFRAME_TOLERANCE",
     "FALLBACK_FRAME_FPS",
     "FALLBACK_SKELETAL_FPS",

@@ -25,7 +25,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from pxr import Tf, Usd, UsdGeom, UsdShade, UsdSkel
+from pxr import Sdf, Tf, Usd, UsdGeom, UsdShade, UsdSkel
 
 from ... import anim
 from ...options import Options
@@ -384,6 +384,9 @@ class _StageReader:
                 variant_owner.GetVariantSets().GetVariantSet("clip").SetVariantSelection(str(entry["variant"]))
                 if skel is not None and skeleton is not None:
                     skel.query = UsdSkel.Cache().GetSkelQuery(skeleton)
+            if "animation" in entry and skel is not None and skeleton is not None:
+                self._bind_in_session(skeleton, str(entry["animation"]))
+                skel.query = UsdSkel.Cache().GetSkelQuery(skeleton)
             fps = float(entry["fps"])
             count = int(entry.get("frameCount", round((entry["endTimeCode"] - entry["startTimeCode"]) / tcps * fps)))
             codes = float(entry["startTimeCode"]) + np.arange(count) / fps * tcps
@@ -409,6 +412,15 @@ class _StageReader:
                         pos[f, pi] = world[:3, 3]
                 scene.frame_clips.append(FrameClip(name, fps, count, loop,
                                                    positions.astype(np.float32), rot, pos))
+
+    def _bind_in_session(self, skeleton: UsdSkel.Skeleton, animation: str) -> None:
+        """Bind a clip's own SkelAnimation (per-prim layout) in the session layer only."""
+        if not Sdf.Path.IsValidPathString(animation):
+            raise FormatError(f"bad clip animation path {animation!r}",
+                                 section="customLayerData")
+        with Usd.EditContext(self.stage, self.stage.GetSessionLayer()):
+            UsdSkel.BindingAPI(skeleton.GetPrim()).CreateAnimationSourceRel().SetTargets(
+                [Sdf.Path(animation)])
 
     def _variant_owner(self) -> Usd.Prim | None:
         for prim in self.stage.Traverse(self.predicate):

@@ -35,6 +35,7 @@ from ...options import Options
 from ...report import Report
 from ...scene import FrameClip, Scene, SkeletalClip
 from .mesh import extent_of
+from .names import prim_names
 from .points import scaled_translations, to_gf_matrix
 from .skel import Rig
 from .timeline import ClipPlacement, Timeline
@@ -54,6 +55,8 @@ class Targets:
     rest_points: np.ndarray  # (V, 3) scaled
     rest_normals: np.ndarray  # (T·3, 3)
     rest_point_matrices: np.ndarray  # (P, 4, 4) column-vector, scaled
+    #: Whether the mesh carries normals (frame clips then sample them too).
+    with_normals: bool = True
 
 
 def _hold_offset(timeline: Timeline, p: ClipPlacement) -> float:
@@ -133,14 +136,18 @@ def author_clips(
     report: Report,
     rest_mesh_defaults: bool = False,
     rest_point_defaults: bool = False,
+    skeleton_rest_at: tuple[float, ...] = (),
 ) -> UsdSkel.Animation | None:
     """Author the samples of ``placements`` (one timeline) on the current edit target.
     ``rest_*_defaults`` also author the rest values as defaults there (inside a variant,
     where the mesh's own defaults are left out because they would be stronger than the
-    variant's samples). Returns the SkelAnimation defined, if any."""
+    variant's samples). ``skeleton_rest_at``: more time codes where the SkelAnimation
+    holds the rest pose. Returns the SkelAnimation defined, if any."""
     if rest_mesh_defaults and targets.mesh is not None:
         targets.mesh.GetPointsAttr().Set(Vt.Vec3fArray.FromNumpy(targets.rest_points.astype(np.float32)))
-        targets.mesh.GetNormalsAttr().Set(Vt.Vec3fArray.FromNumpy(targets.rest_normals.astype(np.float32)))
+        if targets.with_normals:
+            targets.mesh.GetNormalsAttr().Set(
+                Vt.Vec3fArray.FromNumpy(targets.rest_normals.astype(np.float32)))
         targets.mesh.GetExtentAttr().Set(extent_of(targets.rest_points))
     if rest_point_defaults:
         for pi, op in enumerate(targets.point_ops):
@@ -204,6 +211,8 @@ def author_clips(
         for start, end in rest_runs(placements, lambda p: not isinstance(p.clip, SkeletalClip)):
             skel_samples.add_rest(start)
             skel_samples.add_rest(end)
+        for code in skeleton_rest_at:
+            skel_samples.add_rest(code)
 
     # Points rest at the bounds of clips that do not move them.
     if targets.point_ops:
@@ -237,33 +246,65 @@ def _author_mesh_samples(
     mesh = targets.mesh
     assert mesh is not None
     points_attr = mesh.GetPointsAttr()
-    normals_attr = mesh.GetNormalsAttr()
+    normals_attr = mesh.GetNormalsAttr() if targets.with_normals else None
     extent_attr = mesh.GetExtentAttr()
     rest_points = Vt.Vec3fArray.FromNumpy(targets.rest_points.astype(np.float32))
     rest_normals = Vt.Vec3fArray.FromNumpy(targets.rest_normals.astype(np.float32))
     rest_extent = extent_of(targets.rest_points)
-    cache: dict[tuple[int, int], tuple[Vt.Vec3fArray, Vt.Vec3fArray, Vt.Vec3fArray]] = {}
+    cache: dict[tuple[int, int], tuple[Vt.Vec3fArray, Vt.Vec3fArray | None, Vt.Vec3fArray]] = {}
     corners = scene.triangles.reshape(-1)
     for code in sorted(samples):
         key = samples[code]
         if key[0] < 0:
             points_attr.Set(rest_points, code)
-            normals_attr.Set(rest_normals, code)
+            if normals_attr is not None:
+                normals_attr.Set(rest_normals, code)
             extent_attr.Set(rest_extent, code)
             continue
         if key not in cache:
             clip = frames[key[0]].clip
             assert isinstance(clip, FrameClip)
             pos = np.asarray(clip.positions[key[1]], np.float64) * scale
-            vn = np.asarray(anim.frame_vertex_normals(scene, clip, key[1]), np.float64)
+            nrm_value = None
+            if normals_attr is not None:
+                vn = np.asarray(anim.frame_vertex_normals(scene, clip, key[1]), np.float64)
+                nrm_value = Vt.Vec3fArray.FromNumpy(vn[corners].astype(np.float32))
             cache.clear()  # one frame at a time bounds memory; samples come in order
-            cache[key] = (Vt.Vec3fArray.FromNumpy(pos.astype(np.float32)),
-                          Vt.Vec3fArray.FromNumpy(vn[corners].astype(np.float32)),
+            cache[key] = (Vt.Vec3fArray.FromNumpy(pos.astype(np.float32)), nrm_value,
                           extent_of(pos))
         pts, nrm, ext = cache[key]
         points_attr.Set(pts, code)
-        normals_attr.Set(nrm, code)
+        if normals_attr is not None and nrm is not None:
+            normals_attr.Set(nrm, code)
         extent_attr.Set(ext, code)
+
+
+def _author_per_prim(stage: Usd.Stage, scene: Scene, timeline: Timeline, targets: Targets, *,
+                     rig: Rig | None, skeleton: UsdSkel.Skeleton | None, options: Options,
+                     report: Report) -> None:
+    """Timeline layout, but each skeletal clip in its own SkelAnimation (its samples in
+    its range, the rest pose at every other clip's bounds) named after the clip, under
+    the Skeleton; the first one is bound, pipelines bind the others themselves."""
+    author_clips(stage, scene, timeline, timeline.placements, targets, rig=None,
+                 animation_path=None, options=options, report=report)
+    skeletal = [p for p in timeline.placements if isinstance(p.clip, SkeletalClip)]
+    if skeleton is None or rig is None or not skeletal:
+        return
+    names = prim_names([p.clip.name or p.clip_id for p in skeletal])
+    skeleton_only = Targets(None, [], targets.rest_points, targets.rest_normals,
+                            targets.rest_point_matrices, with_normals=False)
+    first = None
+    for p, name in zip(skeletal, names, strict=True):
+        others = tuple(c for q in timeline.placements if q is not p for c in (q.start, q.end))
+        path = skeleton.GetPath().AppendChild(name)
+        animation = author_clips(stage, scene, timeline, [p], skeleton_only, rig=rig,
+                                 animation_path=path, options=options, report=report,
+                                 skeleton_rest_at=others)
+        if animation is None:
+            continue
+        p.animation = str(path)
+        first = first or animation
+    _bind_animation(skeleton, first)
 
 
 def _bind_animation(skeleton: UsdSkel.Skeleton | None, animation: UsdSkel.Animation | None) -> None:
@@ -286,8 +327,14 @@ def author_timeline(
     report: Report,
 ) -> None:
     """Author every placed clip: all on the stage timeline with one bound SkelAnimation,
-    or (variant layout) each in its own variant of the set ``clip`` on ``owner``."""
+    (per-prim layout) on the timeline with one SkelAnimation per skeletal clip under the
+    Skeleton, or (variant layout) each in its own variant of the set ``clip`` on
+    ``owner``."""
     if not timeline.placements:
+        return
+    if options.usd_clips == "per-prim":
+        _author_per_prim(stage, scene, timeline, targets, rig=rig, skeleton=skeleton,
+                         options=options, report=report)
         return
     if options.usd_clips != "variants":
         animation = author_clips(stage, scene, timeline, timeline.placements, targets, rig=rig,
@@ -301,7 +348,8 @@ def author_timeline(
         assert targets.mesh is not None
         for attr in (targets.mesh.GetPointsAttr(), targets.mesh.GetNormalsAttr(),
                      targets.mesh.GetExtentAttr()):
-            attr.ClearDefault()
+            if attr:
+                attr.ClearDefault()
     for op in targets.point_ops:
         op.GetAttr().ClearDefault()
     vset = owner.GetVariantSets().AddVariantSet(VARIANT_SET)

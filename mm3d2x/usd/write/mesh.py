@@ -23,8 +23,9 @@ def extent_of(points: np.ndarray) -> Vt.Vec3fArray:
     """Axis-aligned bounds of (N, 3) points as a USD extent."""
     if len(points) == 0:
         return Vt.Vec3fArray.FromNumpy(np.zeros((2, 3), np.float32))
-    return Vt.Vec3fArray.FromNumpy(
-        np.stack([points.min(axis=0), points.max(axis=0)]).astype(np.float32))
+    # UsdGeom's own computation, on the float32 points the attribute stores.
+    stored = Vt.Vec3fArray.FromNumpy(np.ascontiguousarray(points, np.float32))
+    return UsdGeom.PointBased.ComputeExtent(stored)
 
 
 def author_mesh(
@@ -33,11 +34,12 @@ def author_mesh(
     scene: Scene,
     *,
     points: np.ndarray,
-    corner_normals: np.ndarray,
+    corner_normals: np.ndarray | None,
     group_materials: list[UsdShade.Material],
     default_material: UsdShade.Material,
 ) -> UsdGeom.Mesh:
-    """Define the mesh: points (already scaled), topology, st, normals, subsets."""
+    """Define the mesh: points (already scaled), topology, st, normals (none when
+    ``corner_normals`` is None), subsets."""
     mesh = UsdGeom.Mesh.Define(stage, path)
     tri_count = scene.triangle_count
     mesh.CreatePointsAttr().Set(Vt.Vec3fArray.FromNumpy(points.astype(np.float32)))
@@ -48,9 +50,10 @@ def author_mesh(
     mesh.CreateOrientationAttr().Set(UsdGeom.Tokens.rightHanded)
     mesh.CreateDoubleSidedAttr().Set(False)
     mesh.CreateExtentAttr().Set(extent_of(points))
-    normals = mesh.CreateNormalsAttr()
-    normals.Set(Vt.Vec3fArray.FromNumpy(corner_normals.reshape(-1, 3).astype(np.float32)))
-    mesh.SetNormalsInterpolation(UsdGeom.Tokens.faceVarying)
+    if corner_normals is not None:
+        normals = mesh.CreateNormalsAttr()
+        normals.Set(Vt.Vec3fArray.FromNumpy(corner_normals.reshape(-1, 3).astype(np.float32)))
+        mesh.SetNormalsInterpolation(UsdGeom.Tokens.faceVarying)
     st = UsdGeom.PrimvarsAPI(mesh).CreatePrimvar(
         "st", Sdf.ValueTypeNames.TexCoord2fArray, UsdGeom.Tokens.faceVarying)
     uvs = scene.uvs if scene.uvs.shape == (tri_count, 3, 2) else np.zeros((tri_count, 3, 2))

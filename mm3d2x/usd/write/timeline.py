@@ -39,6 +39,8 @@ class ClipPlacement:
     loop: bool
     effective_loop: bool
     variant: str | None = None
+    #: Path of the clip's own SkelAnimation (``usd_clips="per-prim"``).
+    animation: str | None = None
 
     def time_code(self, seconds: float, time_codes_per_second: float) -> float:
         """The time code of ``seconds`` into this clip."""
@@ -139,5 +141,7 @@ def clip_table(timeline: Timeline) -> dict[str, dict[str, object]]:
         }
         if p.variant is not None:
             entry["variant"] = p.variant
+        if p.animation is not None:
+            entry["animation"] = p.animation
         table[p.clip_id] = entry
     return table

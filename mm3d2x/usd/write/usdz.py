@@ -25,7 +25,7 @@ def write_usdz(scene: Scene, path: Path, *, options: Options, report: Report) ->
     with tempfile.TemporaryDirectory(prefix="mm3d2x-usdz-") as work:
         try:
             layer = write_layer(scene, Path(work), prim_name(path.stem or "model") + ".usdc",
-                                options=options, report=report)
+                                options=options, report=report, asset_identifier=path.name)
             with staged_output(path) as staging:
                 out = staging.file(path.name)
                 package = (UsdUtils.CreateNewARKitUsdzPackage if options.arkit

@@ -29,7 +29,7 @@ from pathlib import Path
 import numpy as np
 from pxr import Sdf, Tf, Usd, UsdGeom, UsdSkel, Vt
 
-from ... import __version__
+from ... import __version__, anim
 from ...options import Options
 from ...report import OutputError, Report, UsageError
 from ...scene import Scene
@@ -88,9 +88,11 @@ def metadata_dictionary(scene: Scene) -> dict[str, Vt.StringArray]:
 
 
 def write_layer(
-    scene: Scene, folder: Path, layer_name: str, *, options: Options, report: Report
+    scene: Scene, folder: Path, layer_name: str, *, options: Options, report: Report,
+    asset_identifier: str | None = None,
 ) -> Path:
-    """Write the layer ``folder/layer_name`` and its textures into ``folder``."""
+    """Write the layer ``folder/layer_name`` and its textures into ``folder``; the model's
+    ``assetInfo`` identifier is ``asset_identifier`` (default: the layer's name)."""
     _check_scene(scene)
     clips = _selected_clips(scene, options)
     layer_path = folder / layer_name
@@ -103,7 +105,10 @@ def write_layer(
     root_path = Sdf.Path.absoluteRootPath.AppendChild(prim_name(scene.name or "model"))
     root = UsdGeom.Xform.Define(stage, root_path)
     root.GetPrim().SetDisplayName(scene.name)
-    Usd.ModelAPI(root.GetPrim()).SetKind("component")
+    model = Usd.ModelAPI(root.GetPrim())
+    model.SetKind("component")
+    model.SetAssetName(root_path.name)
+    model.SetAssetIdentifier(Sdf.AssetPath(asset_identifier or layer_name))
     stage.SetDefaultPrim(root.GetPrim())
 
     # Materials and textures.
@@ -138,8 +143,13 @@ def write_layer(
     if has_mesh:
         assert default_material is not None
         normals = _corner_normals(scene, options)
+        # Rest normals alone would be wrong during frame clips: without frame-clip
+        # normals the mesh holds none, and consumers compute them from the points.
+        frame_normals = options.usd_frame_normals or not any(
+            c.kind == "frame" for _cid, c in clips)
         mesh = _mesh.author_mesh(stage, parent_path.AppendChild(_mesh.MESH_NAME), scene,
-                                 points=rest_points, corner_normals=normals,
+                                 points=rest_points,
+                                 corner_normals=normals if frame_normals else None,
                                  group_materials=materials, default_material=default_material)
         mesh.GetPrim().SetCustomDataByKey("mm3d2x", {"groups": _mesh.group_table(scene)})
         if skel is not None and rig is not None:
@@ -148,7 +158,8 @@ def write_layer(
     point_ops, rest_point_matrices = _points.author_points(
         stage, parent_path, scene, scale=options.scale, reserved=RESERVED_CHILDREN)
     targets = _clips.Targets(mesh, point_ops, rest_points, normals.reshape(-1, 3),
-                             rest_point_matrices)
+                             rest_point_matrices,
+                             with_normals=mesh is not None and mesh.GetNormalsAttr().HasAuthoredValue())
 
     # Clips.
     variants = options.usd_clips == "variants"
@@ -162,9 +173,15 @@ def write_layer(
         stage.SetStartTimeCode(timeline.start)
         stage.SetEndTimeCode(timeline.end)
     _clips.author_timeline(stage, scene, timeline, targets, rig=rig, skeleton=skel,
-                           owner=stage.GetPrimAtPath(parent_path),
+                           owner=root.GetPrim(),
                            animation_path=parent_path.AppendChild(ANIMATION_NAME),
                            options=options, report=report)
+    if has_mesh:
+        lo, hi = anim.posed_bounds(scene, [cid for cid, _c in clips], options.scale,
+                                    legacy_loop=options.legacy_loop)
+        model_geom = UsdGeom.ModelAPI(root.GetPrim())
+        model_geom.SetExtentsHint(Vt.Vec3fArray.FromNumpy(
+            np.stack([lo, hi]).astype(np.float32)))
 
     _report_not_written(scene, options, report)
     layer = stage.GetRootLayer()
