@@ -19,6 +19,7 @@ from .bake import (
     interpolate_samples,
     rest_bbox_diagonal,
 )
+from .bounds import posed_bounds
 from .clips import (
     FALLBACK_FRAME_FPS,
     FALLBACK_SKELETAL_FPS,
@@ -65,6 +66,7 @@ from .skinning import (
 from .uv import animated_uvs, uv_matrices
 
 __all__ = [
+    "posed_bounds",
     "SUBFRAME_TOLERANCE",
     "FALLBACK_FRAME_FPS",
     "FALLBACK_SKELETAL_FPS",
