@@ -120,6 +120,38 @@ _declare(
 )
 
 _declare(
+    "reading MM3D2020",
+    ("element-size-by-version", "info",
+     "an MM3D2020 section declares another record size than its version lays out; "
+     "the version's size is read (some fork writers declared wrong sizes)"),
+    ("element-size-smaller", "warning",
+     "an MM3D2020 2.0 element declares fewer bytes than it holds; read sequentially"),
+    ("section-ignored", "warning",
+     "a section its format version does not use (legacy animations in 2.1) is ignored, "
+     "as the program does"),
+    ("frame-times-invalid", "warning",
+     "an animation's frame times are not finite, ascending and non-negative; made so"),
+    ("animation-length-invalid", "warning",
+     "an animation's length is shorter than its last frame time; the last time is used"),
+    ("animation-type-unknown", "warning",
+     "an animation of a type other than skeletal, frame or both is skipped"),
+    ("animation-content-ignored", "warning",
+     "an animation stores keys its type does not play (the program ignores them too)"),
+    ("keyframe-out-of-range", "warning",
+     "keys naming objects or frames that do not exist are dropped"),
+    ("keyframe-kind-unknown", "warning",
+     "keys of a kind other than translate, rotate or scale are dropped"),
+    ("scale-factor-object-missing", "warning",
+     "scale factors naming joints or points that do not exist are ignored"),
+    ("triangle-color-missing", "warning",
+     "triangle colours naming triangles that do not exist are ignored"),
+    ("utility-group-missing", "warning",
+     "a utility names groups that do not exist; they are ignored"),
+    ("uv-animation-utility-missing", "warning",
+     "a UV animation names no UV-animation utility; it is kept for no group"),
+)
+
+_declare(
     "reading glTF and USD",
     ("up-axis-z", "info",
      "the stage is Z-up; it is turned to Y-up",

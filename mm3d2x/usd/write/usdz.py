@@ -26,7 +26,7 @@ def write_usdz(scene: Scene, path: Path, *, options: Options, report: Report) ->
     with staged_output(path) as staging:
         try:
             layer = write_layer(scene, staging.scratch, prim_name(path.stem or "model") + ".usdc",
-                                options=options, report=report)
+                                options=options, report=report, asset_identifier=path.name)
             out = staging.file(path.name)
             package = (UsdUtils.CreateNewARKitUsdzPackage if options.arkit
                        else UsdUtils.CreateNewUsdzPackage)
