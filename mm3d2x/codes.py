@@ -321,6 +321,27 @@ _declare(
 )
 
 _declare(
+    "writing per-key clips as classic ones",
+    ("slerp-as-nlerp", "info",
+     "the output blends rotations by normalised lerp and wraps loops across the loop "
+     "point; the source's per-key rules agree at its keys, not always between them"),
+    ("step-keys-held", "info",
+     "step keys are written as a hold key one frame before each (exact at whole frames)"),
+    ("frame-times-resampled", "warning",
+     "keys or frames at fractional or uneven times are resampled at every whole frame"),
+    ("scale-keys-dropped", "warning", "scale keys are dropped: the output has none"),
+    ("rest-scale-dropped", "warning",
+     "rest scales of joints or points are dropped: the output has none"),
+    ("clip-split", "warning",
+     "a clip with joint keys and vertex frames becomes a skeletal and a frame clip"),
+    ("uv-animation-dropped", "warning", "UV animations are dropped: the output has none"),
+    ("corner-colors-dropped", "warning",
+     "triangle corner colours are dropped: the output has none"),
+    ("additive-blend-dropped", "warning",
+     "additive blending of materials is dropped: the output has none"),
+)
+
+_declare(
     "writing MM3D",
     ("model-flags-dropped", "info",
      "the reserved model flags are written as 0, as the program writes them",

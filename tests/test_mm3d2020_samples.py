@@ -269,3 +269,39 @@ def test_background_name_bug_warns_and_keeps_the_rest() -> None:
     assert len(resaved.editor.canvas_backgrounds) == 1
     assert resaved.vertex_count == scene.vertex_count
     assert len(resaved.skeletal_clips) == 2 and len(resaved.frame_clips) == 2
+
+
+# -- moving a fork model back to MM3D 1.7 -----------------------------------------------
+
+
+@pytest.mark.parametrize("folder", FOLDERS)
+def test_1_7_output_gives_back_the_1x_original(folder: str, tmp_path) -> None:  # type: ignore[no-untyped-def]
+    """The fork loaded the 1.x original with linear keys at its own frames; written as
+    1.7 the clips are the original's again: same keys, frames and positions."""
+    from mm3d2x.mm3d.write.writer import write_mm3d
+
+    new, _ = _read_2020(folder)
+    report = Report()
+    out = tmp_path / "back.mm3d"
+    write_mm3d(new, out, report)
+    back = read_mm3d(out, report=Report())
+    old = _read_1x(folder)
+    assert back.source.version == "1.7"
+    assert [(c.kind, c.name, c.frame_count, c.fps) for _, c in back.clips()] == [
+        (c.kind, c.name, c.frame_count, c.fps) for _, c in old.clips()]
+    for (_, a), (_, b) in zip(back.clips(), old.clips(), strict=True):
+        assert a.playback is Playback.NLERP_LOOP
+        if isinstance(b, SkeletalClip):
+            assert sorted(a.keys) == sorted(b.keys)
+            for j in b.keys:
+                for kind in ("rotation", "translation"):
+                    ta, tb = getattr(a.keys[j], kind), getattr(b.keys[j], kind)
+                    assert np.array_equal(ta.frames, tb.frames)
+                    assert np.array_equal(ta.values, tb.values)
+        else:
+            assert np.array_equal(a.positions, b.positions)
+            assert np.array_equal(a.point_positions, b.point_positions)
+            assert np.array_equal(a.point_rotations, b.point_rotations)
+    codes = {e.code for e in report}
+    assert ("slerp-as-nlerp" in codes) == bool(list(new.clips()))
+    assert "frame-times-resampled" not in codes and "scale-keys-dropped" not in codes

@@ -457,3 +457,66 @@ def test_dense_frames_are_bounded_before_allocation() -> None:
     finally:
         tracemalloc.stop()
     assert peak < 200 * 1024 * 1024
+
+
+# -- written back as MM3D 1.7 -------------------------------------------------------------
+
+
+def _write_back(data: bytes, tmp_path):  # type: ignore[no-untyped-def]
+    from mm3d2x.mm3d.write.writer import write_mm3d
+
+    scene, _ = read(data)
+    report = Report()
+    write_mm3d(scene, tmp_path / "out.mm3d", report)
+    back, _ = read((tmp_path / "out.mm3d").read_bytes())
+    return scene, back, {e.code for e in report}
+
+
+def test_1_7_output_holds_steps_and_reports_what_it_drops(tmp_path) -> None:  # type: ignore[no-untyped-def]
+    scene, back, codes = _write_back(_skeletal_file(), tmp_path)
+    assert {"scale-keys-dropped", "slerp-as-nlerp"} <= codes
+    clip = back.skeletal_clips[0]
+    assert (clip.frame_count, clip.playback) == (6, Playback.NLERP_LOOP)
+    # Key times 0 and 4 of the time table are the whole frames 0 and 4; a step key
+    # with no key before it needs no hold (both show the rest pose before it).
+    assert clip.keys[0].rotation.frames.tolist() == [4]
+    assert clip.keys[0].translation.frames.tolist() == [0, 4]
+    assert 1 not in clip.keys  # it had scale keys only
+    keys = [key21(LERP, ROTATE, 0, 0, (0, 0, 0.5)), key21(STEP, ROTATE, 0, 1, (0, 0, 1.5))]
+    data = build(TRI_VERTS, ONE_TRI, TWO_JOINTS_21, all_to(0),
+                 animations(anim21(b"s", 1, [0.0, 4.0], 6.0, joints=keys)), **V21)
+    scene, back, codes = _write_back(data, tmp_path)
+    assert "step-keys-held" in codes
+    track = back.skeletal_clips[0].keys[0].rotation
+    # The step key at frame 4 gets a hold of the earlier key at frame 3.
+    assert track.frames.tolist() == [0, 3, 4]
+    assert np.allclose(track.values[:, 2], [0.5, 0.5, 1.5])
+    for f in range(6):  # every whole frame shows what the source shows
+        assert np.allclose(at(back, back.skeletal_clips[0], f),
+                           at(scene, scene.skeletal_clips[0], f), atol=1e-6)
+
+
+def test_1_7_output_resamples_fractional_times(tmp_path) -> None:  # type: ignore[no-untyped-def]
+    k = [(0.0, 0.0, 2.0)] * 3
+    data = build(TRI_VERTS, ONE_TRI, animations(anim21(
+        b"late", 2, [1.5, 3.0], 4.0, frames=[run21(LERP, k), run21(LERP, P2)])), **V21)
+    scene, back, codes = _write_back(data, tmp_path)
+    assert "frame-times-resampled" in codes
+    clip = back.frame_clips[0]
+    assert clip.frame_count == 4
+    # Whole frames as the source shows them: t = 1 ramps from the base (u = 1/1.5).
+    assert np.allclose(clip.positions[1], BASE + (np.array(k) - BASE) / 1.5, atol=1e-6)
+    assert np.allclose(clip.positions[3], P2)
+
+
+def test_1_7_output_splits_complex_clips_and_drops_uv_animations(tmp_path) -> None:  # type: ignore[no-untyped-def]
+    frames = [run21(LERP, [(0, 0, 1), (1, 0, 1), (0, 1, 1)])]
+    keys = [key21(LERP, TRANSLATE, 0, 0, (0, 5, 0))]
+    data = build(TRI_VERTS, ONE_TRI, TWO_JOINTS_21, all_to(0), animations(
+        anim21(b"both", 3, [0.0], 1.0, frames=frames, joints=keys)), **V21)
+    _, back, codes = _write_back(data, tmp_path)
+    assert "clip-split" in codes
+    assert [(c.kind, c.name) for _, c in back.clips()] == [("skeletal", "both"),
+                                                            ("frame", "both")]
+    _, back, codes = _write_back(_uv_file(loop=True), tmp_path)
+    assert "uv-animation-dropped" in codes and not back.uv_animations

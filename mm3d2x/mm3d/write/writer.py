@@ -17,6 +17,7 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
+from ...anim.retime import classic_scene
 from ...atomic import staged_output
 from ...report import OutputError, Report
 from ...scene import Scene
@@ -43,6 +44,8 @@ def encode_mm3d(scene: Scene, report: Report | None = None, *,
     scene cannot be stored.
     """
     ctx = Ctx(report, file)
+    # Per-key clips (MM3D2020), scale keys and the like become what 1.7 holds.
+    scene = classic_scene(scene, report if report is not None else Report())
     paths = _texture_paths(ctx, scene, base_dir)
     table, stored_texture = mesh.texture_table(ctx, scene, paths)
     per_triangle_projection = mesh.triangle_projection_of(ctx, scene)
