@@ -3,14 +3,21 @@ PYTHON ?= python3
 VENV   ?= .venv
 BIN     = $(VENV)/bin
 STAMP   = $(VENV)/.installed
+RUNTIME = $(VENV)/.installed-runtime
 SAMPLE ?= samples/cally/cally.mm3d
 OUT    ?= out
 
 .PHONY: install test demo lint bench tools clean
 
-$(STAMP): pyproject.toml
+# The package and its runtime dependencies only (what `make demo` needs) ...
+$(RUNTIME): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/pip install --quiet --upgrade pip
+	$(BIN)/pip install --quiet -e .
+	touch $(RUNTIME)
+
+# ... plus the development tools and the optional extras the tests exercise.
+$(STAMP): $(RUNTIME)
 	$(BIN)/pip install --quiet -e '.[dev,preview]'
 	touch $(STAMP)
 
@@ -21,7 +28,7 @@ install: $(STAMP)
 tools:
 	bash .ci/install-tools
 
-demo: install
+demo: $(RUNTIME)
 	$(BIN)/mm3d2x info $(SAMPLE)
 	mkdir -p $(OUT)
 	$(BIN)/mm3d2x $(SAMPLE) $(OUT)/cally.glb

@@ -12,8 +12,9 @@ import os
 from pathlib import Path
 from typing import Any, Protocol
 
+from .detect import HEAD_SIZE, USD_FORMATS, sniff, sniff_file
 from .options import Options
-from .report import MM3DError, Report, UsageError
+from .report import FormatError, InputError, MM3DError, Report, UsageError
 from .scene import Scene
 
 #: Extension → backend module (relative to this package).
@@ -74,16 +75,17 @@ def read(
     Raises :class:`~mm3d2x.report.MM3DError` on bad input.
     """
     opts = _options(options, kwargs)
+    data: Path | bytes
     if isinstance(source, (bytes, bytearray, memoryview)):
         report = Report(file="<bytes>")
-        backend = backend_for("x" + format if format.startswith(".") else "x." + format)
-        data: Path | bytes = bytes(source)
+        raw = bytes(source)
+        named = format if format.startswith(".") else "." + format
+        backend, data = _backend_by_content(named, raw, raw[:HEAD_SIZE], report)
         base = Path(base_dir) if base_dir is not None else None
     else:
         path = Path(source)
         report = Report(file=str(path))
-        backend = backend_for(path)
-        data = path
+        backend, data = _backend_by_content(path.suffix.lower(), path, None, report)
         base = Path(base_dir) if base_dir is not None else path.parent
     try:
         scene = backend.read_scene(data, options=opts, report=report, base_dir=base)
@@ -91,6 +93,30 @@ def read(
         exc.with_file(report.file or "")
         raise
     return scene, report
+
+
+def _backend_by_content(
+    extension: str, data: Path | bytes, head: bytes | None, report: Report
+) -> tuple[Backend, Path | bytes]:
+    """The backend for what the file holds (its first bytes), whatever its name says;
+    a disagreement with the extension is reported. USD content needs its own
+    extension (the USD library picks its parser by it), so there it is an error."""
+    content = sniff(head) if head is not None else sniff_file(Path(str(data)))
+    if content is None or extension in content.extensions:
+        return backend_for(data if isinstance(data, Path) else "x" + extension), data
+    named = f"named {extension!r}" if extension else "without extension"
+    if content in USD_FORMATS:
+        raise FormatError(f"the file is {named} but holds {content.name} data; "
+                          f"rename it to {content.extension} to read it", file=report.file,
+                          section="header")
+    report.warn("format-mismatch",
+                f"the file is {named} but holds {content.name} data; read as {content.name}")
+    if isinstance(data, Path):
+        try:
+            data = data.read_bytes()
+        except OSError as exc:
+            raise InputError(f"cannot read: {exc.strerror or exc}", file=str(data)) from exc
+    return backend_for("x" + content.extension), data
 
 
 def write(
@@ -110,7 +136,7 @@ def write(
         try:
             scene.select_clips(opts.clips)
         except KeyError as exc:
-            raise UsageError(f"{exc.args[0]} (see 'mm3d2x info' for the clip list)") from exc
+            raise UsageError(str(exc.args[0])) from exc
     from .anim import report_loop_mode
 
     report_loop_mode(scene, report, legacy_loop=opts.legacy_loop,

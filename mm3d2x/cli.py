@@ -16,7 +16,7 @@ from . import __version__
 from .api import BACKENDS, read, write
 from .atomic import staged_output
 from .options import Options
-from .report import MM3DError, OutputError, Report, UsageError
+from .report import InputError, MM3DError, OutputError, Report, UsageError
 
 EXIT_OK, EXIT_INPUT, EXIT_USAGE, EXIT_OUTPUT = 0, 1, 2, 3
 
@@ -32,9 +32,13 @@ def _convert_parser() -> argparse.ArgumentParser:
     formats = ", ".join(sorted(BACKENDS))
     p = _Parser(
         prog="mm3d2x",
+        usage="%(prog)s [options] IN OUT\n"
+        "       %(prog)s info [--json] FILE\n"
+        "       %(prog)s preview [options] MODEL OUT.png",
         description=f"Convert 3D models between MM3D, glTF 2.0 and OpenUSD ({formats}). "
-        "The output format follows OUT's extension. "
-        "'mm3d2x info FILE' describes a file instead.",
+        "The input's format is recognised by its content, the output's follows OUT's "
+        "extension. 'mm3d2x info FILE' describes a file instead, 'mm3d2x preview MODEL "
+        "OUT.png' draws it (see 'mm3d2x info --help', 'mm3d2x preview --help').",
     )
     p.add_argument("--version", action="version", version=f"mm3d2x {__version__}")
     p.add_argument("input", metavar="IN", help="model to read (.mm3d, .glb, .gltf, .usd[acz])")
@@ -72,10 +76,18 @@ def _convert_parser() -> argparse.ArgumentParser:
 def _info_parser() -> argparse.ArgumentParser:
     p = _Parser(prog="mm3d2x info", description="Describe a model file: sections, counts, "
                 "joints, clips, materials and textures, warnings.")
-    p.add_argument("file", metavar="FILE")
-    p.add_argument("--json", action="store_true", help="machine-readable output (schema in README)")
-    p.add_argument("--texture-dir", action="append", default=[], metavar="DIR", type=Path)
-    p.add_argument("--no-legacy-loop", dest="legacy_loop", action="store_false")
+    p.add_argument("file", metavar="FILE",
+                   help="model file to describe (.mm3d, .glb, .gltf, .usd[acz]; recognised by "
+                   "its content)")
+    p.add_argument("--json", action="store_true",
+                   help="print one JSON object (schema in README); on failure an object with "
+                   "\"ok\": false and the error")
+    p.add_argument("--texture-dir", action="append", default=[], metavar="DIR", type=Path,
+                   help="extra folder searched for textures after the model's own (repeatable); "
+                   "decides which textures count as found")
+    p.add_argument("--no-legacy-loop", dest="legacy_loop", action="store_false",
+                   help="pre-1.7 files: report clips as playing once (today's program) instead "
+                   "of looping (the program that wrote them)")
     return p
 
 
@@ -138,36 +150,46 @@ def _print_report(report: Report, *, quiet: bool, verbose: bool) -> None:
         print(str(entry), file=sys.stderr)
 
 
+def error_object(error: MM3DError) -> dict[str, object]:
+    """The JSON form of an error (``--report``, ``info --json``)."""
+    return {
+        "type": type(error).__name__,
+        "message": str(error),
+        "file": error.file,
+        "section": error.section,
+        "offset": error.offset,
+        "exit_code": error.exit_code,
+    }
+
+
 def _write_report(path: Path, report: Report, error: MM3DError | None) -> None:
     doc = report.to_dict()
     doc["ok"] = error is None
     if error is not None:
-        doc["error"] = {
-            "type": type(error).__name__,
-            "message": str(error),
-            "file": error.file,
-            "section": error.section,
-            "offset": error.offset,
-        }
+        doc["error"] = error_object(error)
     with staged_output(path) as stage:
         stage.write_bytes(path.name, (json.dumps(doc, indent=2, ensure_ascii=False) + "\n").encode())
 
 
 def _run_info(argv: Sequence[str]) -> int:
     args = _info_parser().parse_args(argv)
-    from .info import describe, format_text
+    from .info import INFO_SCHEMA, describe, format_text
 
     try:
-        scene, report = read(args.file, texture_dir=args.texture_dir)
+        try:
+            scene, report = read(args.file, texture_dir=args.texture_dir)
+        except OSError as exc:
+            raise InputError(f"cannot read: {exc.strerror or exc}", file=args.file) from exc
         doc = describe(scene, report, legacy_loop=args.legacy_loop)
     except MM3DError as exc:
+        if args.json:
+            failed = {"schema": INFO_SCHEMA, "ok": False, "file": args.file,
+                      "error": error_object(exc)}
+            print(json.dumps(failed, indent=2, ensure_ascii=False))
         print(f"mm3d2x: error: {exc}", file=sys.stderr)
         return exc.exit_code
-    except OSError as exc:
-        print(f"mm3d2x: error: {args.file}: {exc.strerror or exc}", file=sys.stderr)
-        return EXIT_INPUT
     if args.json:
-        print(json.dumps(doc, indent=2, ensure_ascii=False))
+        print(json.dumps({**doc, "ok": True}, indent=2, ensure_ascii=False))
     else:
         print(format_text(doc))
     return EXIT_OK

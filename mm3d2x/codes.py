@@ -120,6 +120,12 @@ _declare(
 )
 
 _declare(
+    "reading any format",
+    ("format-mismatch", "warning",
+     "the file's content is another format than its extension says; it is read by its content"),
+)
+
+_declare(
     "reading glTF and USD",
     ("up-axis-z", "info",
      "the stage is Z-up; it is turned to Y-up",

@@ -12,6 +12,7 @@ from typing import Any
 from . import anim
 from .report import Report
 from .scene import MaterialShading, Scene, SkeletalClip
+from .textures import quoted
 
 INFO_SCHEMA = 1
 
@@ -229,7 +230,7 @@ def format_text(doc: dict[str, Any]) -> str:
             tex = m["texture"]
             t = ""
             if tex is not None:
-                t = f", texture {tex['path']!r} " + ("found" if tex["found"] else "MISSING")
+                t = f", texture {quoted(tex['path'])} " + ("found" if tex["found"] else "MISSING")
             out.append(f"    [{m['index']}] {m['name']!r} ({m['shading']}){t}")
     if doc["points"]:
         out.append("  points: " + ", ".join(repr(p["name"]) for p in doc["points"]))

@@ -373,7 +373,11 @@ class Scene:
             for cid, c in table.items():
                 if c.kind == k and c.name == name:
                     return cid, c
-        raise KeyError(f"no clip {selector!r}")
+        raise KeyError(f"no clip {selector!r} (the clips: {self.clip_listing()})")
+
+    def clip_listing(self) -> str:
+        """Every clip as ``id 'name'``, comma separated (``none`` without clips)."""
+        return ", ".join(f"{cid} {c.name!r}" for cid, c in self.clips()) or "none"
 
     def select_clips(self, selectors: list[str] | None) -> list[tuple[str, Clip]]:
         """Clips chosen by a list of selectors (all clips when ``None``), in scene order."""

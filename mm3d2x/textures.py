@@ -68,3 +68,28 @@ def resolve_texture(
         if found is not None and found.is_file():
             return found
     return None
+
+
+def quoted(text: str) -> str:
+    """``text`` in single quotes for a message: backslashes as they are (Windows paths
+    read as stored), only unprintable characters escaped."""
+    body = "".join(ch if ch.isprintable() else repr(ch)[1:-1] for ch in text)
+    return f"'{body}'"
+
+
+def searched_places(stored: str, base_dir: Path | None, extra_dirs: Iterable[Path] = ()) -> str:
+    """Where :func:`resolve_texture` looked for a stored path, for a warning."""
+    parts = split_stored_path(stored)
+    name = parts[-1] if parts else stored
+    folders = ([Path(base_dir)] if base_dir is not None else []) + [Path(d) for d in extra_dirs]
+    if not folders:
+        return "no folder to look in"
+    where = ", ".join(quoted(str(f)) for f in folders)
+    relative = f"relative to {quoted(str(base_dir))}, then " if base_dir is not None else ""
+    return f"looked {relative}for {quoted(name)} in {where}"
+
+
+def missing_texture_message(what: str, stored: str, base_dir: Path | None,
+                            extra_dirs: Iterable[Path] = ()) -> str:
+    """``"<what> '<path>' not found (looked …)"`` for a texture no file was found for."""
+    return f"{what} {quoted(stored)} not found ({searched_places(stored, base_dir, extra_dirs)})"

@@ -16,8 +16,7 @@ def _resolve(scene: Scene, clip: str | Clip) -> Clip:
         return scene.find_clip(clip)[1]
     except KeyError as exc:
         if isinstance(clip, str):
-            known = ", ".join(cid for cid, _ in scene.clips()) or "none"
-            raise UsageError(f"no clip {clip!r} (clips: {known})") from exc
+            raise UsageError(str(exc.args[0])) from exc
         return clip  # a clip object not stored in the scene is still usable
 
 

@@ -48,8 +48,7 @@ def selected_clips(scene: Scene, selectors: list[str] | None) -> list[tuple[str,
     try:
         return scene.select_clips(selectors)
     except KeyError as exc:
-        known = ", ".join(f"{cid} ({c.name!r})" for cid, c in scene.clips()) or "none"
-        raise UsageError(f"{exc.args[0]}; the clips are: {known}") from None
+        raise UsageError(str(exc.args[0])) from None
 
 
 def plan_tiles(

@@ -8,7 +8,7 @@ import numpy as np
 
 from ...naming import file_safe_name
 from ...scene import Material, MaterialShading, Texture
-from ...textures import resolve_texture
+from ...textures import missing_texture_message, resolve_texture
 from ..write.materials import CLAMP_TO_EDGE, DEFAULT_MATERIAL_EXTRA, shininess_from_roughness
 from .base import ReaderBase
 from .document import GltfFormatError
@@ -44,7 +44,10 @@ class MaterialsPart(ReaderBase):
                 stored = urllib.parse.unquote(uri)
                 resolved = resolve_texture(stored, self.doc.base_dir, self.options.texture_dir)
                 if resolved is None:
-                    self.report.warn("texture-missing", f"image file {stored!r} not found",
+                    self.report.warn("texture-missing",
+                                     missing_texture_message("image file", stored,
+                                                             self.doc.base_dir,
+                                                             self.options.texture_dir),
                                      section=f"images[{i}]")
                 textures.append(Texture(stored, resolved))
             else:

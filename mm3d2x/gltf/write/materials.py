@@ -15,6 +15,7 @@ from ...images import ExportImage, ImageError, texture_image
 from ...naming import gltf_safe_name, unique_file_names, unique_names
 from ...report import Report
 from ...scene import Material, MaterialShading, Scene, default_material
+from ...textures import quoted
 from .buffer import GltfBuilder
 
 REPEAT, CLAMP_TO_EDGE, LINEAR = 10497, 33071, 9729
@@ -166,7 +167,7 @@ class MaterialWriter:
         else:
             if image is None:
                 self.report.warn("texture-missing",
-                                 f"texture {tex.path!r} not found; its materials are written "
+                                 f"texture {quoted(tex.path)} not found; its materials are written "
                                  "without a texture")
             else:
                 # Textures naming the same file (or carrying the same bytes) share one image.

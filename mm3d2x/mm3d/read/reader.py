@@ -15,7 +15,7 @@ import numpy as np
 
 from ...report import CorruptDataError, InputError, MM3DError, Report
 from ...scene import EditorData, Influences, Scene, SourceInfo, Texture
-from ...textures import resolve_texture
+from ...textures import missing_texture_message, resolve_texture
 from .. import layout as L
 from .anims import read_frame_clips, read_frame_points, read_skeletal
 from .elements import (
@@ -179,7 +179,9 @@ def _textures(ctx: ReadContext, paths: list[str], base_dir: Path | None,
                 looked_up[stored] = None  # a path the file system cannot even look up
         found = looked_up[stored]
         if found is None:
-            ctx.warn("texture-missing", f"texture {i} {stored!r} not found", offset)
+            ctx.warn("texture-missing",
+                     missing_texture_message(f"texture {i}", stored, base_dir, texture_dirs),
+                     offset)
         textures.append(Texture(path=stored, resolved=found))
     return textures
 

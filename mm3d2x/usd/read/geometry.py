@@ -11,7 +11,7 @@ from pxr import Ar, Gf, Sdf, Usd, UsdGeom, UsdShade
 
 from ...report import Report
 from ...scene import Material, MaterialShading, Texture
-from ...textures import resolve_texture
+from ...textures import missing_texture_message, resolve_texture
 from ..write.materials import roughness_to_shininess
 
 
@@ -140,7 +140,8 @@ class MaterialReader:
             self._texture_index[key] = len(self.textures)
             self.textures.append(Texture(stored, resolved, data))
             if resolved is None and data is None:
-                self.report.warn("texture-missing", f"texture {stored!r} not found")
+                self.report.warn("texture-missing", missing_texture_message(
+                    "texture", stored, self.search_dir, self.extra_dirs))
         return self._texture_index[key]
 
     def _convert(self, material: UsdShade.Material) -> int | None:

@@ -22,6 +22,7 @@ from pxr import Gf, Sdf, Usd, UsdShade
 from ...images import ExportImage, texture_image
 from ...report import MM3DError, Report
 from ...scene import Material, MaterialShading, Scene, default_material
+from ...textures import quoted
 from .names import prim_names
 
 TEXTURE_FOLDER = "textures"
@@ -73,7 +74,7 @@ def collect_textures(scene: Scene, report: Report) -> dict[int, TextureFile]:
             continue
         if image is None:
             report.warn("texture-missing",
-                        f"texture {tex.path!r} not found; its materials are written untextured")
+                        f"texture {quoted(tex.path)} not found; its materials are written untextured")
             continue
         loaded[index] = image
     stems = [Path(scene.textures[i].path.replace("\\", "/")).stem or "texture" for i in loaded]
