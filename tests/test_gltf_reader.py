@@ -13,7 +13,7 @@ from typing import Any
 
 import numpy as np
 import pytest
-from conftest import FOREIGN_SAMPLES, require
+from conftest import foreign
 from test_gltf_roundtrip import GltfData, posed_primitives
 
 import mm3d2x
@@ -23,12 +23,6 @@ from mm3d2x.scene import Scene
 
 FOREIGN = ["BrainStem.glb", "CesiumMan.glb", "Fox.glb", "Horse.glb", "RiggedFigure.glb",
            "RiggedSimple.glb", "SimpleSkin.gltf"]
-
-
-def foreign(name: str) -> Path:
-    path = FOREIGN_SAMPLES / name
-    require(path.is_file(), str(path))
-    return path
 
 
 @pytest.fixture(scope="module")
@@ -368,8 +362,8 @@ def test_accessor_past_its_buffer_is_reported(tmp_path: Path) -> None:
 
 def test_compressed_geometry_is_refused(tmp_path: Path) -> None:
     doc = _handmade("LINEAR")
-    doc["extensionsUsed"] = doc["extensionsRequired"] = ["KHR_draco_mesh_compression"]
-    path = tmp_path / "draco.gltf"
+    doc["extensionsUsed"] = doc["extensionsRequired"] = ["EXT_meshopt_compression"]
+    path = tmp_path / "meshopt.gltf"
     path.write_text(json.dumps(doc))
     with pytest.raises(MM3DError) as info:
         mm3d2x.read(path)
