@@ -38,7 +38,9 @@ def large_scene(
     positions = np.stack([xs.ravel(), np.zeros(side * side), zs.ravel()], axis=1)
     idx = np.arange(side * side).reshape(side, side)
     a, b, c, d = idx[:-1, :-1].ravel(), idx[1:, :-1].ravel(), idx[1:, 1:].ravel(), idx[:-1, 1:].ravel()
-    tris = np.concatenate([np.stack([a, b, c], 1), np.stack([a, c, d], 1)])[:triangles]
+    # Both triangles of a cell side by side, so the two groups are the two halves of the
+    # grid and share only the seam's vertices (MS3D copies a vertex per group).
+    tris = np.stack([np.stack([a, b, c], 1), np.stack([a, c, d], 1)], 1).reshape(-1, 3)[:triangles]
     uvs = positions[tris][:, :, [0, 2]] / 10.0
     half = len(tris) // 2
     groups = [

@@ -29,6 +29,7 @@ from .pose import LocalPose, local_to_world, pack_tracks, skeletal_local_pose
 from .rotations import compose_matrix, quat_slerp, rigid_inverse, sign_continuous
 from .skeleton import compose_hierarchy, joint_parents, rest_world_matrices
 from .skinning import pose_points, rest_point_matrices
+from .subframe import chain_levers, interval_bounds, rotation_gaps
 
 #: Jump samples sit this fraction of a frame before a non-looping track's first key.
 JUMP_FRACTION = 1e-3
@@ -37,8 +38,8 @@ _MAX_REFINE_PASSES = 100_000
 #: Between frames, how far (× rest bbox diagonal, bounded via the bbox corners) a
 #: player's interpolation may stray from the program's motion before samples are added.
 SUBFRAME_TOLERANCE = 1e-3
-#: Sub-frame refinement: at most this many halvings of a frame interval.
-_MAX_SUBFRAME_PASSES = 4
+#: Sub-frame refinement: at most this many rounds of splitting a frame interval.
+_MAX_SUBFRAME_PASSES = 16
 #: Per-sample rotation steps (radians) too small to need sub-frame samples.
 _SMALL_TURN = 0.01
 #: Sample intervals shorter than this many frames are first-key jumps.
@@ -219,6 +220,9 @@ class _PoseError:
         rest = rest_world_matrices(scene)
         self.inv_bind = rigid_inverse(rest)
         self.corners = _joint_boxes(scene, rest[:, :3, 3])  # (J, 4, 8)
+        # How far each box corner lies from its joint's rest position.
+        offsets = self.corners[:, :3, :] - rest[:, :3, 3, None]
+        self.radii = np.sqrt(np.einsum("jac,jac->jc", offsets, offsets)).max(axis=1)
 
     def skinning(self, pose: LocalPose) -> np.ndarray:
         local = compose_matrix(pose.translations, pose.rotations)
@@ -260,8 +264,11 @@ def _refine_between_samples(
 ) -> tuple[np.ndarray, LocalPose]:
     """Add samples inside frame intervals where players' slerp between per-frame samples
     strays from the program's NLERP between keys (fast turns over keys several frames
-    apart). Checked at a quarter, half and three quarters of each interval; the worst
-    failing point of an interval becomes a sample, and the halves are checked again."""
+    apart). Intervals the analytic bound (mm3d2x.anim.subframe) keeps within the
+    tolerance are done; the others are checked at a quarter, half and three quarters;
+    the worst failing point of an interval becomes a sample, and the halves are
+    checked again (until none fails: the four rounds there used to be could leave
+    fast turns outside the tolerance)."""
     err = _PoseError(scene, tolerance)
     fractions = np.array([0.25, 0.5, 0.75])
     # Intervals shorter than this are the first-key jumps: steps, not motion.
@@ -271,9 +278,15 @@ def _refine_between_samples(
     # (the gap between the two curves shrinks with the square of the step).
     cos_half = np.abs(np.sum(pose.rotations[1:] * pose.rotations[:-1], axis=-1)).min(axis=1)
     check = cos_half < math.cos(_SMALL_TURN / 2)
+    # Sample translations bound every lever: they move linearly between samples.
+    reach = np.sqrt(np.einsum("njc,njc->nj", pose.translations, pose.translations)).max(axis=0)
+    levers = chain_levers(err.parents, err.radii, reach)
     for _ in range(_MAX_SUBFRAME_PASSES):
         span = np.diff(times)
         rows = np.flatnonzero(check & (span > min_span))
+        if rows.size:  # what the analytic bound settles needs no measuring
+            gaps = rotation_gaps(scene, clip, times, pose, fps, legacy_loop, rows)
+            rows = rows[interval_bounds(gaps, levers) > err.limit]
         if rows.size == 0:
             break
         at = (times[rows, None] + span[rows, None] * fractions).ravel()

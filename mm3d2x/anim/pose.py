@@ -82,14 +82,24 @@ def pack_tracks(scene: Scene, clip: SkeletalClip, kind: str) -> PackedTracks:
     )
 
 
-def evaluate_tracks(
-    tracks: PackedTracks, frames: np.ndarray, frame_count: int, loop: bool
-) -> tuple[np.ndarray, np.ndarray]:
-    """Key deltas of every track at evaluated times (in frames, already wrapped).
+@dataclass
+class TrackSegments:
+    """Where every (time, track) pair sits between keys: packed indices of the key
+    before (``cur``) and after (``nxt``), the blend ``s`` ∈ [0, 1] between them, the
+    frames ``span`` between them (0: the value holds) and ``valid`` (False:
+    non-looping, before the track's first key)."""
 
-    Returns (n, m, 3|4) values (quaternions for rotation tracks) and an (n, m) mask
-    of where a delta applies (False = non-looping, before the track's first key).
-    """
+    cur: np.ndarray
+    nxt: np.ndarray
+    s: np.ndarray
+    span: np.ndarray
+    valid: np.ndarray
+
+
+def track_segments(
+    tracks: PackedTracks, frames: np.ndarray, frame_count: int, loop: bool
+) -> TrackSegments:
+    """The key segment of every track at evaluated times (in frames, already wrapped)."""
     tf = np.asarray(frames, dtype=np.float64).reshape(-1)
     m = tracks.joints.shape[0]
     n_total = float(frame_count)
@@ -118,12 +128,25 @@ def evaluate_tracks(
     tt = np.broadcast_to(tf[:, None], span.shape)
     tt = np.where(tt < f_cur, tt + n_total, tt)
     s = np.where(span > 0.0, (tt - f_cur) / np.where(span > 0.0, span, 1.0), 0.0)
+    return TrackSegments(ci, ni, s, span, valid)
+
+
+def evaluate_tracks(
+    tracks: PackedTracks, frames: np.ndarray, frame_count: int, loop: bool
+) -> tuple[np.ndarray, np.ndarray]:
+    """Key deltas of every track at evaluated times (in frames, already wrapped).
+
+    Returns (n, m, 3|4) values (quaternions for rotation tracks) and an (n, m) mask
+    of where a delta applies (False = non-looping, before the track's first key).
+    """
+    seg = track_segments(tracks, frames, frame_count, loop)
+    ci, ni, s = seg.cur, seg.nxt, seg.s
     if tracks.quats is not None:
         out = quat_nlerp(tracks.quats[ci], tracks.quats[ni], s)
     else:
         a, b = tracks.values[ci], tracks.values[ni]
         out = a + s[..., None] * (b - a)
-    return out, valid
+    return out, seg.valid
 
 
 def clip_frames_at(

@@ -1,0 +1,142 @@
+"""The dense bake's sub-frame check keeps its promise: played back with lerp/slerp
+between its samples, every skinned vertex stays within the sub-frame tolerance × the
+rest diagonal of the program's own motion at every time between frames (measured at
+many points per interval), with no more sub-frame samples than the check measured at
+every interval (tests/subframe_reference.py) adds."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from mm3d2x import anim, read
+from mm3d2x.anim.bake import _JUMP_INTERVAL_FRAMES
+from mm3d2x.anim.pose import LocalPose, skeletal_local_pose
+from mm3d2x.scene import Influences, Joint, JointKeys, KeyTrack, Scene, SkeletalClip, SourceInfo
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from conftest import SAMPLE_FILES, shared_sample  # noqa: E402
+from subframe_reference import reference_refinement  # noqa: E402
+
+#: Random rigs per tolerance.
+RIGS = 16
+#: Points measured inside every interval between samples.
+PROBES = np.linspace(0.0, 1.0, 17)[1:-1]
+
+
+def random_rig(seed: int) -> Scene:
+    """A random joint tree skinning random vertices, with one clip whose rotation
+    keys (up to ±1.5 rad per axis) sit 1–12 frames apart; translation keys on some."""
+    rng = np.random.default_rng(seed)
+    count = int(rng.integers(1, 12))
+    scene = Scene(name=f"rig{seed}", source=SourceInfo(format="mm3d", version="1.7"))
+    for j in range(count):
+        parent = -1 if j == 0 else int(rng.integers(0, j))
+        scene.joints.append(Joint(f"j{j}", parent, rotation=rng.uniform(-0.5, 0.5, 3),
+                                  translation=rng.uniform(-2.0, 2.0, 3)))
+    vertices = int(rng.integers(4, 60))
+    scene.positions = rng.uniform(-3.0, 3.0, (vertices, 3))
+    inf = Influences.empty(vertices)
+    inf.joints[:, 0] = rng.integers(0, count, vertices)
+    inf.weights[:, 0] = 1.0
+    second = rng.random(vertices) < 0.5
+    inf.joints[second, 1] = rng.integers(0, count, int(second.sum()))
+    inf.weights[second, 1] = rng.uniform(0.1, 1.0, int(second.sum()))
+    scene.vertex_influences = inf
+    frame_count = int(rng.integers(4, 60))
+    keys = {}
+    for j in range(count):
+        if rng.random() < 0.2:
+            continue
+        frames = np.unique(np.concatenate([[int(rng.integers(0, 3))],
+                                           np.cumsum(rng.integers(1, 13, 8))]))
+        frames = frames[frames < frame_count]
+        rot = KeyTrack(frames, rng.uniform(-1.5, 1.5, (frames.size, 3)))
+        trans = KeyTrack(frames[::2], rng.uniform(-0.5, 0.5, (frames[::2].size, 3))) \
+            if rng.random() < 0.5 else KeyTrack(np.zeros(0, np.int64), np.zeros((0, 3)))
+        keys[j] = JointKeys(rot, trans)
+    clip = SkeletalClip("clip", float(rng.choice([10.0, 24.0, 30.0])), frame_count,
+                        bool(rng.random() < 0.5), keys)
+    scene.skeletal_clips = [clip]
+    return scene
+
+
+def worst_between_frames(scene: Scene, clip: SkeletalClip, bake: anim.SkeletalBake) -> float:
+    """Largest distance of any skinned vertex between the program's pose and playback
+    of the bake's samples, at PROBES inside every interval (first-key jumps aside)."""
+    times = bake.times
+    span = np.diff(times)
+    rows = np.flatnonzero(span > _JUMP_INTERVAL_FRAMES / bake.fps)
+    at = (times[rows, None] + span[rows, None] * PROBES).ravel()
+    full = skeletal_local_pose(scene, clip, times)  # every joint, not just the animated
+    played = anim.interpolate_samples(times, full, at)
+    exact = skeletal_local_pose(scene, clip, at)
+    v_played = anim.skin_positions(scene, anim.local_to_world(scene, played))
+    v_exact = anim.skin_positions(scene, anim.local_to_world(scene, exact))
+    return float(np.linalg.norm(v_played - v_exact, axis=-1).max(initial=0.0))
+
+
+def reference_times(scene: Scene, clip: SkeletalClip, tolerance: float,
+                    max_passes: int = 4) -> np.ndarray:
+    """Sample times of the old refinement (four rounds at most, as it was)."""
+    frames_only = anim.bake_skeletal(scene, clip, subframe_tolerance=None)
+    pose = skeletal_local_pose(scene, clip, frames_only.times)
+    times, _ = reference_refinement(scene, clip, frames_only.times,
+                                    LocalPose(pose.translations, pose.rotations),
+                                    frames_only.fps, tolerance, True, max_passes)
+    return times
+
+
+def check_promise(scene: Scene, clip: SkeletalClip, tolerance: float) -> tuple[int, int]:
+    """(sub-frame samples now, before), after checking that the bake keeps the promise
+    and adds no more samples than before wherever the old check finished (where it gave
+    up after its four rounds, more samples are needed to keep the promise)."""
+    bake = anim.bake_skeletal(scene, clip, subframe_tolerance=tolerance)
+    limit = tolerance * anim.rest_bbox_diagonal(scene)
+    assert worst_between_frames(scene, clip, bake) <= limit
+    before = reference_times(scene, clip, tolerance)
+    if np.array_equal(before, reference_times(scene, clip, tolerance, max_passes=5)):
+        assert bake.times.size <= before.size
+    frames = clip.frame_count + 1
+    return bake.times.size - frames, before.size - frames
+
+
+@pytest.mark.parametrize("tolerance", [1e-3, 1e-4])
+def test_random_rigs_stay_within_tolerance_between_frames(tolerance: float) -> None:
+    counts = np.array([check_promise(scene, scene.skeletal_clips[0], tolerance)
+                       for scene in map(random_rig, range(RIGS))])
+    assert counts[:, 0].sum() > 0  # the rigs do turn fast enough to need sub-frame samples
+
+
+@pytest.mark.parametrize("folder", sorted(SAMPLE_FILES))
+def test_samples_stay_within_tolerance_between_frames(folder: str) -> None:
+    scene, _ = read(shared_sample(folder))
+    for clip in scene.skeletal_clips:
+        check_promise(scene, clip, anim.SUBFRAME_TOLERANCE)
+
+
+def test_the_bound_alone_settles_gentle_clips() -> None:
+    # Keys 10 frames apart turning 0.3 rad: the bound is far below the tolerance, so no
+    # interval needs measuring and none gets a sample.
+    scene = random_rig(3)
+    clip = scene.skeletal_clips[0]
+    for keys in clip.keys.values():
+        keys.rotation.frames[:] = np.arange(keys.rotation.frames.size) * 10
+        keys.rotation.values[:] = np.clip(keys.rotation.values, -0.1, 0.1)
+    from mm3d2x.anim import subframe
+    from mm3d2x.anim.bake import _PoseError
+
+    bake = anim.bake_skeletal(scene, clip, subframe_tolerance=None)
+    pose = skeletal_local_pose(scene, clip, bake.times)
+    err = _PoseError(scene, anim.SUBFRAME_TOLERANCE)
+    reach = np.linalg.norm(pose.translations, axis=-1).max(axis=0)
+    bounds = subframe.interval_bounds(
+        subframe.rotation_gaps(scene, clip, bake.times, pose, bake.fps, True,
+                               np.arange(bake.times.size - 1)),
+        subframe.chain_levers(err.parents, err.radii, reach))
+    assert np.isfinite(bounds).all() and (bounds < err.limit).all()
+    # and the bound does bound what is measured between frames
+    assert worst_between_frames(scene, clip, anim.bake_skeletal(scene, clip)) <= bounds.max()
