@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import FOREIGN_SAMPLES, require
+from conftest import foreign
 from PIL import Image
 from pxr import Usd, UsdShade
 from test_gltf_roundtrip import GltfData
@@ -24,16 +24,10 @@ from test_usdz import arkit_violations, zip_violations
 import mm3d2x
 from mm3d2x import atomic, images
 from mm3d2x.images import ImageError, export_image_from_bytes, texture_image
-from mm3d2x.mm3d.reader import read_mm3d
-from mm3d2x.mm3d.writer import encode_mm3d, write_mm3d
+from mm3d2x.mm3d.read.reader import read_mm3d
+from mm3d2x.mm3d.write.writer import encode_mm3d, write_mm3d
 from mm3d2x.report import MM3DError, Report
 from mm3d2x.scene import Scene, Texture
-
-
-def foreign(name: str) -> Path:
-    path = FOREIGN_SAMPLES / name
-    require(path.is_file(), str(path))
-    return path
 
 
 def pixels(data: bytes | Path) -> np.ndarray:
@@ -127,7 +121,7 @@ def test_data_uri_image_is_carried(tmp_path: Path) -> None:
     scene, report = mm3d2x.read(path)
     tex = _textured(scene)
     assert tex.data == png and tex.resolved is None
-    assert not report.has("gltf.image_missing")
+    assert not report.has("texture-missing")
 
 
 def test_usdz_image_is_carried() -> None:
@@ -204,7 +198,7 @@ def test_glb_to_mm3d_writes_the_image_beside_it(fox: tuple[Scene, bytes], tmp_pa
     write_mm3d(scene, out / "fox.mm3d", report)
     name = _textured(scene).path
     assert sorted(p.name for p in out.iterdir()) == sorted(["fox.mm3d", name])
-    (entry,) = [e for e in report if e.code == "mm3d-images-written"]
+    (entry,) = [e for e in report if e.code == "images-written-beside"]
     assert name in entry.message and entry.severity == "info"
     back = read_mm3d(out / "fox.mm3d", report=Report())
     tex = _textured(back)
@@ -259,7 +253,7 @@ def test_mm3d_undecodable_image_keeps_only_its_path(tmp_path: Path) -> None:
     report = Report()
     write_mm3d(scene, tmp_path / "m.mm3d", report)
     assert sorted(p.name for p in tmp_path.iterdir()) == ["m.mm3d"]
-    assert report.has("mm3d-texture-unwritable") and not report.has("mm3d-images-written")
+    assert report.has("texture-unreadable") and not report.has("images-written-beside")
     assert read_mm3d(tmp_path / "m.mm3d", report=Report()).textures[0].path == "skin.png"
 
 
