@@ -294,7 +294,7 @@ def _fromfile_reference(path: Path) -> Callable[[], object]:
 
 
 def decode_throughput(src: Path, rows: list[Row]) -> None:
-    from mm3d2x.mm3d.reader import read_mm3d
+    from mm3d2x.mm3d.read.reader import read_mm3d
 
     size = src.stat().st_size
     ours, ref = interleaved_medians([lambda: read_mm3d(src), _fromfile_reference(src)])
