@@ -111,11 +111,15 @@ def _convert(raw: bytes, name: str) -> ExportImage:
     from PIL import Image, UnidentifiedImageError
 
     try:
+        # Image.open reads the header only; pixels are decoded only when the header
+        # says the image can hold alpha (to find out whether some pixel is < 255) or
+        # when it must be re-encoded.
         with Image.open(io.BytesIO(raw)) as img:
-            img.load()
             has_channel = _has_alpha_channel(img)
-            transparent = has_channel and _has_transparency(img)
             width, height = img.size
+            if not has_channel and img.format in ("PNG", "JPEG"):
+                _check_intact(img, raw)
+            transparent = has_channel and _has_transparency(img)
             if raw.startswith(_PNG_MAGIC) and img.format == "PNG":
                 return ExportImage(raw, "image/png", ".png", has_channel, transparent,
                                    width, height)
@@ -127,6 +131,17 @@ def _convert(raw: bytes, name: str) -> ExportImage:
     except Image.DecompressionBombError as exc:  # pragma: no cover - huge inputs only
         raise ImageError(f"image too large: {exc}", file=name) from exc
     return ExportImage(data, "image/png", ".png", has_channel, transparent, width, height)
+
+
+def _check_intact(img, raw: bytes) -> None:  # type: ignore[no-untyped-def]
+    """Refuse a cut or damaged PNG / JPEG that passes through undecoded: PNG chunks
+    and their checksums are verified; a JPEG is decoded at its smallest scale (the
+    whole compressed stream is read, an eighth of the pixels made)."""
+    if img.format == "PNG":
+        img.verify()
+    else:
+        img.draft(img.mode, (1, 1))
+        img.load()
 
 
 def _has_alpha_channel(img) -> bool:  # type: ignore[no-untyped-def]

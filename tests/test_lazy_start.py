@@ -1,0 +1,78 @@
+"""Start-up stays lazy: a glTF conversion never imports pxr, a model without textures
+never imports Pillow, and an image is decoded only when its header says it can hold
+alpha (the blend mode still comes from whether some pixel is below 255)."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+from conftest import shared_sample
+
+from mm3d2x.images import load_export_image
+
+_PROBE = """
+import json, sys
+import mm3d2x
+mm3d2x.convert(sys.argv[1], sys.argv[2])
+print(json.dumps({name: name in sys.modules for name in ("pxr", "PIL")}))
+"""
+
+
+def _imported_by_conversion(src: Path, dst: Path) -> dict[str, bool]:
+    done = subprocess.run([sys.executable, "-c", _PROBE, str(src), str(dst)],
+                          capture_output=True, text=True, check=True)
+    assert dst.is_file()
+    return json.loads(done.stdout.strip().splitlines()[-1])
+
+
+def test_glb_conversion_leaves_pxr_unimported(tmp_path: Path) -> None:
+    got = _imported_by_conversion(shared_sample("ms3d_bird"), tmp_path / "bird.glb")
+    assert got == {"pxr": False, "PIL": True}  # its texture is looked at, USD is not
+
+
+def test_untextured_glb_conversion_leaves_pillow_unimported(tmp_path: Path) -> None:
+    got = _imported_by_conversion(shared_sample("mm3d_model_hidden_test"),
+                                  tmp_path / "hidden.glb")
+    assert got == {"pxr": False, "PIL": False}
+
+
+@pytest.fixture
+def decodes(monkeypatch: pytest.MonkeyPatch) -> list[str]:
+    """Records the mode of every image whose pixels get decoded."""
+    from PIL import ImageFile
+
+    seen: list[str] = []
+    original = ImageFile.ImageFile.load
+
+    def load(self):  # type: ignore[no-untyped-def]
+        seen.append(self.mode)
+        return original(self)
+
+    monkeypatch.setattr(ImageFile.ImageFile, "load", load)
+    return seen
+
+
+def test_opaque_png_is_not_decoded(tmp_path: Path, decodes: list[str]) -> None:
+    copy = tmp_path / "skin.png"
+    copy.write_bytes((shared_sample("ms3d_bird").parent / "Bird_Skin.png").read_bytes())
+    image = load_export_image(copy)
+    assert decodes == []
+    assert (image.width, image.height, image.has_alpha_channel) == (256, 256, False)
+    assert image.data == copy.read_bytes()
+
+
+def test_png_with_alpha_is_decoded_for_its_blend_mode(tmp_path: Path,
+                                                      decodes: list[str]) -> None:
+    from PIL import Image
+
+    for name, alpha in (("opaque.png", 255), ("clear.png", 10)):
+        Image.new("RGBA", (4, 4), (200, 100, 50, alpha)).save(tmp_path / name)
+    decodes.clear()
+    opaque, clear = load_export_image(tmp_path / "opaque.png"), load_export_image(tmp_path / "clear.png")
+    assert decodes  # the pixels were looked at
+    assert opaque.has_alpha_channel and not opaque.has_transparency
+    assert clear.has_alpha_channel and clear.has_transparency
