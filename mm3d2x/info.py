@@ -13,6 +13,7 @@ from typing import Any
 from . import anim
 from .report import Report
 from .scene import Interpolation, MaterialShading, Scene, SkeletalClip, Texture
+from .textures import quoted
 
 INFO_SCHEMA = 1
 
@@ -274,7 +275,7 @@ def format_text(doc: dict[str, Any]) -> str:
             t = ""
             if tex is not None:
                 state = "embedded" if tex["embedded"] else "found" if tex["found"] else "MISSING"
-                t = f", texture {tex['path']!r} {state}"
+                t = f", texture {quoted(tex['path'])} {state}"
             out.append(f"    [{m['index']}] {m['name']!r} ({m['shading']}){t}")
     if doc["points"]:
         out.append("  points: " + ", ".join(repr(p["name"]) for p in doc["points"]))

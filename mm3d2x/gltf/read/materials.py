@@ -45,7 +45,8 @@ class MaterialsPart(ReaderBase):
                 lookup = find_texture(stored, self.doc.base_dir, self.doc.policy,
                                       self.options.texture_dir)
                 if lookup.path is None:
-                    refused, message = texture_problem(lookup, "image file", stored)
+                    refused, message = texture_problem(
+                        lookup, "image file", stored, self.doc.base_dir, self.options.texture_dir)
                     if refused:
                         self.report.warn("texture-refused", message, section=f"images[{i}]")
                     else:

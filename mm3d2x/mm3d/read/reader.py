@@ -208,7 +208,8 @@ def _textures(ctx: ReadContext, paths: list[str], base_dir: Path | None,
                 looked_up[stored] = TextureLookup(None)  # the file system cannot look it up
         lookup = looked_up[stored]
         if lookup.path is None:
-            refused, message = texture_problem(lookup, f"texture {i}", stored)
+            refused, message = texture_problem(lookup, f"texture {i}", stored, base_dir,
+                                               texture_dirs)
             if refused:
                 ctx.warn("texture-refused", message, offset)
             else:

@@ -163,7 +163,7 @@ class MaterialReader:
             self.textures.append(Texture(stored, resolved, data))
             if resolved is None and data is None:
                 is_refused, message = texture_problem(TextureLookup(None, refused), "texture",
-                                                      stored)
+                                                      stored, self.search_dir, self.extra_dirs)
                 if is_refused:
                     self.report.warn("texture-refused", message)
                 else:
