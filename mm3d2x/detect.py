@@ -57,8 +57,18 @@ def sniff(head: bytes) -> ContentFormat | None:
 def sniff_file(path: Path) -> ContentFormat | None:
     """:func:`sniff` of a file's first bytes (``None`` when it cannot be opened: the
     reader then reports why)."""
-    try:
-        with open(path, "rb") as handle:
-            return sniff(handle.read(HEAD_SIZE))
+    import os
+    import stat
+
+    try:  # non-blocking, and regular files only: a FIFO must not hang the sniffing
+        fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK)
     except OSError:
         return None
+    try:
+        if not stat.S_ISREG(os.fstat(fd).st_mode):
+            return None
+        return sniff(os.read(fd, HEAD_SIZE))
+    except OSError:
+        return None
+    finally:
+        os.close(fd)
