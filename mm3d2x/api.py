@@ -12,6 +12,7 @@ import os
 from pathlib import Path
 from typing import Any, Protocol
 
+from . import limits
 from .detect import HEAD_SIZE, USD_FORMATS, sniff, sniff_file
 from .options import Options
 from .outputs import check_outputs, scene_inputs
@@ -89,7 +90,9 @@ def read(
         backend, data = _backend_by_content(path.suffix.lower(), path, None, report)
         base = Path(base_dir) if base_dir is not None else path.parent
     try:
-        scene = backend.read_scene(data, options=opts, report=report, base_dir=base)
+        with limits.applied(opts.limits):
+            scene = backend.read_scene(data, options=opts, report=report, base_dir=base)
+            limits.check_scene(scene, opts.limits)
     except MM3DError as exc:
         exc.with_file(report.file or "")
         raise
@@ -143,7 +146,9 @@ def write(
     report_loop_mode(scene, report, legacy_loop=opts.legacy_loop,
                      keeps_loop_bits=Path(target).suffix.lower() == ".mm3d")
     check_outputs([target], scene_inputs(scene))
-    backend.write_scene(scene, target, options=opts, report=report)
+    with limits.applied(opts.limits):
+        limits.check_scene(scene, opts.limits, file=str(target))
+        backend.write_scene(scene, target, options=opts, report=report)
     return report
 
 

@@ -10,6 +10,7 @@ from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
 
+from . import limits
 from .report import OutputError
 
 #: Sub-folder of a staging folder for work files that are not part of the output.
@@ -106,6 +107,9 @@ def _commit(staging: Staging, target: Path) -> None:
     files = sorted((p for p in staging.folder.rglob("*")
                     if p.is_file() and scratch not in p.parents),
                    key=lambda p: (p == main, str(p)))
+    total = sum(p.stat().st_size for p in files)
+    limits.current().check("max_output_size", total, "the output's size in bytes",
+                           file=str(target))
     moved: list[Path] = []
     created: list[Path] = []
     try:

@@ -7,6 +7,7 @@ Exit codes: 0 success (warnings allowed), 1 bad input, 2 usage, 3 output not wri
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import sys
 from collections.abc import Sequence
@@ -17,6 +18,7 @@ from . import __version__
 from .api import BACKENDS, read, write
 from .atomic import staged_output
 from .confine import DEFAULT_MAX_FILE_SIZE
+from .limits import Limits
 from .options import Options
 from .outputs import check_outputs, scene_inputs
 from .report import InputError, MM3DError, OutputError, Report, UsageError
@@ -116,11 +118,16 @@ def _add_confinement_arguments(p: argparse.ArgumentParser) -> None:
                    help="open referenced files anywhere (trusted models only)")
     s.add_argument("--max-file-size", type=int, metavar="BYTES", default=DEFAULT_MAX_FILE_SIZE,
                    help=f"largest file read: the model, textures, buffers (default {DEFAULT_MAX_FILE_SIZE})")
+    for f in dataclasses.fields(Limits):
+        s.add_argument("--" + f.name.replace("_", "-"), type=int, metavar="N", default=None,
+                       help=f"limit (default {f.default}; SECURITY.md)")
 
 
 def _confinement_options(args: argparse.Namespace) -> dict[str, Any]:
+    limits = Limits.from_kwargs(**{f.name: getattr(args, f.name)
+                                   for f in dataclasses.fields(Limits)})
     return {"asset_root": args.asset_root, "allow_outside": args.allow_outside,
-            "max_file_size": args.max_file_size}
+            "max_file_size": args.max_file_size, "limits": limits}
 
 
 def _preview_parser() -> argparse.ArgumentParser:

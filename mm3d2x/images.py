@@ -11,9 +11,11 @@ from __future__ import annotations
 import hashlib
 import io
 import threading
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 
+from . import limits
 from .confine import DEFAULT_MAX_FILE_SIZE, read_regular_file
 from .report import FormatError, MM3DError
 from .scene import Texture
@@ -116,9 +118,14 @@ def _convert(raw: bytes, name: str) -> ExportImage:
         # Image.open reads the header only; pixels are decoded only when the header
         # says the image can hold alpha (to find out whether some pixel is < 255) or
         # when it must be re-encoded.
-        with Image.open(io.BytesIO(raw)) as img:
-            has_channel = _has_alpha_channel(img)
+        with warnings.catch_warnings(), Image.open(io.BytesIO(raw)) as img:
+            # The header's size decides before any decoding (Pillow's own check only
+            # warns below twice its limit; ours is the user's --max-image-pixels).
+            warnings.simplefilter("ignore", Image.DecompressionBombWarning)
             width, height = img.size
+            limits.current().check("max_image_pixels", width * height,
+                                   f"the image's pixel count ({width}×{height})", file=name)
+            has_channel = _has_alpha_channel(img)
             if not has_channel and img.format in ("PNG", "JPEG"):
                 _check_intact(img, raw)
             transparent = has_channel and _has_transparency(img)
@@ -130,8 +137,10 @@ def _convert(raw: bytes, name: str) -> ExportImage:
             data = _encode_png(img, has_channel)
     except (UnidentifiedImageError, OSError, ValueError, SyntaxError, EOFError) as exc:
         raise ImageError(f"cannot decode image: {exc}", file=name) from exc
-    except Image.DecompressionBombError as exc:  # pragma: no cover - huge inputs only
+    except Image.DecompressionBombError as exc:
         raise ImageError(f"image too large: {exc}", file=name) from exc
+    except limits.LimitError as exc:
+        raise ImageError(exc.reason, file=name) from None
     return ExportImage(data, "image/png", ".png", has_channel, transparent, width, height)
 
 

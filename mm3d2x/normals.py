@@ -17,6 +17,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from . import limits
 from .scene import Scene
 
 #: The program's value of π (used for the degree → radian conversion of limits).
@@ -136,6 +137,10 @@ def _smoothed_sums(
     acc = np.zeros((3, corners), np.float32)
     fx, fy, fz = (np.ascontiguousarray(flat[:, i]) for i in range(3))
     contributes = ~bad
+    # Every corner is compared with every corner of its vertex: Σ valence² pairs.
+    limits.current().check("max_elements", int(k_sorted.sum()),
+                           "corner pairs compared by normal smoothing (Σ vertex valence²)",
+                           section="triangles")
     # Chunk the targets so that their (corner, neighbour) pairs stay within budget.
     cum = np.cumsum(k_sorted)
     marks = np.arange(1, int(cum[-1]) // _PAIR_BUDGET + 1) * _PAIR_BUDGET

@@ -10,6 +10,7 @@ from pathlib import Path
 from typing import Any, Literal
 
 from .confine import DEFAULT_MAX_FILE_SIZE
+from .limits import Limits
 from .report import UsageError
 
 NormalsMode = Literal["final", "vn"]
@@ -40,6 +41,8 @@ class Options:
     allow_outside: bool = False
     #: Largest file (bytes) a read opens: the model itself, textures, buffers, layers.
     max_file_size: int = DEFAULT_MAX_FILE_SIZE
+    #: What an input may claim or imply (frames, joints, samples, pixels…; SECURITY.md).
+    limits: Limits = field(default_factory=Limits)
     #: Loop pre-1.7 clips, as the program that wrote them did.
     legacy_loop: bool = True
     #: Frame rate used when resampling foreign animations (glTF/USD import).
@@ -96,6 +99,11 @@ class Options:
         self.texture_dir = [Path(p) for p in self.texture_dir]
         if self.asset_root is not None:
             self.asset_root = Path(self.asset_root)
+        if isinstance(self.limits, dict):
+            self.limits = Limits.from_kwargs(**self.limits)
+        if not isinstance(self.limits, Limits):
+            raise UsageError(f"limits must be a Limits, not {self.limits!r}")
+        self.limits.validate()
         if not (isinstance(self.max_file_size, int) and self.max_file_size > 0):
             raise UsageError(f"max_file_size must be a positive integer, not {self.max_file_size!r}")
         if isinstance(self.clips, str):

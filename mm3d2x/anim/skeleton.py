@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..limits import parent_depths
 from ..report import Report
 from ..scene import Scene
 from .rotations import euler_matrix4
@@ -71,17 +72,9 @@ def joint_parents(scene: Scene, report: Report | None = None) -> np.ndarray:
 
 
 def joint_depths(parents: np.ndarray) -> np.ndarray:
-    """(J,) distance of each joint from its root, for acyclic ``parents``."""
-    count = parents.shape[0]
-    depth = np.zeros(count, dtype=np.int64)
-    cur = parents.copy()
-    for _ in range(count):
-        alive = cur >= 0
-        if not alive.any():
-            break
-        depth += alive
-        cur = np.where(alive, parents[np.where(alive, cur, 0)], -1)
-    return depth
+    """(J,) distance of each joint from its root, for acyclic ``parents`` (linear in
+    the joint count, however deep the chain)."""
+    return parent_depths(parents)
 
 
 def depth_levels(parents: np.ndarray) -> list[np.ndarray]:

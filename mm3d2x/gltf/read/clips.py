@@ -7,7 +7,7 @@ from typing import Any
 
 import numpy as np
 
-from ... import anim
+from ... import anim, limits
 from ...scene import FrameClip, JointKeys, KeyTrack, Scene, SkeletalClip
 from ..write.animation import CLIP_KIND
 from .geometry import Geometry, GeometryPart
@@ -43,6 +43,9 @@ class ClipsPart(GeometryPart):
             framey = (kind == "frame") or (kind is None and has_weights)
             dropped_nodes |= {n for n in trs_nodes if not affects_joint[n] and n not in point_set}
             fps, count = self._clip_grid(animation, extras)
+            limits.current().check("max_samples", count * max(len(self.nodes), 1),
+                                   "frames × nodes to resample", file=self.doc.name,
+                                   section="animations")
             times = np.arange(count) / fps
             if kind is not None:
                 # Sample exactly at the float32 key times the writer stored.
@@ -71,9 +74,15 @@ class ClipsPart(GeometryPart):
 
     def _clip_grid(self, animation: dict[str, Any], extras: dict[str, Any]) -> tuple[float, int]:
         if "fps" in extras and "frame_count" in extras:
+            limits.current().check("max_frames", float(extras["frame_count"]),
+                                   "the clip's frame count", file=self.doc.name,
+                                   section="animations")
             return float(extras["fps"]), int(extras["frame_count"])
         fps = float(self.options.fps)
         duration = animation_duration(self.doc, animation)
+        limits.current().check("max_frames", duration * fps + 1,
+                               f"frames after resampling at {fps:g} fps", file=self.doc.name,
+                               section="animations")
         return fps, int(np.floor(duration * fps + 1e-6)) + 1
 
     def _skeletal_clip(self, animation: dict[str, Any], name: str, fps: float, count: int,

@@ -11,6 +11,7 @@ from typing import Any
 
 import numpy as np
 
+from ... import limits
 from ...confine import DEFAULT_MAX_FILE_SIZE, Confinement, is_url, read_input_file
 from ...report import FormatError, InputError, MM3DError
 from ...textures import split_stored_path
@@ -72,10 +73,16 @@ class GltfFile:
         start = int(view.get("byteOffset", 0))
         length = int(view["byteLength"])
         data = self.buffers[buf]
-        if start < 0 or start + length > len(data):
+        if start < 0 or length < 0 or start + length > len(data):
             raise GltfFormatError(f"bufferView {index} runs past its buffer", file=self.name,
                                   section=f"bufferViews[{index}]", offset=start)
         stride = view.get("byteStride")
+        if stride is not None:
+            # The specification's range; a negative stride would read before the buffer.
+            if not isinstance(stride, int) or isinstance(stride, bool) or not 4 <= stride <= 252 \
+                    or stride % 4:
+                raise self.error(f"byteStride {stride!r} is not a multiple of 4 in 4–252",
+                                 f"bufferViews[{index}]")
         return data[start:start + length], int(stride) if stride else None
 
     def accessor(self, index: int) -> np.ndarray:
@@ -92,12 +99,20 @@ class GltfFile:
             dtype = np.dtype(DTYPE_OF_COMPONENT[int(acc["componentType"])]).newbyteorder("<")
             width = WIDTH_OF_TYPE[acc["type"]]
             count = int(acc["count"])
-        except (KeyError, TypeError, ValueError) as exc:
+        except (KeyError, TypeError, ValueError, OverflowError) as exc:
             raise self.error(f"bad accessor ({exc})", section) from exc
+        if count < 0:
+            raise self.error(f"accessor count {count} is negative", section)
         if "bufferView" in acc:
             data, stride = self.view_bytes(int(acc["bufferView"]))
             offset = int(acc.get("byteOffset", 0))
             elem = dtype.itemsize * width
+            if offset < 0 or offset % dtype.itemsize:
+                raise self.error(f"accessor byteOffset {offset} is negative or not a multiple "
+                                 f"of its component size", section)
+            if stride is not None and stride < elem:
+                raise self.error(f"byteStride {stride} is smaller than the element size {elem}",
+                                 section)
             stride = stride or elem
             need = offset + stride * (count - 1) + elem if count else 0
             if need > len(data):
@@ -111,7 +126,10 @@ class GltfFile:
                 values = np.ascontiguousarray(rows).view(dtype).reshape(count, width)
             else:
                 values = np.zeros((0, width), dtype)
-        else:
+        else:  # no data: the count alone decides the memory taken
+            limits.current().check("max_elements", count * width,
+                                   "elements of an accessor without bufferView",
+                                   file=self.name, section=section)
             values = np.zeros((count, width), dtype)
         values = values.copy()
         sparse = acc.get("sparse")

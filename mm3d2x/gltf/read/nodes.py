@@ -7,7 +7,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ... import anim
+from ... import anim, limits
 from .document import GltfFile
 
 _IDENTITY_Q = np.array([0.0, 0.0, 0.0, 1.0])
@@ -32,19 +32,19 @@ def node_parents(doc: GltfFile) -> np.ndarray:
                 raise doc.error(f"node {c} has several parents or does not exist",
                                 f"nodes[{i}]")
             parents[c] = i
+    try:
+        depth = limits.parent_depths(parents)
+    except ValueError as exc:  # a cycle would make every walk up the tree endless
+        raise doc.error(str(exc), "nodes") from None
+    if depth.size:
+        limits.current().check("max_joint_depth", int(depth.max()) + 1,
+                               "the node hierarchy's depth", file=doc.name, section="nodes")
     return parents
 
 
 def node_order(parents: np.ndarray) -> np.ndarray:
-    """Node indices with every parent before its children."""
-    depth = np.zeros(parents.shape[0], dtype=np.int64)
-    for _ in range(parents.shape[0]):
-        has = parents >= 0
-        new = np.where(has, depth[np.maximum(parents, 0)] + 1, 0)
-        if np.array_equal(new, depth):
-            break
-        depth = new
-    return np.argsort(depth, kind="stable")
+    """Node indices with every parent before its children (linear in the node count)."""
+    return np.argsort(limits.parent_depths(parents), kind="stable")
 
 
 def rest_trs(doc: GltfFile) -> NodeTRS:

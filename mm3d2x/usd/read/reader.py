@@ -27,7 +27,7 @@ from typing import Any
 import numpy as np
 from pxr import Sdf, Tf, Usd, UsdGeom, UsdShade, UsdSkel
 
-from ... import anim
+from ... import anim, limits
 from ...confine import policy_for
 from ...options import Options
 from ...report import FormatError, Report
@@ -390,7 +390,10 @@ class _StageReader:
                 self._bind_in_session(skeleton, str(entry["animation"]))
                 skel.query = UsdSkel.Cache().GetSkelQuery(skeleton)
             fps = float(entry["fps"])
-            count = int(entry.get("frameCount", round((entry["endTimeCode"] - entry["startTimeCode"]) / tcps * fps)))
+            claimed = float(entry.get("frameCount", round((entry["endTimeCode"] - entry["startTimeCode"]) / tcps * fps)))
+            limits.current().check("max_frames", claimed, f"clip {cid}'s frame count",
+                                   section="customLayerData")
+            count = int(claimed)
             codes = float(entry["startTimeCode"]) + np.arange(count) / fps * tcps
             loop = bool(entry.get("effectiveLoop", entry.get("loop", False)))
             name = str(entry["name"])
@@ -443,6 +446,8 @@ class _StageReader:
         start, end = float(min(samples)), float(max(samples))
         fps = float(self.options.fps)
         duration = (end - start) / tcps
+        limits.current().check("max_frames", duration * fps + 1,
+                               f"{query.GetPrim().GetPath()}: frames after resampling at {fps:g} fps")
         count = int(np.ceil(duration * fps - 1e-9)) + 1
         codes = np.minimum(start + np.arange(count) / fps * tcps, end)
         keys = keys_from_transforms(scene.joints, parents, skel.rest_local,
