@@ -9,6 +9,9 @@ from __future__ import annotations
 
 import importlib
 import os
+import warnings
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any, Protocol
 
@@ -90,13 +93,30 @@ def read(
         backend, data = _backend_by_content(path.suffix.lower(), path, None, report)
         base = Path(base_dir) if base_dir is not None else path.parent
     try:
-        with limits.applied(opts.limits):
+        with limits.applied(opts.limits), library_warnings(report):
             scene = backend.read_scene(data, options=opts, report=report, base_dir=base)
             limits.check_scene(scene, opts.limits)
     except MM3DError as exc:
         exc.with_file(report.file or "")
         raise
     return scene, report
+
+
+@contextmanager
+def library_warnings(report: Report) -> Iterator[None]:
+    """Warnings the libraries raise (Pillow, numpy…) become report entries instead of
+    text on stderr."""
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        try:
+            yield
+        finally:
+            seen: set[str] = set()
+            for w in caught:
+                text = f"{w.category.__name__}: {w.message}"
+                if text not in seen:
+                    seen.add(text)
+                    report.warn("library-warning", text)
 
 
 def _backend_by_content(
@@ -146,7 +166,7 @@ def write(
     report_loop_mode(scene, report, legacy_loop=opts.legacy_loop,
                      keeps_loop_bits=Path(target).suffix.lower() == ".mm3d")
     check_outputs([target], scene_inputs(scene))
-    with limits.applied(opts.limits):
+    with limits.applied(opts.limits), library_warnings(report):
         limits.check_scene(scene, opts.limits, file=str(target))
         backend.write_scene(scene, target, options=opts, report=report)
     return report

@@ -22,6 +22,7 @@ from .limits import Limits
 from .options import Options
 from .outputs import check_outputs, scene_inputs
 from .report import InputError, MM3DError, OutputError, Report, UsageError
+from .terminal import json_printable, printable
 
 EXIT_OK, EXIT_INPUT, EXIT_USAGE, EXIT_OUTPUT = 0, 1, 2, 3
 
@@ -29,7 +30,7 @@ EXIT_OK, EXIT_INPUT, EXIT_USAGE, EXIT_OUTPUT = 0, 1, 2, 3
 class _Parser(argparse.ArgumentParser):
     def error(self, message: str) -> None:  # type: ignore[override]
         self.print_usage(sys.stderr)
-        print(f"{self.prog}: error: {message}", file=sys.stderr)
+        print(printable(f"{self.prog}: error: {message}"), file=sys.stderr)
         raise SystemExit(EXIT_USAGE)
 
 
@@ -174,7 +175,7 @@ def _run_preview(argv: Sequence[str]) -> int:
             raise OutputError(f"cannot write: {exc.strerror or exc}", file=args.output) from exc
     except MM3DError as exc:
         _print_report(report, quiet=args.quiet, verbose=False)
-        print(f"mm3d2x: error: {exc}", file=sys.stderr)
+        print(printable(f"mm3d2x: error: {exc}"), file=sys.stderr)
         return exc.exit_code
     _print_report(report, quiet=args.quiet, verbose=False)
     return EXIT_OK
@@ -186,7 +187,7 @@ def _print_report(report: Report, *, quiet: bool, verbose: bool) -> None:
     for entry in report:
         if entry.severity == "info" and not verbose:
             continue
-        print(str(entry), file=sys.stderr)
+        print(printable(str(entry)), file=sys.stderr)
 
 
 def error_object(error: MM3DError) -> dict[str, object]:
@@ -225,13 +226,13 @@ def _run_info(argv: Sequence[str]) -> int:
         if args.json:
             failed = {"schema": INFO_SCHEMA, "ok": False, "file": args.file,
                       "error": error_object(exc)}
-            print(json.dumps(failed, indent=2, ensure_ascii=False))
-        print(f"mm3d2x: error: {exc}", file=sys.stderr)
+            print(json_printable(json.dumps(failed, indent=2, ensure_ascii=False)))
+        print(printable(f"mm3d2x: error: {exc}"), file=sys.stderr)
         return exc.exit_code
     if args.json:
-        print(json.dumps({**doc, "ok": True}, indent=2, ensure_ascii=False))
+        print(json_printable(json.dumps({**doc, "ok": True}, indent=2, ensure_ascii=False)))
     else:
-        print(format_text(doc))
+        print(printable(format_text(doc), keep_newlines=True))
     return EXIT_OK
 
 
@@ -287,10 +288,10 @@ def _run_convert(argv: Sequence[str]) -> int:
         try:
             _write_report(args.report, report, error)
         except MM3DError as exc:
-            print(f"mm3d2x: error: {exc}", file=sys.stderr)
+            print(printable(f"mm3d2x: error: {exc}"), file=sys.stderr)
             return exc.exit_code
     if error is not None:
-        print(f"mm3d2x: error: {error}", file=sys.stderr)
+        print(printable(f"mm3d2x: error: {error}"), file=sys.stderr)
         return error.exit_code
     return EXIT_OK
 
@@ -310,6 +311,21 @@ def main(argv: Sequence[str] | None = None) -> int:
         return int(exc.code) if isinstance(exc.code, int) else EXIT_USAGE
     except KeyboardInterrupt:
         return 130
+    except BrokenPipeError:  # `mm3d2x info … | head -1`: the reader left; stop quietly
+        _silence_stdout()
+        return EXIT_INPUT
+
+
+def _silence_stdout() -> None:
+    """Point stdout at /dev/null so the interpreter's final flush cannot fail again."""
+    import os
+
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        os.close(devnull)
+    except (OSError, ValueError):
+        pass
 
 
 if __name__ == "__main__":

@@ -44,10 +44,22 @@ def usd_identifier(name: str, fallback: str = "_") -> str:
     return text
 
 
+#: Longest file name written (bytes, leaving room for ``_k`` suffixes under the usual
+#: 255-byte limit).
+_MAX_NAME_BYTES = 200
+
+
 def file_safe_name(name: str, fallback: str = "file") -> str:
     """A portable file name: separators, wildcards, blanks, ``%`` and ``#`` become
     ``_``; no leading dot; reserved Windows device names get a ``_`` prefix."""
     text = _FILE_UNSAFE.sub("_", unicodedata.normalize("NFC", name)).strip("._ ") or fallback
+    if len(text.encode("utf-8")) > _MAX_NAME_BYTES:  # file systems refuse longer names
+        head, dot, ext = text.rpartition(".")
+        ext = dot + ext if dot and len(ext) <= 16 else ""
+        body = text[: len(text) - len(ext)]
+        while len((body + ext).encode("utf-8")) > _MAX_NAME_BYTES:
+            body = body[:-1]
+        text = body.rstrip("._ ") + ext or fallback
     stem = text.split(".", 1)[0].lower()
     if stem in _WINDOWS_RESERVED:
         text = "_" + text
