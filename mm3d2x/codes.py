@@ -257,6 +257,8 @@ _declare(
     ("texture-refused", "warning",
      "a texture lies outside the asset root, is no regular file, a URL or over the size cap; "
      "not opened, its materials are untextured"),
+    ("influences-invalid", "warning",
+     "a USD mesh's joint-influence primvars break the schema's rules; read unskinned"),
     ("library-warning", "warning",
      "a library used for reading or writing (Pillow, numpy, OpenUSD) warned; its message"),
 )

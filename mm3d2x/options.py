@@ -41,6 +41,8 @@ class Options:
     allow_outside: bool = False
     #: Largest file (bytes) a read opens: the model itself, textures, buffers, layers.
     max_file_size: int = DEFAULT_MAX_FILE_SIZE
+    #: Read USD input in a child process (its native parser may crash on bad bytes).
+    isolate: bool = True
     #: What an input may claim or imply (frames, joints, samples, pixels…; SECURITY.md).
     limits: Limits = field(default_factory=Limits)
     #: Loop pre-1.7 clips, as the program that wrote them did.

@@ -4,7 +4,7 @@ USD files back to scenes. See :mod:`mm3d2x.usd._writer` for the stage layout and
 
 from __future__ import annotations
 
-from .read.reader import read_scene
+from .read.isolated import read_scene
 from .write.writer import write_scene
 
 __all__ = ["read_scene", "write_scene"]

@@ -8,7 +8,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ... import anim, limits
-from .document import GltfFile
+from .document import GltfFile, GltfFormatError
 
 _IDENTITY_Q = np.array([0.0, 0.0, 0.0, 1.0])
 
@@ -35,7 +35,7 @@ def node_parents(doc: GltfFile) -> np.ndarray:
     try:
         depth = limits.parent_depths(parents)
     except ValueError as exc:  # a cycle would make every walk up the tree endless
-        raise doc.error(str(exc), "nodes") from None
+        raise GltfFormatError(str(exc), file=doc.name, section="nodes") from None
     if depth.size:
         limits.current().check("max_joint_depth", int(depth.max()) + 1,
                                "the node hierarchy's depth", file=doc.name, section="nodes")

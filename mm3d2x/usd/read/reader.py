@@ -28,9 +28,9 @@ import numpy as np
 from pxr import Sdf, Tf, Usd, UsdGeom, UsdShade, UsdSkel
 
 from ... import anim, limits
-from ...confine import policy_for
+from ...confine import Confinement, is_url, policy_for
 from ...options import Options
-from ...report import FormatError, Report
+from ...report import FormatError, InputError, Report
 from ...scene import (
     FrameClip,
     Group,
@@ -473,7 +473,47 @@ def _usd_version(stage: Usd.Stage) -> str:
     return f"{fmt.formatId}" if fmt else ""
 
 
+def confine_layer_stack(path: Path, policy: Confinement) -> None:
+    """Open every layer the input composes (sublayers, references, payloads, found
+    recursively) only after checking it lies where ``policy`` allows; raise
+    :class:`~mm3d2x.report.InputError` naming the first that does not, before USD
+    opens it. Layers inside the input's own package are part of the input."""
+    try:
+        root = Sdf.Layer.FindOrOpen(str(path))
+    except Tf.ErrorException as exc:
+        raise FormatError(f"not a readable USD file: {str(exc).strip().splitlines()[-1]}",
+                          file=str(path)) from exc
+    if root is None:
+        raise FormatError("not a readable USD file", file=str(path))
+    package = str(path.resolve())
+    seen = {root.identifier}
+    pending = [root]
+    while pending:
+        layer = pending.pop()
+        for dep in layer.GetCompositionAssetDependencies():
+            if is_url(dep):
+                raise InputError(f"layer {layer.identifier!r} composes {dep!r}, a URL; "
+                                 "URLs are never opened", file=str(path), section="layers")
+            target = layer.ComputeAbsolutePath(dep)
+            outer = target.partition("[")[0] if target.endswith("]") else target
+            if outer != package:
+                problem = policy.refusal(outer, dep)
+                if problem is not None:
+                    raise InputError(f"layer {layer.identifier!r} composes {problem.reason}",
+                                     file=str(path), section="layers")
+            if target in seen:
+                continue
+            seen.add(target)
+            try:
+                child = Sdf.Layer.FindOrOpen(target)
+            except Tf.ErrorException:
+                child = None  # missing or unreadable: USD reports it when composing
+            if child is not None:
+                pending.append(child)
+
+
 def _read_path(path: Path, *, options: Options, report: Report, base_dir: Path | None) -> Scene:
+    confine_layer_stack(path, policy_for(base_dir or path.parent, options))
     stage = _open(path)
     try:
         return _StageReader(stage, path, options, report, base_dir).read()

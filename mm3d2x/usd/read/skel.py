@@ -13,7 +13,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from pxr import Usd, UsdGeom, UsdSkel
+from pxr import Sdf, Usd, UsdGeom, UsdSkel
 
 from ... import anim
 from ...report import Report
@@ -166,11 +166,55 @@ def keys_from_transforms(joints: list[Joint], parents: np.ndarray, rest_local: n
     return keys
 
 
+#: More influences per vertex than any consumer uses; beyond it a file is damaged.
+_MAX_ELEMENT_SIZE = 64
+
+
+def influence_primvar_problem(prim: Usd.Prim, point_count: int) -> str | None:
+    """What is wrong with a prim's ``skel:jointIndices`` / ``skel:jointWeights``
+    primvars for UsdSkel's influence query, or None. The query assumes what the schema
+    says (int[] and float[] of equal length, one element size, vertex or constant
+    interpolation, ``points × elementSize`` values) and reads out of bounds otherwise."""
+    binding = UsdSkel.BindingAPI(prim)
+    indices, weights = binding.GetJointIndicesPrimvar(), binding.GetJointWeightsPrimvar()
+    if not indices and not weights:
+        return None
+    if not (indices and weights):
+        return "only one of the joint index and weight primvars is authored"
+    if indices.GetTypeName() != Sdf.ValueTypeNames.IntArray:
+        return f"jointIndices is {indices.GetTypeName()}, not int[]"
+    if weights.GetTypeName() != Sdf.ValueTypeNames.FloatArray:
+        return f"jointWeights is {weights.GetTypeName()}, not float[]"
+    size_i, size_w = indices.GetElementSize(), weights.GetElementSize()
+    if size_i != size_w or not 0 < size_i <= _MAX_ELEMENT_SIZE:
+        return f"element sizes {size_i} and {size_w} differ or are out of range"
+    interp_i, interp_w = indices.GetInterpolation(), weights.GetInterpolation()
+    if interp_i != interp_w or interp_i not in (UsdGeom.Tokens.vertex, UsdGeom.Tokens.constant):
+        return f"interpolations {interp_i!r} and {interp_w!r} are not both vertex or constant"
+    if indices.GetAttr().GetNumTimeSamples() or weights.GetAttr().GetNumTimeSamples():
+        return "joint influences are time-sampled"
+    values_i, values_w = indices.Get(), weights.Get()
+    if values_i is None or values_w is None:
+        return "joint influences have no value"
+    expected = size_i * (point_count if interp_i == UsdGeom.Tokens.vertex else 1)
+    if len(values_i) != expected or len(values_w) != expected:
+        return (f"{len(values_i)} joint indices and {len(values_w)} weights for "
+                f"{expected} values ({point_count} points × {size_i})")
+    if expected and np.asarray(values_i, np.int64).min() < 0:
+        return "a joint index is negative"
+    return None
+
+
 def read_influences(query: UsdSkel.SkinningQuery, point_count: int, skel: SkeletonData,
                     report: Report) -> Influences:
     """Up to 4 influences per vertex in scene joint indices (the strongest kept)."""
-    result = query.ComputeVaryingJointInfluences(point_count, Usd.TimeCode.Default())
     out = Influences.empty(point_count)
+    problem = influence_primvar_problem(query.GetPrim(), point_count)
+    if problem is not None:
+        report.warn("influences-invalid", f"{query.GetPrim().GetPath()}: {problem}; "
+                    "the mesh is read unskinned")
+        return out
+    result = query.ComputeVaryingJointInfluences(point_count, Usd.TimeCode.Default())
     if not result:
         return out
     indices, weights = result
