@@ -7,7 +7,7 @@ RUNTIME = $(VENV)/.installed-runtime
 SAMPLE ?= samples/cally/cally.mm3d
 OUT    ?= out
 
-.PHONY: install test demo lint bench tools clean
+.PHONY: install test demo lint bench tools clean fuzz
 
 # The package and its runtime dependencies only (what `make demo` needs) ...
 $(RUNTIME): pyproject.toml
@@ -45,6 +45,16 @@ lint: install
 
 bench: install
 	$(BIN)/python benchmarks/run.py
+
+# Long fuzzing campaigns (CI runs a fixed short one in tests/test_fuzz.py): every reader
+# with random seeds, then coverage-guided atheris runs of the MM3D and glTF readers.
+FUZZ_CASES ?= 3000
+FUZZ_TIME  ?= 300
+fuzz: install
+	$(BIN)/pip install --quiet -e '.[fuzz]'
+	$(BIN)/python fuzz/campaign.py --seed $$(date +%s) --cases $(FUZZ_CASES)
+	$(BIN)/python fuzz/atheris_readers.py mm3d -max_total_time=$(FUZZ_TIME)
+	$(BIN)/python fuzz/atheris_readers.py gltf -max_total_time=$(FUZZ_TIME)
 
 clean:
 	rm -rf $(VENV) .cache .pytest_cache $(OUT)

@@ -316,6 +316,8 @@ def _parse_json(data: bytes, name: str) -> Any:
         offset = getattr(exc, "pos", None)
         raise GltfFormatError(f"not glTF JSON ({exc})", file=name, section="json",
                               offset=offset) from exc
+    except RecursionError:
+        raise GltfFormatError("JSON nested too deeply", file=name, section="json") from None
 
 
 def _parse_glb(data: bytes, name: str) -> tuple[Any, bytes | None]:

@@ -21,14 +21,19 @@ def read_gltf(source: Path | bytes, *, options: Options, report: Report,
     """Parse a glTF asset and translate it into a scene."""
     if base_dir is None and isinstance(source, Path):
         base_dir = source.parent
-    doc = parse_gltf(source, base_dir, policy_for(base_dir, options))
+    name = "<bytes>" if not isinstance(source, Path) else str(source)
     try:
+        doc = parse_gltf(source, base_dir, policy_for(base_dir, options))
+        name = doc.name
         return _SceneReader(doc, options, report).read()
     except MM3DError:
         raise
-    except (KeyError, IndexError, TypeError, ValueError, AttributeError) as exc:
+    except (KeyError, IndexError, TypeError, ValueError, AttributeError, OverflowError,
+            ZeroDivisionError, RecursionError) as exc:
+        # The JSON's types and shapes are checked where they are used; anything that
+        # still does not fit is the file's fault.
         raise GltfFormatError(f"unusable glTF content ({type(exc).__name__}: {exc})",
-                              file=doc.name) from exc
+                              file=name) from exc
 
 
 class _SceneReader(MaterialsPart, ClipsPart):

@@ -513,13 +513,16 @@ def confine_layer_stack(path: Path, policy: Confinement) -> None:
 
 
 def _read_path(path: Path, *, options: Options, report: Report, base_dir: Path | None) -> Scene:
-    confine_layer_stack(path, policy_for(base_dir or path.parent, options))
-    stage = _open(path)
     try:
+        confine_layer_stack(path, policy_for(base_dir or path.parent, options))
+        stage = _open(path)
         return _StageReader(stage, path, options, report, base_dir).read()
     except Tf.ErrorException as exc:
         raise FormatError(f"USD error while reading: {str(exc).strip().splitlines()[-1]}",
                           file=str(path)) from exc
-    except (KeyError, TypeError, ValueError, IndexError) as exc:
+    except UnicodeError as exc:  # text the USD library hands back undecoded
+        raise FormatError(f"text that is not UTF-8 ({exc})", file=str(path)) from exc
+    except (KeyError, TypeError, ValueError, IndexError, AttributeError, OverflowError,
+            ZeroDivisionError, RecursionError) as exc:
         # Malformed data in a place the reader relies on (e.g. a damaged clip table).
         raise FormatError(f"unexpected content ({type(exc).__name__}: {exc})", file=str(path)) from exc

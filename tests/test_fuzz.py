@@ -1,0 +1,56 @@
+"""Fuzzing every reader in CI: a fixed seed and a fixed number of cases per format
+(deterministic, about a minute), 0 tracebacks, 0 signals, 0 hangs. ``make fuzz`` runs
+long random campaigns (fuzz/campaign.py, and fuzz/atheris_readers.py for
+coverage-guided ones). Every finding becomes a regression input in tests/data/fuzz."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import pytest
+from conftest import ROOT, TEST_DATA
+
+import mm3d2x
+from mm3d2x.cli import main
+from mm3d2x.isolation import ChildFailedError
+
+sys.path.insert(0, str(ROOT / "fuzz"))
+
+from campaign import FINDINGS, FORMATS, campaign  # noqa: E402
+
+#: CI's campaign: fixed, so a submission never fails by chance.
+CI_SEED = 20261215
+CI_CASES = 120
+
+
+def test_fixed_campaign_finds_nothing() -> None:
+    results = campaign(CI_SEED, CI_CASES)
+    assert set(results) == set(FORMATS)
+    for fmt, counts in results.items():
+        assert sum(counts.values()) == CI_CASES
+        assert {k: counts[k] for k in FINDINGS} == dict.fromkeys(FINDINGS, 0), (fmt, counts)
+        assert counts["ok"] > 0 and counts["error"] > 0, (fmt, counts)  # the mutations bite
+
+
+REGRESSIONS = sorted((TEST_DATA / "fuzz").glob("*.bin"))
+
+
+@pytest.mark.parametrize("path", REGRESSIONS, ids=[p.name for p in REGRESSIONS])
+def test_fuzz_findings_are_clean_errors(path: Path, tmp_path: Path,
+                                        capsys: pytest.CaptureFixture[str]) -> None:
+    """Inputs that crashed OpenUSD's native reader (SIGSEGV in a primvar's value):
+    read in the child process they cost exit 1 and a message, never the converter."""
+    fmt = "." + path.name.split("-")[0]
+    with pytest.raises(mm3d2x.MM3DError) as info:
+        mm3d2x.read(path.read_bytes(), format=fmt)
+    assert isinstance(info.value, ChildFailedError) and "SIGSEGV" in str(info.value)
+    model = tmp_path / ("m" + fmt)
+    model.write_bytes(path.read_bytes())
+    assert main([str(model), str(tmp_path / "o.glb")]) == 1
+    assert "crashed" in capsys.readouterr().err
+    assert not (tmp_path / "o.glb").exists()
+
+
+def test_regression_inputs_exist() -> None:
+    assert len(REGRESSIONS) >= 3
