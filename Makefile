@@ -11,7 +11,7 @@ OUT    ?= out
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/pip install --quiet --upgrade pip
-	$(BIN)/pip install --quiet -e '.[dev,preview,draco]'
+	$(BIN)/pip install --quiet -e '.[dev,preview,draco,meshopt]'
 	touch $(STAMP)
 
 install: $(STAMP)

@@ -58,9 +58,11 @@ def _convert_parser() -> argparse.ArgumentParser:
     w = p.add_argument_group("glTF web delivery")
     w.add_argument("--quantize", action="store_true",
                    help="glTF: store vertex data as 16-bit integers (KHR_mesh_quantization)")
-    w.add_argument("--compress", choices=("none", "draco"), default="none",
-                   help="glTF: compress mesh geometry; 'draco' (KHR_draco_mesh_compression) "
-                   "needs the draco extra: pip install 'mm3d2x[draco]'")
+    w.add_argument("--compress", choices=("none", "draco", "meshopt"), default="none",
+                   help="glTF: 'draco' compresses mesh geometry (KHR_draco_mesh_compression; "
+                   "pip install 'mm3d2x[draco]'), 'meshopt' every vertex, index and animation "
+                   "buffer losslessly (EXT_meshopt_compression; pip install 'mm3d2x[meshopt]'; "
+                   "best with --quantize)")
     u = p.add_argument_group("USD")
     u.add_argument("--usd-clips", choices=("timeline", "variants", "per-prim"), default="timeline",
                    help="all clips end to end on one timeline (default), one variant per clip "

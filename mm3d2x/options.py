@@ -14,7 +14,7 @@ from .report import UsageError
 NormalsMode = Literal["final", "vn"]
 VertexAnimMode = Literal["step", "linear", "none"]
 UsdClipLayout = Literal["timeline", "variants", "per-prim"]
-MeshCompression = Literal["none", "draco"]
+MeshCompression = Literal["none", "draco", "meshopt"]
 
 
 @dataclass
@@ -39,7 +39,8 @@ class Options:
     fps: float = 30.0
     #: glTF: store vertex data as KHR_mesh_quantization integers.
     quantize: bool = False
-    #: glTF: compress mesh geometry (``draco``: KHR_draco_mesh_compression).
+    #: glTF: compress mesh geometry (``draco``: KHR_draco_mesh_compression) or every
+    #: vertex, index and animation buffer (``meshopt``: EXT_meshopt_compression).
     compress: MeshCompression = "none"
     #: USD: all clips on one timeline, one variant per clip, or the timeline with one
     #: SkelAnimation prim per skeletal clip (``per-prim``).
@@ -75,8 +76,8 @@ class Options:
         if self.usd_clips not in ("timeline", "variants", "per-prim"):
             raise UsageError("usd_clips must be timeline, variants or per-prim, not "
                              f"{self.usd_clips!r}")
-        if self.compress not in ("none", "draco"):
-            raise UsageError(f"compress must be none or draco, not {self.compress!r}")
+        if self.compress not in ("none", "draco", "meshopt"):
+            raise UsageError(f"compress must be none, draco or meshopt, not {self.compress!r}")
         if self.quantize and self.compress == "draco":
             raise UsageError("--quantize and --compress draco exclude each other: Draco "
                              "quantises the geometry it compresses")

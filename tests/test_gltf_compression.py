@@ -160,8 +160,14 @@ def _tree(required: list[str]) -> bytes:
                        "extensionsRequired": required}).encode()
 
 
-def test_reader_refuses_meshopt_naming_the_way_out() -> None:
-    with pytest.raises(GltfFormatError, match="EXT_meshopt_compression.*decompress"):
+def test_reader_refuses_what_it_cannot_decode_naming_the_way_out() -> None:
+    with pytest.raises(GltfFormatError, match="EXT_mesh_gpu_instancing.*decompress"):
+        parse_gltf(_tree(["EXT_mesh_gpu_instancing"]), None)
+
+
+def test_reader_needs_meshopt_for_required_meshopt(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setitem(sys.modules, "meshopt", None)
+    with pytest.raises(GltfFormatError, match=r"EXT_meshopt_compression.*mm3d2x\[meshopt\]"):
         parse_gltf(_tree(["EXT_meshopt_compression"]), None)
 
 
@@ -179,3 +185,91 @@ def test_quantize_and_draco_exclude_each_other() -> None:
         Options.from_kwargs(quantize=True, compress="draco")
     with pytest.raises(UsageError, match="compress must be"):
         Options.from_kwargs(compress="zip")
+
+
+# -- EXT_meshopt_compression -----------------------------------------------------------
+
+def _need_meshopt() -> None:
+    require(importlib.util.find_spec("meshopt") is not None,
+            "meshopt (the meshopt extra: pip install -e '.[meshopt]')")
+
+
+def _two_view_tree() -> tuple[dict, bytes]:
+    rng = np.random.default_rng(2)
+    rows = rng.integers(-3000, 3000, (200, 4)).astype(np.int16)  # 8-byte rows
+    tris = rng.integers(0, 200, 300).astype(np.uint16)
+    small = np.arange(6, dtype=np.uint8)  # 8-bit indices: meshopt's codec takes 16/32
+    blob = rows.tobytes() + tris.tobytes() + small.tobytes() + b"\0\0"
+    tree = {
+        "asset": {"version": "2.0"},
+        "buffers": [{"byteLength": len(blob)}],
+        "bufferViews": [
+            {"buffer": 0, "byteOffset": 0, "byteLength": rows.nbytes, "byteStride": 8},
+            {"buffer": 0, "byteOffset": rows.nbytes, "byteLength": tris.nbytes},
+            {"buffer": 0, "byteOffset": rows.nbytes + tris.nbytes, "byteLength": 6},
+        ],
+        "accessors": [
+            {"bufferView": 0, "componentType": 5122, "count": 200, "type": "VEC4"},
+            {"bufferView": 1, "componentType": 5123, "count": 300, "type": "SCALAR"},
+            {"bufferView": 2, "componentType": 5121, "count": 6, "type": "SCALAR"},
+        ],
+        "meshes": [{"primitives": [{"attributes": {"POSITION": 0}, "indices": 1},
+                                   {"attributes": {"POSITION": 0}, "indices": 2}]}],
+    }
+    return tree, blob
+
+
+def test_meshopt_views_round_trip_losslessly() -> None:
+    import json
+
+    from mm3d2x.gltf import meshopt as _meshopt
+
+    _need_meshopt()
+    tree, blob = _two_view_tree()
+    original = json.loads(json.dumps(tree))
+    pieces, length = _meshopt.compress_document(tree, blob)
+    packed = b"".join(pieces)
+    assert len(packed) == length == tree["buffers"][0]["byteLength"] and length % 4 == 0
+    assert tree["buffers"][1]["extensions"] == {"EXT_meshopt_compression": {"fallback": True}}
+    assert tree["extensionsRequired"] == ["EXT_meshopt_compression"]
+    views = tree["bufferViews"]
+    modes = [v.get("extensions", {}).get("EXT_meshopt_compression", {}).get("mode")
+             for v in views]
+    assert modes == ["ATTRIBUTES", "TRIANGLES", None]
+    for i in (0, 1):
+        ext = views[i]["extensions"]["EXT_meshopt_compression"]
+        assert views[i]["buffer"] == 1 and views[i]["byteLength"] == original["bufferViews"][i]["byteLength"]
+        start = original["bufferViews"][i]["byteOffset"]
+        want = blob[start:start + views[i]["byteLength"]]
+        assert _meshopt.decode_view(ext, packed) == want
+    kept = views[2]
+    assert packed[kept["byteOffset"]:kept["byteOffset"] + 6] == bytes(range(6))
+    # The reader decodes the views back to the same accessor values.
+    doc = parse_gltf(json.dumps(dict(tree, buffers=[
+        dict(tree["buffers"][0], uri="data:application/octet-stream;base64,"
+             + __import__("base64").b64encode(packed).decode()), tree["buffers"][1]])).encode(),
+        None)
+    rows = np.frombuffer(blob[:1600], np.int16).reshape(200, 4)
+    assert np.array_equal(doc.accessor(0), rows)
+    assert np.array_equal(doc.accessor(1), np.frombuffer(blob[1600:2200], np.uint16))
+
+
+def test_damaged_meshopt_data_is_a_clean_error(tmp_path) -> None:  # type: ignore[no-untyped-def]
+    from pathlib import Path
+
+    from conftest import shared_sample
+
+    import mm3d2x
+    from mm3d2x.report import MM3DError
+
+    _need_meshopt()
+    out = Path(tmp_path) / "m.glb"
+    mm3d2x.convert(shared_sample("mm3d_model_equal_test"), out, compress="meshopt")
+    data = bytearray(out.read_bytes())
+    json_length = int.from_bytes(data[12:16], "little")
+    start = 20 + json_length + 8
+    for i in range(start + 64, min(len(data), start + 4096)):
+        data[i] ^= 0x5A
+    out.write_bytes(bytes(data))
+    with pytest.raises(MM3DError):
+        mm3d2x.read(out)

@@ -362,8 +362,8 @@ def test_accessor_past_its_buffer_is_reported(tmp_path: Path) -> None:
 
 def test_compressed_geometry_is_refused(tmp_path: Path) -> None:
     doc = _handmade("LINEAR")
-    doc["extensionsUsed"] = doc["extensionsRequired"] = ["EXT_meshopt_compression"]
-    path = tmp_path / "meshopt.gltf"
+    doc["extensionsUsed"] = doc["extensionsRequired"] = ["EXT_mesh_gpu_instancing"]
+    path = tmp_path / "instanced.gltf"
     path.write_text(json.dumps(doc))
     with pytest.raises(MM3DError) as info:
         mm3d2x.read(path)

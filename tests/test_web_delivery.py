@@ -1,14 +1,15 @@
-"""``--quantize`` and ``--compress draco`` outputs: valid, decodable by independent
-decoders, and posed like the program within the quantisation error.
+"""``--quantize`` and ``--compress draco|meshopt`` outputs: valid, decodable by
+independent decoders, and posed like the program within the quantisation error.
 
-Every sample with clips is converted both ways. The Khronos validator checks each
-file; Draco files are decoded by Google's own decoder (npm draco3d, through
-tests/tools/draco_decode.mjs) into plain accessors; three.js (KHR_mesh_quantization
-is core to its loader) poses the result at every frame of every clip, and each
-vertex — matched to its model vertex by the file's own vertex-id attribute — is held
-to the program's pose (:func:`mm3d2x.anim.vertex_positions`) within the float32
+Every sample with clips is converted each way. The Khronos validator checks each file
+(it cannot look inside Draco or meshopt data); Draco files are decoded by Google's own
+decoder (npm draco3d, through tests/tools/draco_decode.mjs) into plain accessors;
+three.js (KHR_mesh_quantization is core to its loader, EXT_meshopt_compression goes
+through its own MeshoptDecoder) poses the result at every frame of every clip, and
+each vertex — matched to its model vertex by the file's own vertex-id attribute — is
+held to the program's pose (:func:`mm3d2x.anim.vertex_positions`) within the float32
 tolerance of test_consumers plus the largest move the encoding's quantisation can
-make, worked out here from the model's own extent.
+make, worked out here from the model's own extent (meshopt itself is lossless).
 """
 
 from __future__ import annotations
@@ -27,12 +28,22 @@ from conftest import NODE_MODULES, ROOT, gltf_validator_dir, require, shared_sam
 
 import mm3d2x
 from mm3d2x import anim
+from mm3d2x.gltf.read.document import parse_gltf
 from mm3d2x.scene import FrameClip
 
 TOOLS = ROOT / "tests" / "tools"
 CLIP_SAMPLES = ["cal3d_cally", "md2_faerie", "md3_teleporter", "mm3d_model_equal_test",
                 "ms3d_bird"]
-MODES = {"quantize": {"quantize": True}, "draco": {"compress": "draco"}}
+MODES: dict[str, dict[str, object]] = {
+    "quantize": {"quantize": True},
+    "draco": {"compress": "draco"},
+    "meshopt": {"compress": "meshopt"},
+    "quantize-meshopt": {"quantize": True, "compress": "meshopt"},
+}
+#: Extensions each mode's files require.
+REQUIRED = {"quantize": ["KHR_mesh_quantization"], "draco": ["KHR_draco_mesh_compression"],
+            "meshopt": ["EXT_meshopt_compression"],
+            "quantize-meshopt": ["KHR_mesh_quantization", "EXT_meshopt_compression"]}
 #: float32 storage and three.js's float32 maths (as in test_consumers), × diagonal.
 FRAME_TOLERANCE = 1e-5
 
@@ -41,6 +52,9 @@ def _need(mode: str) -> None:
     require(shutil.which("node") is not None, "node")
     require((NODE_MODULES / "three" / "package.json").is_file(),
             f"the npm package three in {NODE_MODULES} (make tools)")
+    if "meshopt" in mode:
+        require(importlib.util.find_spec("meshopt") is not None,
+                "meshopt (the meshopt extra: pip install -e '.[meshopt]')")
     if mode == "draco":
         require(importlib.util.find_spec("DracoPy") is not None,
                 "DracoPy (the draco extra: pip install -e '.[draco]')")
@@ -54,26 +68,16 @@ def _read_glb(path: Path) -> tuple[dict, bytes]:
     return json.loads(data[20:20 + length]), data[20 + length + 8:]
 
 
-def _plain_accessor(doc: dict, binary: bytes, index: int, dtype: str, width: int) -> np.ndarray:
-    acc = doc["accessors"][index]
-    view = doc["bufferViews"][acc["bufferView"]]
-    start = view.get("byteOffset", 0) + acc.get("byteOffset", 0)
-    item = np.dtype(dtype).itemsize * width
-    stride = view.get("byteStride", item)
-    rows = np.frombuffer(binary, np.uint8, count=stride * (acc["count"] - 1) + item,
-                         offset=start)
-    rows = np.lib.stride_tricks.as_strided(rows, (acc["count"], item), (stride, 1))
-    return np.ascontiguousarray(rows).view(dtype).reshape(acc["count"], width)
-
-
-def _model_vertices(doc: dict, binary: bytes) -> np.ndarray:
+def _model_vertices(path: Path) -> np.ndarray:
     """The model vertex of every glTF vertex, primitives in order (three.js's order for
-    a mesh of several primitives), from the file's _MM3D_VERTEX attribute."""
+    a mesh of several primitives), from the file's _MM3D_VERTEX attribute (meshopt
+    views decoded by the reader's decoder: this only pairs vertices up)."""
+    doc = parse_gltf(path, None)
     ids = []
-    for mesh in doc["meshes"]:
+    for mesh in doc.items("meshes"):
         for prim in mesh["primitives"]:
-            pairs = _plain_accessor(doc, binary, prim["attributes"]["_MM3D_VERTEX"], "<u2", 2)
-            ids.append(pairs[:, 0].astype(np.int64) + (pairs[:, 1].astype(np.int64) << 16))
+            pairs = doc.accessor(prim["attributes"]["_MM3D_VERTEX"]).astype(np.int64)
+            ids.append(pairs[:, 0] + (pairs[:, 1] << 16))
     return np.concatenate(ids)
 
 
@@ -116,9 +120,11 @@ def quantisation_bound(scene: mm3d2x.Scene, mode: str) -> float:
     """Largest distance the encoding may move a vertex: half a grid step on each axis.
     --quantize: 32767 steps over the largest half-extent (signed 16-bit grid);
     draco: 2^16 − 1 steps over the largest extent (Draco's 16-bit positions; its
-    per-primitive box is never larger than the model's)."""
+    per-primitive box is never larger than the model's); meshopt alone: lossless."""
     extent, half = _extent_and_half(scene)
-    step = half / 32767 if mode == "quantize" else extent / 65535
+    if mode == "meshopt":
+        return 0.0
+    step = half / 32767 if mode.startswith("quantize") else extent / 65535
     return 0.5 * step * float(np.sqrt(3.0)) * (1 + 1e-6)
 
 
@@ -163,15 +169,13 @@ def test_compressed_outputs_are_valid(converted: Converted) -> None:
         bad = [m for m in result["messages"] if m["severity"] <= 1]
         assert result["errors"] == 0 and result["warnings"] == 0, (result["file"], bad[:5])
     doc, _ = _read_glb(converted.glb)
-    extension = {"quantize": "KHR_mesh_quantization",
-                 "draco": "KHR_draco_mesh_compression"}[converted.mode]
-    assert doc["extensionsRequired"] == [extension]
+    assert doc["extensionsRequired"] == REQUIRED[converted.mode]
 
 
 def test_three_poses_compressed_output_within_the_quantisation(converted: Converted,
                                                                tmp_path: Path) -> None:
     scene = converted.scene
-    doc, binary = _read_glb(converted.plain)
+    doc, _binary = _read_glb(converted.plain)
     index_of = {a["extras"]["clip_id"]: i for i, a in enumerate(doc.get("animations", []))}
     requests, expected = [], []
     for clip_id, clip in scene.clips():
@@ -180,7 +184,7 @@ def test_three_poses_compressed_output_within_the_quantisation(converted: Conver
             requests.append((index_of[clip_id], f / fps))
             expected.append(anim.vertex_positions(scene, clip_id, f / fps))
     rest, poses = _three_pose(converted.plain, requests, tmp_path)
-    model = _model_vertices(doc, binary)
+    model = _model_vertices(converted.plain)
     assert model.shape[0] == rest.shape[0]
     diagonal = anim.rest_bbox_diagonal(scene)
     bound = quantisation_bound(scene, converted.mode)

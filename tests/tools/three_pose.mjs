@@ -16,6 +16,10 @@ const [modulesDir, input, output, specPath] = process.argv.slice(2);
 const three = await import(pathToFileURL(path.join(modulesDir, "three/build/three.module.js")).href);
 const { GLTFLoader } = await import(
   pathToFileURL(path.join(modulesDir, "three/examples/jsm/loaders/GLTFLoader.js")).href);
+// three.js's own meshoptimizer decoder (WebAssembly, no workers), for EXT_meshopt_compression.
+const { MeshoptDecoder } = await import(
+  pathToFileURL(path.join(modulesDir, "three/examples/jsm/libs/meshopt_decoder.module.js")).href);
+await MeshoptDecoder.ready;
 
 function withoutImages(bytes) {
   // Rebuild the GLB with a JSON chunk that no longer references images.
@@ -53,7 +57,7 @@ function withoutImages(bytes) {
 
 const spec = JSON.parse(fs.readFileSync(specPath, "utf8"));
 const glb = withoutImages(new Uint8Array(fs.readFileSync(input)));
-const gltf = await new Promise((resolve, reject) => new GLTFLoader().parse(glb, "", resolve, reject));
+const gltf = await new Promise((resolve, reject) => new GLTFLoader().setMeshoptDecoder(MeshoptDecoder).parse(glb, "", resolve, reject));
 const root = gltf.scene;
 
 const meshes = [];

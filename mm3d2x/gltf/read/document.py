@@ -20,10 +20,13 @@ _NORMALIZED_SCALE = {np.dtype(np.int8): 127.0, np.dtype(np.uint8): 255.0,
 
 #: Required extensions that change how geometry is stored: without a decoder the
 #: accessors would read as zeros, so such files are refused. (KHR_draco_mesh_compression
-#: is decoded when DracoPy is installed; KHR_mesh_quantization needs nothing.)
-_GEOMETRY_EXTENSIONS = {"EXT_meshopt_compression", "EXT_mesh_gpu_instancing",
-                        "KHR_meshopt_compression"}
+#: and EXT_meshopt_compression are decoded when their extras are installed;
+#: KHR_mesh_quantization needs nothing.)
+_GEOMETRY_EXTENSIONS = {"EXT_mesh_gpu_instancing", "KHR_meshopt_compression"}
 _DRACO = "KHR_draco_mesh_compression"
+_MESHOPT = "EXT_meshopt_compression"
+#: Required extension → (module that decodes it, the extra that installs the module).
+_DECODERS = {_DRACO: ("DracoPy", "draco"), _MESHOPT: ("meshopt", "meshopt")}
 
 
 class GltfFormatError(FormatError):
@@ -40,6 +43,7 @@ class GltfFile:
         self.name = name
         self.base_dir = base_dir
         self._cache: dict[int, np.ndarray] = {}
+        self._decoded_views: dict[int, bytes] = {}
 
     def items(self, kind: str) -> list[dict[str, Any]]:
         """A top-level array of the JSON tree (empty when absent)."""
@@ -60,6 +64,10 @@ class GltfFile:
         if not (0 <= index < len(views)):
             raise self.error(f"bufferView {index} does not exist", "bufferViews")
         view = views[index]
+        meshopt = (view.get("extensions") or {}).get(_MESHOPT)
+        if isinstance(meshopt, dict) and _has_module("meshopt"):
+            return self._meshopt_view(index, meshopt), (
+                int(view["byteStride"]) if view.get("byteStride") else None)
         buf = int(view.get("buffer", -1))
         if not (0 <= buf < len(self.buffers)):
             raise self.error(f"buffer {buf} does not exist", f"bufferViews[{index}]")
@@ -71,6 +79,24 @@ class GltfFile:
                                   section=f"bufferViews[{index}]", offset=start)
         stride = view.get("byteStride")
         return data[start:start + length], int(stride) if stride else None
+
+    def _meshopt_view(self, index: int, ext: dict[str, Any]) -> bytes:
+        """A meshopt-compressed bufferView's bytes, decoded once."""
+        if index not in self._decoded_views:
+            from ..meshopt import decode_view
+
+            section = f"bufferViews[{index}]"
+            try:
+                buf = int(ext["buffer"])
+                if not (0 <= buf < len(self.buffers)):
+                    raise ValueError(f"buffer {buf} does not exist")
+                data = decode_view(ext, self.buffers[buf])
+                if len(data) < int(self.items("bufferViews")[index]["byteLength"]):
+                    raise ValueError("decoded data shorter than the bufferView")
+            except (KeyError, TypeError, ValueError) as exc:
+                raise self.error(f"bad meshopt data ({exc})", section) from exc
+            self._decoded_views[index] = data
+        return self._decoded_views[index]
 
     def accessor(self, index: int) -> np.ndarray:
         """Accessor values as (count, width) (SCALAR: (count,)); normalised integers
@@ -185,16 +211,17 @@ def parse_gltf(source: Path | bytes, base_dir: Path | None) -> GltfFile:
                               + ", ".join(blocking) + " (decompress it first, e.g. "
                               "gltf-transform copy IN OUT)", file=name,
                               section="extensionsRequired")
-    if _DRACO in required:
-        try:
-            import DracoPy  # noqa: F401
-        except ImportError:
-            raise GltfFormatError(f"requires {_DRACO}, which needs DracoPy: pip install "
-                                  "'mm3d2x[draco]'", file=name,
-                                  section="extensionsRequired") from None
+    for extension, (module, extra) in _DECODERS.items():
+        if extension in required and not _has_module(module):
+            raise GltfFormatError(f"requires {extension}, which needs {module}: pip install "
+                                  f"'mm3d2x[{extra}]'", file=name, section="extensionsRequired")
     buffers = []
     for i, buf in enumerate(tree.get("buffers", [])):
         uri = buf.get("uri")
+        fallback = ((buf.get("extensions") or {}).get(_MESHOPT) or {}).get("fallback")
+        if fallback and uri is None and _has_module("meshopt"):
+            buffers.append(b"")  # a placeholder: its views are decoded from another buffer
+            continue
         if uri is None:
             if bin_chunk is None:
                 raise GltfFormatError("buffer without uri but no BIN chunk", file=name,
@@ -219,6 +246,12 @@ def parse_gltf(source: Path | bytes, base_dir: Path | None) -> GltfFile:
     if _DRACO in tree.get("extensionsUsed", []):
         _decode_draco(doc)
     return doc
+
+
+def _has_module(name: str) -> bool:
+    import importlib.util
+
+    return importlib.util.find_spec(name) is not None
 
 
 def _decode_draco(doc: GltfFile) -> None:

@@ -13,6 +13,7 @@ from typing import Any
 
 import numpy as np
 
+from ...report import UsageError
 from .. import draco as _draco
 from . import quantize as _quantize
 from .buffer import (
@@ -184,6 +185,13 @@ def vertex_storage(quantize: bool, compress: str, point_sets: list[np.ndarray]
                    ) -> PlainStorage:
     """The storage the options ask for; ``point_sets`` are every model-space position
     the mesh takes (rest and frames), which the quantisation grid must cover."""
+    if compress == "meshopt":  # compresses the finished buffer; fail early without it
+        from ..meshopt import meshopt_module
+
+        try:
+            meshopt_module()
+        except ImportError as exc:
+            raise UsageError(str(exc)) from exc
     if compress == "draco":
         return DracoStorage(_draco.DracoBits())
     if quantize:

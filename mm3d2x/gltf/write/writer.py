@@ -166,6 +166,11 @@ def build_document(scene: Scene, options: Options, report: Report, *, embed: boo
         if not embed:
             buffer["uri"] = urllib.parse.quote(bin_name or "buffer.bin")
         tree["buffers"] = [buffer]
+    if options.compress == "meshopt" and b.length:
+        from ..meshopt import compress_document
+
+        chunks, length = compress_document(tree, b.blob())
+        return Document(tree, chunks, length, mats.files.files)
     return Document(tree, b.chunks(), b.length, mats.files.files)
 
 
