@@ -8,9 +8,25 @@ import shutil
 import tempfile
 from collections.abc import Iterator
 from contextlib import contextmanager
+from contextvars import ContextVar
 from pathlib import Path
 
 from .report import OutputError
+
+
+_written: ContextVar[list[Path] | None] = ContextVar("mm3d2x_written", default=None)
+
+
+@contextmanager
+def recording_writes() -> Iterator[list[Path]]:
+    """Collect, in order, every file that outputs committed inside the block (side
+    files included), so callers can report what was written."""
+    files: list[Path] = []
+    token = _written.set(files)
+    try:
+        yield files
+    finally:
+        _written.reset(token)
 
 
 class Staging:
@@ -67,6 +83,9 @@ def _commit(staging: Staging, target: Path) -> None:
             dst.parent.mkdir(parents=True, exist_ok=True)
             os.replace(src, dst)
             moved.append(dst)
+        written = _written.get()
+        if written is not None:
+            written.extend(moved)
     except OSError as exc:
         for dst in moved:
             try:

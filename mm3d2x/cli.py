@@ -9,15 +9,21 @@ import argparse
 import json
 import sys
 from collections.abc import Sequence
+from dataclasses import fields
 from pathlib import Path
+from typing import Any
 
 from . import __version__
 from .api import BACKENDS, read, write
-from .atomic import staged_output
+from .atomic import recording_writes, staged_output
 from .options import Options
 from .report import MM3DError, OutputError, Report, UsageError
 
 EXIT_OK, EXIT_INPUT, EXIT_USAGE, EXIT_OUTPUT = 0, 1, 2, 3
+
+
+class StrictError(MM3DError):
+    """Warnings under ``--strict``: the output is written, the run fails."""
 
 
 class _Parser(argparse.ArgumentParser):
@@ -27,17 +33,8 @@ class _Parser(argparse.ArgumentParser):
         raise SystemExit(EXIT_USAGE)
 
 
-def _convert_parser() -> argparse.ArgumentParser:
-    formats = ", ".join(sorted(BACKENDS))
-    p = _Parser(
-        prog="mm3d2x",
-        description=f"Convert 3D models between MM3D, glTF 2.0 and OpenUSD ({formats}). "
-        "The output format follows OUT's extension. "
-        "'mm3d2x info FILE' describes a file instead.",
-    )
-    p.add_argument("--version", action="version", version=f"mm3d2x {__version__}")
-    p.add_argument("input", metavar="IN", help="model to read (.mm3d, .glb, .gltf, .usd[acz])")
-    p.add_argument("output", metavar="OUT", help="file to write; format by extension")
+def add_conversion_options(p: argparse.ArgumentParser) -> None:
+    """The conversion options, shared by the single-file and the batch command."""
     g = p.add_argument_group("geometry")
     g.add_argument("--scale", type=float, default=1.0, help="multiply positions (default 1)")
     g.add_argument("--normals", choices=("final", "vn"), default="final",
@@ -61,11 +58,34 @@ def _convert_parser() -> argparse.ArgumentParser:
     u.add_argument("--no-usd-step-hold", dest="usd_step_hold", action="store_false",
                    help="do not add hold samples before stepped changes")
     u.add_argument("--arkit", action="store_true", help="usdz: also follow ARKit's rules")
+
+
+def _convert_parser() -> argparse.ArgumentParser:
+    formats = ", ".join(sorted(BACKENDS))
+    p = _Parser(
+        prog="mm3d2x",
+        description=f"Convert 3D models between MM3D, glTF 2.0 and OpenUSD ({formats}). "
+        "The output format follows OUT's extension. "
+        "'mm3d2x info FILE' describes a file instead.",
+    )
+    p.add_argument("--version", action="version", version=f"mm3d2x {__version__}")
+    p.add_argument("input", metavar="IN", help="model to read (.mm3d, .glb, .gltf, .usd[acz])")
+    p.add_argument("output", metavar="OUT", help="file to write; format by extension")
+    add_conversion_options(p)
     o = p.add_argument_group("output")
-    o.add_argument("--report", type=Path, metavar="FILE.json", help="write the report as JSON")
+    o.add_argument("--report", type=Path, metavar="FILE.json",
+                   help="write the report (with every file written) as JSON")
+    o.add_argument("--strict", action="store_true",
+                   help="fail (exit 1) when the conversion gives a warning")
     o.add_argument("-q", "--quiet", action="store_true", help="print nothing but errors")
     o.add_argument("-v", "--verbose", action="store_true", help="also print informational notes")
     return p
+
+
+def conversion_kwargs(args: argparse.Namespace) -> dict[str, Any]:
+    """The parsed conversion options as :class:`Options` keyword arguments (every
+    option field the parser defines, under the same name)."""
+    return {f.name: getattr(args, f.name) for f in fields(Options) if hasattr(args, f.name)}
 
 
 def _info_parser() -> argparse.ArgumentParser:
@@ -87,9 +107,11 @@ def _print_report(report: Report, *, quiet: bool, verbose: bool) -> None:
         print(str(entry), file=sys.stderr)
 
 
-def _write_report(path: Path, report: Report, error: MM3DError | None) -> None:
+def _write_report(path: Path, report: Report, error: MM3DError | None,
+                  written: Sequence[Path] = ()) -> None:
     doc = report.to_dict()
     doc["ok"] = error is None
+    doc["files_written"] = [str(p) for p in written]
     if error is not None:
         doc["error"] = {
             "type": type(error).__name__,
@@ -126,21 +148,9 @@ def _run_convert(argv: Sequence[str]) -> int:
     args = _convert_parser().parse_args(argv)
     report = Report(file=args.input)
     error: MM3DError | None = None
+    written: list[Path] = []
     try:
-        options = Options.from_kwargs(
-            scale=args.scale,
-            normals=args.normals,
-            morph_normals=args.morph_normals,
-            vertex_anim=args.vertex_anim,
-            clips=args.clips,
-            texture_dir=args.texture_dir,
-            legacy_loop=args.legacy_loop,
-            fps=args.fps,
-            usd_clips=args.usd_clips,
-            meters_per_unit=args.meters_per_unit,
-            usd_step_hold=args.usd_step_hold,
-            arkit=args.arkit,
-        )
+        options = Options.from_kwargs(**conversion_kwargs(args))
         from .api import backend_for
 
         backend_for(args.output, role="output")
@@ -151,15 +161,19 @@ def _run_convert(argv: Sequence[str]) -> int:
         except OSError as exc:
             raise MM3DError(f"cannot read: {exc.strerror or exc}", file=args.input) from exc
         try:
-            report.extend(write(scene, args.output, options=options))
+            with recording_writes() as written:
+                report.extend(write(scene, args.output, options=options))
         except OSError as exc:
             raise OutputError(f"cannot write: {exc.strerror or exc}", file=args.output) from exc
+        if args.strict and report.warnings:
+            raise StrictError(f"{len(report.warnings)} warning(s) under --strict",
+                              file=args.input)
     except MM3DError as exc:
         error = exc
     _print_report(report, quiet=args.quiet, verbose=args.verbose)
     if args.report is not None:
         try:
-            _write_report(args.report, report, error)
+            _write_report(args.report, report, error, written)
         except MM3DError as exc:
             print(f"mm3d2x: error: {exc}", file=sys.stderr)
             return exc.exit_code
@@ -175,6 +189,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         if args and args[0] == "info":
             return _run_info(args[1:])
+        if args and args[0] == "batch":
+            from .batch.cli import run_batch
+
+            return run_batch(args[1:])
         if args and args[0] == "convert":
             args = args[1:]
         return _run_convert(args)

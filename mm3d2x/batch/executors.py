@@ -1,0 +1,99 @@
+"""Where batch tasks run: in this process, in a pool of worker processes, or on a Dask
+cluster. Every executor runs the same :func:`~mm3d2x.batch.task.run_task` and yields
+results as they finish; closing the iterator early stops what is still queued."""
+
+from __future__ import annotations
+
+import uuid
+from collections.abc import Iterator, Sequence
+from typing import Any, Protocol, runtime_checkable
+
+from .task import Task, TaskResult, run_task
+
+
+def lost_task(task: Task, why: str, code: str = "worker-lost") -> TaskResult:
+    """The result of a task whose worker died without answering."""
+    return TaskResult(task.name, ok=False, error={
+        "code": code, "type": "WorkerError", "message": why, "file": task.source,
+        "section": None, "offset": None, "exit_code": 1})
+
+
+@runtime_checkable
+class Executor(Protocol):
+    """Runs tasks; results come back in completion order."""
+
+    #: Whether workers see the client's files (inputs read and outputs staged in place);
+    #: when not, inputs are shipped as bundles and outputs come back as bytes.
+    shared_filesystem: bool
+
+    def results(self, tasks: Sequence[Task]) -> Iterator[TaskResult]: ...
+
+    def close(self) -> None: ...
+
+
+class InlineExecutor:
+    """Runs each task in the calling process, one after another (no time or memory
+    limit: a hostile file can stop the caller; the pool isolates)."""
+
+    shared_filesystem = True
+
+    def results(self, tasks: Sequence[Task]) -> Iterator[TaskResult]:
+        for task in tasks:
+            yield run_task(task)
+
+    def close(self) -> None:
+        pass
+
+
+def _dask_task(task: Task, timeout: float | None, max_memory: int | None) -> TaskResult:
+    """What a Dask worker runs: the task, in the worker's own isolated child process
+    when limits are set, else in the worker."""
+    if timeout is None and max_memory is None:
+        return run_task(task)
+    from .pool import run_isolated
+
+    return run_isolated(task, timeout=timeout, max_memory=max_memory)
+
+
+class DaskExecutor:
+    """Runs tasks on a ``dask.distributed`` cluster through ``client``.
+
+    A worker lost mid-task has its task rerun elsewhere by the scheduler; because a task
+    only stages its outputs (the client commits them), a task that ran twice still
+    leaves each output once. ``ship=True`` is for workers that do not see the client's
+    files: inputs travel as bundles, outputs come back as bytes.
+    """
+
+    def __init__(self, client: Any, *, ship: bool = False, own_client: bool = False,
+                 timeout: float | None = None, max_memory: int | None = None) -> None:
+        self.client = client
+        self.shared_filesystem = not ship
+        self._own_client = own_client
+        self.timeout = timeout
+        self.max_memory = max_memory
+
+    @classmethod
+    def connect(cls, scheduler: str, **kwargs: Any) -> DaskExecutor:
+        """Connect to a running scheduler (``tcp://HOST:PORT``)."""
+        from distributed import Client
+
+        return cls(Client(scheduler), own_client=True, **kwargs)
+
+    def results(self, tasks: Sequence[Task]) -> Iterator[TaskResult]:
+        from distributed import as_completed
+
+        futures = {self.client.submit(_dask_task, task, self.timeout, self.max_memory,
+                                      key=f"mm3d2x-batch-{uuid.uuid4().hex}", pure=False): task
+                   for task in tasks}
+        try:
+            for future in as_completed(list(futures)):
+                try:
+                    yield future.result()
+                except Exception as exc:  # the scheduler gave up (workers kept dying)
+                    yield lost_task(futures[future], f"{type(exc).__name__}: {exc}")
+        finally:
+            self.client.cancel([f for f in futures if not f.done()])
+
+    def close(self) -> None:
+        if self._own_client:
+            self.client.close()

@@ -1,0 +1,218 @@
+"""The per-file task every batch executor runs: read one input, write each requested
+format into a private staging folder, and describe what was written.
+
+The task never writes an output in place: the batch (on the client) checks the files
+against every other input's and commits them. On a shared file system the staged
+files stay in ``staging`` for the client to move; otherwise (``staging=None``) they come
+back as bytes. Everything here is plain data so a task pickles to any worker.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import shutil
+import tempfile
+import time
+import traceback
+import uuid
+from dataclasses import dataclass, field
+from pathlib import Path, PurePosixPath
+from typing import Any
+
+from ..report import MM3DError, OutputError
+from .memory import PeakMemory
+
+
+@dataclass(frozen=True)
+class Bundle:
+    """An input shipped to a worker that cannot see the client's files: the input and
+    every file it resolves, by path relative to the bundle's root."""
+
+    files: dict[str, bytes]
+    #: The input's path inside ``files``.
+    input: str
+    #: Bundle folders standing in for the client's ``texture_dir`` folders, in order.
+    texture_dirs: tuple[str, ...] = ()
+
+
+@dataclass(frozen=True)
+class Task:
+    """One input to convert: where it is (or its bundle), its outputs, the options."""
+
+    #: The input's mirrored relative name (identifies the task).
+    name: str
+    #: Output path per format, relative to the output folder.
+    outputs: dict[str, str]
+    #: Conversion options as :class:`~mm3d2x.options.Options` keyword arguments.
+    options: dict[str, Any]
+    #: Path of the input as the worker sees it (``None`` with a bundle).
+    source: str | None = None
+    bundle: Bundle | None = None
+    #: Folder (seen by worker and client) to stage outputs in; ``None``: return bytes.
+    staging: str | None = None
+
+
+@dataclass
+class TaskResult:
+    """What one task did; ``files`` maps each output file (relative to the output
+    folder, side files included) to the SHA-256 of its bytes."""
+
+    name: str
+    ok: bool
+    files: dict[str, str] = field(default_factory=dict)
+    #: Shared file system mode: each file's staged path, for the client to move.
+    staged: dict[str, str] | None = None
+    #: The task's private folder (removed by the client after the move).
+    folder: str | None = None
+    #: The files' bytes (shipping mode).
+    data: dict[str, bytes] | None = None
+    entries: list[dict[str, Any]] = field(default_factory=list)
+    error: dict[str, Any] | None = None
+    input_sha256: str | None = None
+    #: Which of ``files`` make up each format's output.
+    by_format: dict[str, list[str]] = field(default_factory=dict)
+    #: Resolved texture file → SHA-256 (paths as the worker saw them).
+    textures: dict[str, str] = field(default_factory=dict)
+    #: Stored paths of textures that resolved to no file.
+    missing_textures: list[str] = field(default_factory=list)
+    seconds: float = 0.0
+    peak_memory: int = 0
+
+
+def sha256_file(path: Path) -> str:
+    digest = hashlib.sha256()
+    with open(path, "rb") as f:
+        for chunk in iter(lambda: f.read(1 << 20), b""):
+            digest.update(chunk)
+    return digest.hexdigest()
+
+
+_ERROR_CODES = {
+    "BadMagicError": "bad-magic",
+    "UnsupportedVersionError": "unsupported-version",
+    "TruncatedError": "truncated",
+    "CorruptDataError": "corrupt-data",
+    "FormatError": "bad-format",
+    "ImageError": "bad-image",
+    "InputError": "unreadable-input",
+    "UsageError": "usage",
+    "OutputError": "unwritable-output",
+}
+
+
+def error_record(exc: BaseException) -> dict[str, Any]:
+    """A failure as plain data: ``code``, ``type``, ``message`` and where."""
+    if isinstance(exc, MM3DError):
+        code = next((_ERROR_CODES[k.__name__] for k in type(exc).__mro__
+                     if k.__name__ in _ERROR_CODES), "error")
+        return {"code": code, "type": type(exc).__name__, "message": exc.reason,
+                "file": exc.file, "section": exc.section, "offset": exc.offset,
+                "exit_code": exc.exit_code}
+    if isinstance(exc, MemoryError):
+        return {"code": "memory-limit", "type": "MemoryError",
+                "message": "ran out of memory", "file": None, "section": None, "offset": None,
+                "exit_code": 1}
+    last = traceback.extract_tb(exc.__traceback__)[-1:] if exc.__traceback__ else []
+    where = f" ({last[0].filename}:{last[0].lineno})" if last else ""
+    return {"code": "internal", "type": type(exc).__name__,
+            "message": f"unexpected {type(exc).__name__}: {exc}{where}",
+            "file": None, "section": None, "offset": None, "exit_code": 1}
+
+
+def _unpack(bundle: Bundle, root: Path) -> Path:
+    for rel, data in bundle.files.items():
+        pure = PurePosixPath(rel)
+        if pure.is_absolute() or ".." in pure.parts:
+            raise OutputError(f"bundle path escapes its folder: {rel!r}")
+        target = root / pure
+        target.parent.mkdir(parents=True, exist_ok=True)
+        target.write_bytes(data)
+    return root / bundle.input
+
+
+def _stage_outputs(task: Task, scene: Any, options: Any, folder: Path, report: Any
+                   ) -> tuple[dict[str, Path], dict[str, list[str]]]:
+    """Write every format into its own subfolder, then merge them; two formats of one
+    input may share a side file only when its bytes agree."""
+    from ..api import write
+
+    merged: dict[str, Path] = {}
+    by_format: dict[str, list[str]] = {}
+    for index, (fmt, rel) in enumerate(sorted(task.outputs.items())):
+        own = folder / f"f{index}"
+        target = own / PurePosixPath(rel)
+        target.parent.mkdir(parents=True, exist_ok=True)
+        report.extend(write(scene, target, options=options))
+        by_format[fmt] = []
+        for path in sorted(p for p in own.rglob("*") if p.is_file()):
+            name = path.relative_to(own).as_posix()
+            by_format[fmt].append(name)
+            if name in merged and merged[name].read_bytes() != path.read_bytes():
+                raise OutputError(f"the {fmt} output and another format both write {name!r} "
+                                  "with different contents", file=rel)
+            merged.setdefault(name, path)
+    return merged, by_format
+
+
+def run_task(task: Task) -> TaskResult:
+    """Convert one input (see the module docstring); never raises for a bad input."""
+    from ..api import read
+    from ..options import Options
+
+    start = time.perf_counter()
+    result = TaskResult(task.name, ok=False)
+    base = Path(task.staging) if task.staging is not None else Path(tempfile.gettempdir())
+    base.mkdir(parents=True, exist_ok=True)
+    folder = Path(tempfile.mkdtemp(prefix=f"task-{uuid.uuid4().hex[:8]}-", dir=base))
+    keep = False
+    sampler = PeakMemory()
+    try:
+        with sampler:
+            kwargs = dict(task.options)
+            if task.bundle is not None:
+                source = _unpack(task.bundle, folder / "in")
+                kwargs["texture_dir"] = [folder / "in" / d for d in task.bundle.texture_dirs]
+            else:
+                assert task.source is not None
+                source = Path(task.source)
+            options = Options.from_kwargs(**kwargs)
+            try:
+                result.input_sha256 = sha256_file(source)
+            except OSError as exc:
+                raise MM3DError(f"cannot read: {exc.strerror or exc}", file=str(source)) from exc
+            try:
+                scene, report = read(source, options=options)
+            except OSError as exc:
+                raise MM3DError(f"cannot read: {exc.strerror or exc}", file=str(source)) from exc
+            for tex in scene.textures:
+                resolved = getattr(tex, "resolved", None)
+                if resolved is not None and Path(resolved).is_file():
+                    result.textures[str(resolved)] = sha256_file(Path(resolved))
+                elif tex.data is None:
+                    result.missing_textures.append(tex.path)
+            staged, result.by_format = _stage_outputs(task, scene, options, folder / "out",
+                                                      report)
+            result.files = {name: sha256_file(path) for name, path in staged.items()}
+            if task.staging is not None:
+                result.staged = {name: os.fspath(path) for name, path in staged.items()}
+                result.folder = os.fspath(folder)
+                keep = True
+            else:
+                result.data = {name: path.read_bytes() for name, path in staged.items()}
+            result.entries = [_entry_dict(e) for e in report]
+            result.ok = True
+    except Exception as exc:  # one bad input costs one failed entry, never the batch
+        result.error = error_record(exc)
+        result.files = {}
+    finally:
+        if not keep:
+            shutil.rmtree(folder, ignore_errors=True)
+    result.seconds = time.perf_counter() - start
+    result.peak_memory = sampler.peak
+    return result
+
+
+def _entry_dict(entry: Any) -> dict[str, Any]:
+    return {"severity": entry.severity, "code": entry.code, "message": entry.message,
+            "file": entry.file, "section": entry.section, "offset": entry.offset}
