@@ -13,7 +13,6 @@ from pathlib import Path
 
 from .report import OutputError
 
-
 _written: ContextVar[list[Path] | None] = ContextVar("mm3d2x_written", default=None)
 
 

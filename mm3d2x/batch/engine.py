@@ -69,6 +69,8 @@ class _Run:
     options_sha: str
     texture_dirs: list[Path]
     claims: dict[str, str]
+    #: Input name → its place in the batch (the report lists inputs in this order).
+    order: dict[str, int] = field(default_factory=dict)
     #: Shipping mode: the client-side files each input's bundle carried, with hashes.
     shipped: dict[str, dict[str, str]] = field(default_factory=dict)
 
@@ -193,6 +195,7 @@ def convert_many(
                options_digest({"options": kwargs, "converter": __version__}),
                [Path(p) for p in kwargs["texture_dir"]],
                {rel.casefold(): job.name for job in jobs_list for rel in job.outputs.values()})
+    run.order = {job.name: i for i, job in enumerate(jobs_list)}
     pending: list[tuple[Job, dict[str, str]]] = []
     skipped: list[InputReport] = []
     for job in jobs_list:
@@ -202,7 +205,7 @@ def convert_many(
         if todo:
             pending.append((job, todo))
         else:
-            skipped.append(_skipped(job, run.manifest))
+            skipped.append(_strict(run, _skipped(job, run.manifest)))
     tracker.start(len(jobs_list), len(skipped))
     for item in skipped:
         run.report.inputs.append(item)
@@ -245,8 +248,7 @@ def _wrap_up(run: _Run, by_name: dict[str, tuple[Job, dict[str, str]]], done: se
         if name not in done:
             run.report.inputs.append(InputReport(str(job.source), job.name, "interrupted",
                                                  dict(job.outputs)))
-    order = {job.name: i for i, (job, _t) in enumerate(by_name.values())}
-    run.report.inputs.sort(key=lambda r: (order.get(r.name, -1), r.name))
+    run.report.inputs.sort(key=lambda r: run.order.get(r.name, -1))
     try:
         run.manifest.save()
     except OSError as exc:
@@ -265,10 +267,24 @@ def _still_missing(job: Job, run: _Run) -> Callable[[str], bool]:
 
 
 def _skipped(job: Job, manifest: Manifest) -> InputReport:
-    files: dict[str, str] = {}
+    item = InputReport(str(job.source), job.name, "skipped", dict(job.outputs))
     for rel in job.outputs.values():
-        files.update(manifest.entries[rel].files)
-    return InputReport(str(job.source), job.name, "skipped", dict(job.outputs), files)
+        entry = manifest.entries[rel]
+        item.files.update(entry.files)
+        item.warnings += [w for w in entry.warnings if w not in item.warnings]
+    return item
+
+
+def _strict(run: _Run, item: InputReport) -> InputReport:
+    """Under ``strict``, an input with warnings fails (its outputs stay written)."""
+    failing = [w for w in item.warnings if w["code"] not in NOT_STRICT_CODES]
+    if run.strict and failing:
+        item.status = "failed"
+        item.error = {"code": "strict", "type": "StrictError",
+                      "message": f"{len(failing)} warning(s) under strict: "
+                                 f"{failing[0]['message']} [{failing[0]['code']}]",
+                      "file": item.input, "section": None, "offset": None}
+    return item
 
 
 def _task(run: _Run, job: Job, todo: dict[str, str], kwargs: dict[str, Any],
@@ -306,16 +322,9 @@ def _finish(run: _Run, job: Job, todo: dict[str, str], result: TaskResult) -> In
         for fmt, rel in job.outputs.items():  # formats that were up to date
             if fmt not in todo:
                 item.files.update(run.manifest.entries[rel].files)
-        failing = [w for w in item.warnings if w["code"] not in NOT_STRICT_CODES]
-        if run.strict and failing:
-            item.error = {"code": "strict", "type": "StrictError",
-                          "message": f"{len(failing)} warning(s) under strict: "
-                                     f"{failing[0]['message']} [{failing[0]['code']}]",
-                          "file": str(job.source), "section": None, "offset": None}
-            return item
-        _record(run, job, todo, result)
+        _record(run, job, todo, result, item.warnings)
         item.status = "converted"
-        return item
+        return _strict(run, item)
     finally:
         _discard(result)
 
@@ -356,7 +365,8 @@ def _commit(run: _Run, result: TaskResult) -> None:
             shutil.rmtree(temp, ignore_errors=True)
 
 
-def _record(run: _Run, job: Job, todo: dict[str, str], result: TaskResult) -> None:
+def _record(run: _Run, job: Job, todo: dict[str, str], result: TaskResult,
+            warnings: list[dict[str, Any]]) -> None:
     textures = run.shipped.pop(job.name, None)
     if textures is None:
         textures = dict(result.textures)
@@ -372,4 +382,4 @@ def _record(run: _Run, job: Job, todo: dict[str, str], result: TaskResult) -> No
         run.manifest.record(rel, Entry(
             input=os.fspath(job.source.resolve()), input_sha256=result.input_sha256 or "",
             options_sha256=run.options_sha, files=files, textures=textures,
-            missing_textures=list(result.missing_textures)))
+            missing_textures=list(result.missing_textures), warnings=warnings))

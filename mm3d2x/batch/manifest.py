@@ -41,6 +41,9 @@ class Entry:
     files: dict[str, str]
     textures: dict[str, str] = field(default_factory=dict)
     missing_textures: list[str] = field(default_factory=list)
+    #: The warnings the conversion gave (repeated when the output is skipped, so
+    #: ``strict`` judges an up-to-date output as it judged the conversion).
+    warnings: list[dict[str, Any]] = field(default_factory=list)
     converter: str = __version__
 
 

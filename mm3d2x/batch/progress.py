@@ -49,8 +49,14 @@ class BarProgress(Progress):
         self._failed = 0
 
     def start(self, total: int, skipped: int) -> None:
-        from rich.progress import (BarColumn, MofNCompleteColumn, Progress, TextColumn,
-                                   TimeElapsedColumn, TimeRemainingColumn)
+        from rich.progress import (
+            BarColumn,
+            MofNCompleteColumn,
+            Progress,
+            TextColumn,
+            TimeElapsedColumn,
+            TimeRemainingColumn,
+        )
 
         self._bar = Progress(TextColumn("converting"), BarColumn(), MofNCompleteColumn(),
                              TextColumn("[red]{task.fields[failed]} failed"),

@@ -1,0 +1,132 @@
+"""The local worker pool: ``jobs`` child processes (:class:`mm3d2x.isolation.ChildRunner`)
+that import the package once and convert many files, each file under the per-file time
+limit and memory cap. A file that crashes its child, runs out of time or of memory costs
+one failed entry; the runner replaces the child for the next file."""
+
+from __future__ import annotations
+
+import os
+import queue
+import signal
+import threading
+from collections.abc import Iterator, Sequence
+
+from ..isolation import (
+    DEFAULT_MEMORY_LIMIT,
+    ChildFailedError,
+    ChildMemoryError,
+    ChildRunner,
+    ChildTimeoutError,
+)
+from .executors import lost_task
+from .task import Task, TaskResult, run_task
+
+#: What a worker imports once, before its first file.
+PRELOAD = ("mm3d2x.api", "mm3d2x.batch.task", "mm3d2x.mm3d", "mm3d2x.gltf", "mm3d2x.usd")
+
+
+def _failure_code(exc: ChildFailedError) -> str:
+    if isinstance(exc, ChildTimeoutError):
+        return "time-limit"
+    if isinstance(exc, ChildMemoryError):
+        return "memory-limit"
+    return "worker-crashed"
+
+
+def call_in(runner: ChildRunner, task: Task, timeout: float | None) -> TaskResult:
+    """Run one task in ``runner``'s child; its death becomes a failed result."""
+    try:
+        result: TaskResult = runner.call(run_task, task, time_limit=timeout)
+        return result
+    except ChildFailedError as exc:
+        return lost_task(task, exc.reason, _failure_code(exc))
+
+
+class ProcessPoolExecutor:
+    """``jobs`` worker processes (default: the CPU count), one file at a time each."""
+
+    shared_filesystem = True
+
+    def __init__(self, jobs: int | None = None, *, timeout: float | None = None,
+                 max_memory: int | None = None) -> None:
+        self.jobs = max(1, jobs if jobs is not None else (os.cpu_count() or 1))
+        self.timeout = timeout
+        self.max_memory = max_memory
+        self._runners: list[ChildRunner] = []
+
+    def _runner(self, index: int) -> ChildRunner:
+        while len(self._runners) <= index:
+            self._runners.append(ChildRunner(
+                memory_limit=self.max_memory if self.max_memory is not None
+                else DEFAULT_MEMORY_LIMIT, preload=PRELOAD))
+        return self._runners[index]
+
+    def results(self, tasks: Sequence[Task]) -> Iterator[TaskResult]:
+        todo: queue.Queue[Task] = queue.Queue()
+        for task in tasks:
+            todo.put(task)
+        done: queue.Queue[TaskResult] = queue.Queue()
+        stop = threading.Event()
+
+        def work(runner: ChildRunner) -> None:
+            while not stop.is_set():
+                try:
+                    task = todo.get_nowait()
+                except queue.Empty:
+                    return
+                try:
+                    done.put(call_in(runner, task, self.timeout))
+                except BaseException as exc:  # stopped under us (Ctrl-C): say so, end
+                    if not stop.is_set():
+                        done.put(lost_task(task, f"{type(exc).__name__}: {exc}"))
+                    return
+
+        count = min(self.jobs, len(tasks))
+        threads = [threading.Thread(target=work, args=(self._runner(i),), daemon=True,
+                                    name=f"mm3d2x-worker-{i}") for i in range(count)]
+        for thread in threads:
+            thread.start()
+        try:
+            for _ in range(len(tasks)):
+                while True:
+                    try:
+                        yield done.get(timeout=0.2)
+                        break
+                    except queue.Empty:
+                        if not any(t.is_alive() for t in threads) and done.empty():
+                            return
+        finally:
+            stop.set()
+            if any(t.is_alive() for t in threads):
+                self._kill()  # children still converting: their files are not wanted
+            for thread in threads:
+                thread.join(timeout=10)
+
+    def _kill(self) -> None:
+        for runner in self._runners:
+            pid = runner.pid
+            if pid is not None:
+                try:
+                    os.kill(pid, signal.SIGKILL)
+                except OSError:
+                    pass
+
+    def close(self) -> None:
+        for runner in self._runners:
+            runner.close()
+
+
+_worker_runners: dict[int | None, ChildRunner] = {}
+_worker_lock = threading.Lock()
+
+
+def run_isolated(task: Task, *, timeout: float | None, max_memory: int | None) -> TaskResult:
+    """Run ``task`` in a child of this (Dask worker) process, under the limits; the
+    child is kept for the next task with the same cap."""
+    with _worker_lock:
+        runner = _worker_runners.get(max_memory)
+        if runner is None:
+            runner = ChildRunner(memory_limit=max_memory if max_memory is not None
+                                 else DEFAULT_MEMORY_LIMIT, preload=PRELOAD)
+            _worker_runners[max_memory] = runner
+        return call_in(runner, task, timeout)
