@@ -18,10 +18,11 @@ from ..options import Options
 from ..report import OutputError, UsageError
 from ..textures import resolve_texture
 from .executors import DaskExecutor, Executor, InlineExecutor
+from .failures import failure
 from .manifest import Entry, Manifest, options_digest
 from .results import BatchReport, InputReport
 from .sources import Job, plan
-from .task import Task, TaskResult
+from .task import Task, TaskResult, error_record
 
 STAGING_NAME = ".mm3d2x-staging"
 
@@ -280,10 +281,9 @@ def _strict(run: _Run, item: InputReport) -> InputReport:
     failing = [w for w in item.warnings if w["code"] not in NOT_STRICT_CODES]
     if run.strict and failing:
         item.status = "failed"
-        item.error = {"code": "strict", "type": "StrictError",
-                      "message": f"{len(failing)} warning(s) under strict: "
-                                 f"{failing[0]['message']} [{failing[0]['code']}]",
-                      "file": item.input, "section": None, "offset": None}
+        item.error = failure("strict", f"{len(failing)} warning(s) under strict: "
+                             f"{failing[0]['message']} [{failing[0]['code']}]",
+                             type="StrictError", file=item.input)
     return item
 
 
@@ -314,10 +314,14 @@ def _finish(run: _Run, job: Job, todo: dict[str, str], result: TaskResult) -> In
             return item
         clash = _collision(run, job, result)
         if clash is not None:
-            item.error = {"code": "output-collision", "type": "OutputError", "message": clash,
-                          "file": str(job.source), "section": None, "offset": None}
+            item.error = failure("output-collision", clash, type="OutputError",
+                                 file=str(job.source))
             return item
-        _commit(run, result)
+        try:
+            _commit(run, result)
+        except OutputError as exc:
+            item.error = error_record(exc)
+            return item
         item.files = dict(result.files)
         for fmt, rel in job.outputs.items():  # formats that were up to date
             if fmt not in todo:

@@ -8,14 +8,14 @@ import uuid
 from collections.abc import Iterator, Sequence
 from typing import Any, Protocol, runtime_checkable
 
+from .failures import failure
 from .task import Task, TaskResult, run_task
 
 
 def lost_task(task: Task, why: str, code: str = "worker-lost") -> TaskResult:
     """The result of a task whose worker died without answering."""
-    return TaskResult(task.name, ok=False, error={
-        "code": code, "type": "WorkerError", "message": why, "file": task.source,
-        "section": None, "offset": None, "exit_code": 1})
+    return TaskResult(task.name, ok=False,
+                      error=failure(code, why, type="WorkerError", file=task.source))
 
 
 @runtime_checkable

@@ -14,23 +14,14 @@ from collections.abc import Iterator, Sequence
 from ..isolation import (
     DEFAULT_MEMORY_LIMIT,
     ChildFailedError,
-    ChildMemoryError,
     ChildRunner,
-    ChildTimeoutError,
 )
 from .executors import lost_task
+from .failures import exception_code
 from .task import Task, TaskResult, run_task
 
 #: What a worker imports once, before its first file.
 PRELOAD = ("mm3d2x.api", "mm3d2x.batch.task", "mm3d2x.mm3d", "mm3d2x.gltf", "mm3d2x.usd")
-
-
-def _failure_code(exc: ChildFailedError) -> str:
-    if isinstance(exc, ChildTimeoutError):
-        return "time-limit"
-    if isinstance(exc, ChildMemoryError):
-        return "memory-limit"
-    return "worker-crashed"
 
 
 def call_in(runner: ChildRunner, task: Task, timeout: float | None) -> TaskResult:
@@ -39,7 +30,7 @@ def call_in(runner: ChildRunner, task: Task, timeout: float | None) -> TaskResul
         result: TaskResult = runner.call(run_task, task, time_limit=timeout)
         return result
     except ChildFailedError as exc:
-        return lost_task(task, exc.reason, _failure_code(exc))
+        return lost_task(task, exc.reason, exception_code(exc))
 
 
 class ProcessPoolExecutor:

@@ -21,6 +21,7 @@ from pathlib import Path, PurePosixPath
 from typing import Any
 
 from ..report import MM3DError, OutputError
+from .failures import exception_code, failure
 from .memory import PeakMemory
 
 
@@ -88,36 +89,17 @@ def sha256_file(path: Path) -> str:
     return digest.hexdigest()
 
 
-_ERROR_CODES = {
-    "BadMagicError": "bad-magic",
-    "UnsupportedVersionError": "unsupported-version",
-    "TruncatedError": "truncated",
-    "CorruptDataError": "corrupt-data",
-    "FormatError": "bad-format",
-    "ImageError": "bad-image",
-    "InputError": "unreadable-input",
-    "UsageError": "usage",
-    "OutputError": "unwritable-output",
-}
-
-
 def error_record(exc: BaseException) -> dict[str, Any]:
-    """A failure as plain data: ``code``, ``type``, ``message`` and where."""
+    """A failure as plain data (see :func:`mm3d2x.batch.failures.failure`)."""
     if isinstance(exc, MM3DError):
-        code = next((_ERROR_CODES[k.__name__] for k in type(exc).__mro__
-                     if k.__name__ in _ERROR_CODES), "error")
-        return {"code": code, "type": type(exc).__name__, "message": exc.reason,
-                "file": exc.file, "section": exc.section, "offset": exc.offset,
-                "exit_code": exc.exit_code}
+        return failure(exception_code(exc), exc.reason, type=type(exc).__name__,
+                       file=exc.file, section=exc.section, offset=exc.offset)
     if isinstance(exc, MemoryError):
-        return {"code": "memory-limit", "type": "MemoryError",
-                "message": "ran out of memory", "file": None, "section": None, "offset": None,
-                "exit_code": 1}
+        return failure("memory-limit", "ran out of memory", type="MemoryError")
     last = traceback.extract_tb(exc.__traceback__)[-1:] if exc.__traceback__ else []
     where = f" ({last[0].filename}:{last[0].lineno})" if last else ""
-    return {"code": "internal", "type": type(exc).__name__,
-            "message": f"unexpected {type(exc).__name__}: {exc}{where}",
-            "file": None, "section": None, "offset": None, "exit_code": 1}
+    return failure("internal", f"unexpected {type(exc).__name__}: {exc}{where}",
+                   type=type(exc).__name__)
 
 
 def _unpack(bundle: Bundle, root: Path) -> Path:
