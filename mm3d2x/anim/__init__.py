@@ -19,6 +19,7 @@ from .bake import (
     interpolate_samples,
     rest_bbox_diagonal,
 )
+from .bounds import posed_bounds
 from .clips import (
     FALLBACK_FRAME_FPS,
     FALLBACK_SKELETAL_FPS,
@@ -36,6 +37,7 @@ from .frames import (
     frame_point_matrices,
     frame_vertex_normals,
 )
+from .keyed import DenseTracks, evaluate_dense
 from .pose import LocalPose, local_to_world, skeletal_local_pose, skeletal_world_matrices
 from .rotations import (
     compose_matrix,
@@ -61,17 +63,21 @@ from .skinning import (
     skin_positions,
     skinning_matrices,
 )
+from .uv import animated_uvs, uv_matrices
 
 __all__ = [
+    "posed_bounds",
     "SUBFRAME_TOLERANCE",
     "FALLBACK_FRAME_FPS",
     "FALLBACK_SKELETAL_FPS",
     "FRAME_EPSILON",
     "WEIGHT_EPSILON",
+    "DenseTracks",
     "FrameBake",
     "LocalPose",
     "SkeletalBake",
     "animated_joints",
+    "animated_uvs",
     "bake_frame_clip",
     "bake_skeletal",
     "clip_duration",
@@ -81,6 +87,7 @@ __all__ = [
     "effective_loop",
     "report_loop_mode",
     "effective_weights",
+    "evaluate_dense",
     "euler_to_matrix",
     "euler_to_quat",
     "frame_index",
@@ -110,5 +117,6 @@ __all__ = [
     "skin_corner_normals",
     "skin_positions",
     "skinning_matrices",
+    "uv_matrices",
     "vertex_positions",
 ]
