@@ -18,7 +18,7 @@ from .atomic import staged_output
 from .options import Options
 from .report import MM3DError, OutputError, Report, UsageError
 
-EXIT_OK, EXIT_INPUT, EXIT_USAGE, EXIT_OUTPUT = 0, 1, 2, 3
+EXIT_OK, EXIT_INPUT, EXIT_USAGE = 0, 1, 2  # an OutputError exits 3 (its exit_code)
 
 
 class _Parser(argparse.ArgumentParser):

@@ -314,11 +314,6 @@ _declare(
 )
 
 
-def lookup(name: str) -> ReportCode:
-    """The declared code ``name`` (KeyError for an undeclared one)."""
-    return REGISTRY[name]
-
-
 def renamed() -> dict[str, str]:
     """Earlier spelling → the code that replaced it."""
     return {old: code.name for code in REGISTRY.values() for old in code.replaces}

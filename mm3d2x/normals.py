@@ -104,11 +104,6 @@ def face_normals(positions: np.ndarray, triangles: np.ndarray) -> np.ndarray:
     return _flat32(positions, triangles)[0].astype(np.float64)
 
 
-def degenerate_faces(positions: np.ndarray, triangles: np.ndarray) -> np.ndarray:
-    """(T,) True where a face has zero area (in f32) and thus no normal of its own."""
-    return _flat32(positions, triangles)[1]
-
-
 def _angle_limits(scene: Scene, tri_group: np.ndarray) -> np.ndarray:
     """Per-triangle angle limit in radians, rounded as the program rounds it."""
     angles = np.array([g.smooth_angle for g in scene.groups] + [0], dtype=np.float64)

@@ -6,7 +6,6 @@ in a :class:`Report`. Nothing in the package prints.
 
 from __future__ import annotations
 
-import json
 from dataclasses import asdict, dataclass, field
 from typing import Any, Literal
 
@@ -168,9 +167,6 @@ class Report:
 
     def to_dict(self) -> dict[str, Any]:
         return {"file": self.file, "entries": [asdict(e) for e in self.entries]}
-
-    def to_json(self, indent: int | None = 2) -> str:
-        return json.dumps(self.to_dict(), indent=indent, ensure_ascii=False)
 
     def __iter__(self):  # type: ignore[no-untyped-def]
         return iter(self.entries)

@@ -1,5 +1,14 @@
-"""Shared test fixtures: where the reference samples live, and how external tools
-are required (a missing tool skips locally but fails under CI=true)."""
+"""Shared test helpers: where the reference data lives, how external tools are
+required, and the markers that keep the inner loop fast.
+
+- Data in ../shared/ is part of the test set: a missing file there fails the test.
+- A test that runs an external tool (the mm3d program, Blender, node with three.js or
+  the glTF validator) is marked ``@pytest.mark.external`` and reaches the tool only
+  through the helpers below: a missing tool skips locally and fails under CI=true,
+  and a helper called from an unmarked test fails it, so the mark cannot be forgotten.
+- A test that takes more than about a second is marked ``@pytest.mark.slow``.
+  ``pytest -m "not external and not slow"`` is the inner loop.
+"""
 
 from __future__ import annotations
 
@@ -14,8 +23,8 @@ SHARED = Path(os.environ.get("MM3D2X_SHARED", ROOT.parent / "shared"))
 SHARED_SAMPLES = SHARED / "samples"
 FOREIGN_SAMPLES = SHARED / "foreign-samples"
 BUNDLED_SAMPLES = ROOT / "samples"
-TEST_DATA = ROOT / "tests" / "data"
 NODE_MODULES = ROOT / ".cache" / "node" / "node_modules"
+BLENDER_NUMPY = ROOT / ".cache" / "blender-numpy"
 IN_CI = os.environ.get("CI", "").lower() in ("1", "true", "yes")
 
 #: Every primary sample: folder name → .mm3d file name.
@@ -31,7 +40,7 @@ SAMPLE_FILES = {
 
 
 def require(condition: bool, what: str) -> None:
-    """Skip when a tool or data set is missing — except in CI, where it fails."""
+    """Skip when a tool or an optional extra is missing — except in CI, where it fails."""
     if condition:
         return
     if IN_CI:
@@ -39,18 +48,21 @@ def require(condition: bool, what: str) -> None:
     pytest.skip(f"missing: {what}")
 
 
-def shared_sample(folder: str) -> Path:
-    """Path of a primary sample in ../shared/samples (fails in CI when absent)."""
-    path = SHARED_SAMPLES / folder / SAMPLE_FILES[folder]
-    require(path.is_file(), str(path))
+def shared_file(path: Path) -> Path:
+    """``path`` (a file under ../shared/), failing the test when it is missing."""
+    if not path.is_file():
+        pytest.fail(f"missing shared test data: {path}")
     return path
+
+
+def shared_sample(folder: str) -> Path:
+    """Path of a primary sample in ../shared/samples."""
+    return shared_file(SHARED_SAMPLES / folder / SAMPLE_FILES[folder])
 
 
 def foreign(name: str) -> Path:
     """A model from ../shared/foreign-samples (written by other tools)."""
-    path = FOREIGN_SAMPLES / name
-    require(path.is_file(), str(path))
-    return path
+    return shared_file(FOREIGN_SAMPLES / name)
 
 
 def sample_export(folder: str, name: str) -> Path:
@@ -59,8 +71,7 @@ def sample_export(folder: str, name: str) -> Path:
     for candidate in (base / name, base / (name + ".gz")):
         if candidate.is_file():
             return candidate
-    require(False, str(base / name))
-    raise AssertionError  # unreachable
+    return shared_file(base / name)
 
 
 def read_text_maybe_gz(path: Path) -> str:
@@ -72,31 +83,66 @@ def read_text_maybe_gz(path: Path) -> str:
     return data.decode("utf-8", errors="replace")
 
 
+# -- external tools ------------------------------------------------------------------
+
+_running: list[pytest.Item] = []
+
+
+def _while_running(item: pytest.Item):  # type: ignore[no-untyped-def]
+    _running.append(item)
+    try:
+        return (yield)
+    finally:
+        _running.pop()
+
+
+pytest_runtest_setup = pytest.hookimpl(wrapper=True)(_while_running)
+pytest_runtest_call = pytest.hookimpl(wrapper=True)(_while_running)
+
+
+def _external(what: str) -> None:
+    """Fail an unmarked test that reaches for an external tool."""
+    if _running and _running[-1].get_closest_marker("external") is None:
+        pytest.fail(f"{_running[-1].nodeid} runs {what}: mark it @pytest.mark.external")
+
+
 def mm3d_program() -> str:
-    """Path of the Maverick Model 3D binary (required in CI)."""
+    """Path of the Maverick Model 3D binary."""
+    _external("the mm3d program")
     exe = shutil.which("mm3d")
     require(exe is not None, "the mm3d program (apt-get install mm3d)")
     return exe  # type: ignore[return-value]
 
 
-def gltf_validator_dir() -> Path:
-    """Folder of the npm gltf-validator package (required in CI)."""
-    pkg = NODE_MODULES / "gltf-validator"
-    require((pkg / "package.json").is_file() and shutil.which("node") is not None,
-            "node and the npm package gltf-validator (make tools)")
+def blender_program() -> str:
+    """Path of Blender, with the numpy its Python needs for the pose script."""
+    _external("Blender")
+    exe = shutil.which("blender")
+    require(exe is not None, "blender (apt-get install blender)")
+    require((BLENDER_NUMPY / "numpy").is_dir(),
+            f"numpy for Blender's Python in {BLENDER_NUMPY} (make tools)")
+    return exe  # type: ignore[return-value]
+
+
+def node_package(name: str) -> Path:
+    """Folder of an npm package under .cache (three, gltf-validator, draco3d), with node."""
+    _external(f"node and the npm package {name}")
+    pkg = NODE_MODULES / name
+    require(shutil.which("node") is not None, "node")
+    require((pkg / "package.json").is_file(), f"the npm package {name} in {NODE_MODULES} "
+            "(make tools)")
     return pkg
+
+
+def gltf_validator_dir() -> Path:
+    """Folder of the npm gltf-validator package."""
+    return node_package("gltf-validator")
 
 
 @pytest.fixture(params=sorted(SAMPLE_FILES))
 def sample_path(request: pytest.FixtureRequest) -> Path:
     """Each primary shared sample in turn."""
     return shared_sample(request.param)
-
-
-@pytest.fixture(scope="session")
-def shared_dir() -> Path:
-    require(SHARED_SAMPLES.is_dir(), str(SHARED_SAMPLES))
-    return SHARED
 
 
 @pytest.fixture(autouse=True)

@@ -208,10 +208,6 @@ def f32_values(shape: tuple[int, ...], bound: float = 1000.0) -> st.SearchStrate
         lambda xs: np.array(xs, dtype=np.float32).astype(np.float64).reshape(shape))
 
 
-def _f32(bound: float = 1000.0) -> st.SearchStrategy[float]:
-    return st.floats(-bound, bound, width=32, allow_nan=False, allow_infinity=False)
-
-
 def _maybe(flag: bool | None) -> st.SearchStrategy[bool]:
     return st.booleans() if flag is None else st.just(flag)
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from test_anim import reference_skin
@@ -111,6 +112,7 @@ def compose_rig(scene: Scene, translations: np.ndarray, quats: np.ndarray) -> np
     return np.array([world(j) for j in range(len(scene.joints))])
 
 
+@pytest.mark.slow
 @SETTINGS
 @given(data=st.data())
 def test_dense_bake_samples_reproduce_direct_evaluation(data: st.DataObject) -> None:

@@ -19,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import read_text_maybe_gz, require, sample_export, shared_sample
+from conftest import read_text_maybe_gz, sample_export, shared_sample
 
 import mm3d2x
 from mm3d2x import anim
@@ -30,10 +30,7 @@ from mm3d2x.scene import Scene
 
 def load(folder: str) -> Scene:
     path = shared_sample(folder)
-    try:
-        scene, _ = mm3d2x.read(path)
-    except ImportError as exc:  # the MM3D reader is not in this tree yet
-        require(False, f"MM3D reader ({exc})")
+    scene, _ = mm3d2x.read(path)
     return scene
 
 

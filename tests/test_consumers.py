@@ -19,7 +19,6 @@ from __future__ import annotations
 
 import json
 import os
-import shutil
 import struct
 import subprocess
 from dataclasses import dataclass
@@ -27,14 +26,15 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import NODE_MODULES, ROOT, require, shared_sample
+from conftest import BLENDER_NUMPY, NODE_MODULES, ROOT, blender_program, node_package, shared_sample
 
 import mm3d2x
 from mm3d2x import anim
 from mm3d2x.scene import FrameClip, Scene
 
+pytestmark = pytest.mark.external
+
 TOOLS = ROOT / "tests" / "tools"
-BLENDER_NUMPY = ROOT / ".cache" / "blender-numpy"
 
 #: Samples that have clips.
 CLIP_SAMPLES = ["cal3d_cally", "md2_faerie", "md3_teleporter", "mm3d_model_equal_test",
@@ -163,10 +163,7 @@ def _spec(plan: Plan, tmp: Path) -> Path:
 
 def _blender_pose(plan: Plan, tmp: Path) -> tuple[np.ndarray, np.ndarray]:
     """(rest (n, 3), poses (P, n, 3)) from Blender, converted back to glTF axes."""
-    exe = shutil.which("blender")
-    require(exe is not None, "blender (apt-get install blender)")
-    require((BLENDER_NUMPY / "numpy").is_dir(),
-            f"numpy < 1.24 for Blender's Python in {BLENDER_NUMPY} (make tools)")
+    exe = blender_program()
     out = tmp / "blender.npz"
     env = dict(os.environ, PYTHONPATH=str(BLENDER_NUMPY))
     proc = subprocess.run(
@@ -189,9 +186,7 @@ def _blender_to_gltf(points: np.ndarray) -> np.ndarray:
 
 def _three_pose(plan: Plan, tmp: Path) -> tuple[np.ndarray, np.ndarray]:
     """(rest (n, 3), poses (P, n, 3)) from three.js."""
-    require(shutil.which("node") is not None, "node")
-    require((NODE_MODULES / "three" / "package.json").is_file(),
-            f"the npm package three in {NODE_MODULES} (make tools)")
+    node_package("three")
     out = tmp / "three.bin"
     proc = subprocess.run(
         ["node", str(TOOLS / "three_pose.mjs"), str(NODE_MODULES), str(plan.glb), str(out),

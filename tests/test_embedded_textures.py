@@ -136,6 +136,7 @@ def test_usdz_image_is_carried() -> None:
 # -- writers --------------------------------------------------------------------------
 
 
+@pytest.mark.external
 def test_glb_to_gltf_writes_the_image_beside_it(fox: tuple[Scene, bytes], tmp_path: Path) -> None:
     scene, source = fox
     path = _write(tmp_path, scene, "fox.gltf")
@@ -176,6 +177,7 @@ def test_glb_to_usd_layer_copies_the_image(fox: tuple[Scene, bytes], tmp_path: P
     assert np.array_equal(pixels(Path(asset.resolvedPath)), pixels(source))
 
 
+@pytest.mark.external
 def test_usdz_to_glb_embeds_the_image(tmp_path: Path) -> None:
     src = foreign("CesiumMan_usdwg.usdz")
     scene, _ = mm3d2x.read(src)

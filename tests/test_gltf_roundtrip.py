@@ -410,6 +410,7 @@ def test_hand_built_scene_round_trip(tmp_path: Path) -> None:
             c.frame_count for _cid, c in src.clips())
 
 
+@pytest.mark.slow
 def test_hypothesis_scenes_round_trip(tmp_path_factory: pytest.TempPathFactory) -> None:
     from hypothesis import HealthCheck, given, settings
     from strategies import scenes

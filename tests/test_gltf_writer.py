@@ -14,7 +14,14 @@ from typing import Any
 
 import numpy as np
 import pytest
-from conftest import ROOT, SAMPLE_FILES, SHARED_SAMPLES, gltf_validator_dir, require, shared_sample
+from conftest import (
+    ROOT,
+    SAMPLE_FILES,
+    SHARED_SAMPLES,
+    gltf_validator_dir,
+    shared_file,
+    shared_sample,
+)
 from PIL import Image
 
 import mm3d2x
@@ -103,9 +110,7 @@ def glb_accessor(path: Path, tree: dict[str, Any], index: int) -> np.ndarray:
 # -- a hand-built scene exercising what the samples lack ---------------------------------
 
 def _texture(name: str) -> Path:
-    path = SHARED_SAMPLES / name
-    require(path.is_file(), str(path))
-    return path
+    return shared_file(SHARED_SAMPLES / name)
 
 
 def rigged_box() -> Scene:
@@ -192,11 +197,13 @@ def written_samples(tmp_path_factory: pytest.TempPathFactory) -> dict[str, tuple
     return out
 
 
+@pytest.mark.external
 def test_validator_accepts_every_sample(written_samples: dict[str, tuple[Path, Path]]) -> None:
     paths = [p for pair in written_samples.values() for p in pair]
     assert_valid(*paths)
 
 
+@pytest.mark.external
 def test_validator_accepts_synthetic_scenes(box: Scene, tmp_path: Path) -> None:
     paths = []
     for i, kw in enumerate([{}, {"vertex_anim": "linear", "morph_normals": True},
@@ -209,6 +216,7 @@ def test_validator_accepts_synthetic_scenes(box: Scene, tmp_path: Path) -> None:
     assert_valid(*paths)
 
 
+@pytest.mark.external
 def test_validator_accepts_random_scenes(tmp_path_factory: pytest.TempPathFactory) -> None:
     from hypothesis import HealthCheck, given, settings
     from strategies import scenes
@@ -289,6 +297,7 @@ def test_material_mapping(box: Scene, tmp_path: Path) -> None:
     assert png in data
 
 
+@pytest.mark.external
 def test_missing_texture_is_a_warning(box: Scene, tmp_path: Path) -> None:
     box.textures[0] = Texture(".\\gone.tga", None)
     box.materials.append(Material("broken index", shading=MaterialShading.TEXTURED, texture=7))
@@ -517,6 +526,7 @@ def test_points(box: Scene, tmp_path: Path) -> None:
     assert i_free in tree["scenes"][0]["nodes"]
 
 
+@pytest.mark.external
 def test_blended_points_get_baked_channels(box: Scene, tmp_path: Path) -> None:
     box.point_influences.joints[1, :2] = [0, 2]
     box.point_influences.weights[1, :2] = [0.5, 0.5]
@@ -553,6 +563,7 @@ def test_output_is_deterministic(box: Scene, tmp_path: Path) -> None:
         assert f.read_bytes() == (tmp_path / "b" / f.name).read_bytes(), f.name
 
 
+@pytest.mark.external
 def test_gltf_files_beside_the_output(box: Scene, tmp_path: Path) -> None:
     other = tmp_path / "other"
     other.mkdir()
@@ -649,6 +660,7 @@ def test_gltf_safe_names_have_no_binding_separators() -> None:
     assert gltf_safe_name("ünïcode ok") == "ünïcode ok"
 
 
+@pytest.mark.external
 def test_textures_naming_one_file_share_an_image(box: Scene, tmp_path: Path) -> None:
     box.textures.append(Texture(".\\test_rgba_uncomp.tga", box.textures[0].resolved))
     box.materials[2] = Material("same file", shading=MaterialShading.TEXTURED, texture=2)
@@ -659,6 +671,7 @@ def test_textures_naming_one_file_share_an_image(box: Scene, tmp_path: Path) -> 
     assert_valid(tmp_path / "d.glb")
 
 
+@pytest.mark.external
 def test_non_finite_numbers_are_written_as_zero(box: Scene, tmp_path: Path) -> None:
     box.positions[0] = np.nan
     box.joints[1].rotation[0] = np.inf

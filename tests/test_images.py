@@ -9,7 +9,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import SHARED_SAMPLES, require
+from conftest import SHARED_SAMPLES, shared_file
 from PIL import Image
 
 from mm3d2x.images import ExportImage, ImageError, load_export_image
@@ -17,9 +17,7 @@ from mm3d2x.report import FormatError, MM3DError
 
 
 def _sample(folder: str, name: str) -> Path:
-    path = SHARED_SAMPLES / folder / name
-    require(path.is_file(), str(path))
-    return path
+    return shared_file(SHARED_SAMPLES / folder / name)
 
 
 def _pixels(data: bytes) -> np.ndarray:

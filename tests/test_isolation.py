@@ -84,6 +84,7 @@ def test_abort_in_native_code_names_the_signal() -> None:
         runner.call("os:abort")
 
 
+@pytest.mark.slow
 def test_the_time_limit_stops_a_hanging_call() -> None:
     with ChildRunner(memory_limit=None, time_limit=0.5) as runner:
         first = runner.call("os:getpid")

@@ -166,6 +166,7 @@ def test_truncated_at_every_byte() -> None:
     assert time.perf_counter() - start < 20
 
 
+@pytest.mark.slow
 def test_truncated_with_patched_table() -> None:
     """Cut with a consistent table (every 5th byte and around every section start):
     the section decoders themselves must notice."""
@@ -510,6 +511,7 @@ def test_remainder_rule_is_order_dependent() -> None:
     assert scene.vertex_influences.weights[0, :3] == pytest.approx([1.2, -0.5, 0.2])
 
 
+@pytest.mark.external
 def test_remainder_rule_matches_the_program(tmp_path: Path) -> None:
     """The same cases through the real program: its IQE export lists each vertex's
     positive weights divided by the sum of all its weights."""
@@ -745,9 +747,20 @@ def test_random_splices(seed: bytes, noise: bytes, at: int) -> None:
 
 
 def test_all_samples_decode_without_warnings_but_the_known_ones() -> None:
-    expected = {"mm3d_model_equal_test": {"texture-count-overstated"},
-                "obj_spider": {"texture-missing"}}
+    # The samples' MANIFESTs: model_equal_test counts 3 textures and holds none (an
+    # old writer's bug); spider's last texture path carries stray characters from the
+    # program's MTL reader, so no file beside the model has that name.
+    expected = {"mm3d_model_equal_test": ["texture-count-overstated"],
+                "obj_spider": ["texture-missing"]}
     for folder in SAMPLE_FILES:
-        _, report = read(shared_sample(folder).read_bytes())
-        codes = {e.code for e in report.warnings} - {"texture-missing"}  # no base folder
-        assert codes == expected.get(folder, set()) - {"texture-missing"}, folder
+        path = shared_sample(folder)
+        report = Report()
+        scene = read_mm3d(path, report=report)
+        assert [e.code for e in report.warnings] == expected.get(folder, []), folder
+        missing = [t.path for t in scene.textures if t.resolved is None]
+        assert missing == ([".\\engineflare1.jpg0000"] if folder == "obj_spider" else []), folder
+        assert not (path.parent / "engineflare1.jpg0000").exists()
+        # From bytes there is no folder to look in: every texture is reported missing.
+        _, from_bytes = read(path.read_bytes())
+        assert [e.code for e in from_bytes.warnings if e.code != "texture-count-overstated"] \
+            == ["texture-missing"] * len(scene.textures), folder

@@ -10,12 +10,14 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import FOREIGN_SAMPLES, mm3d_program, require, shared_sample
+from conftest import foreign, mm3d_program, shared_sample
 
 import mm3d2x
 from mm3d2x.mm3d.read.reader import read_mm3d
 from mm3d2x.mm3d.write.writer import write_mm3d
 from mm3d2x.scene import Group, Material, MaterialShading, Scene, Texture
+
+pytestmark = pytest.mark.external
 
 #: The OBJ export prints six decimals.
 OBJ_TOLERANCE = 1e-6
@@ -115,8 +117,7 @@ def test_program_reads_a_re_encoded_sample(tmp_path: Path) -> None:
 def test_program_reads_models_converted_from_other_formats(name: str, tmp_path: Path) -> None:
     # Files written by other tools, through our readers and MM3D writer, must be files
     # the program itself opens, with the geometry our scene holds.
-    source = FOREIGN_SAMPLES / name
-    require(source.is_file(), str(source))
+    source = foreign(name)
     model = tmp_path / "converted.mm3d"
     mm3d2x.convert(source, model)
     scene = read_mm3d(model)

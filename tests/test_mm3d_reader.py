@@ -13,7 +13,16 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import SAMPLE_FILES, SHARED_SAMPLES, read_text_maybe_gz, sample_export, shared_sample
+from conftest import (
+    SAMPLE_FILES,
+    SHARED_SAMPLES,
+    mm3d_program,
+    read_text_maybe_gz,
+    require,
+    sample_export,
+    shared_file,
+    shared_sample,
+)
 
 import mm3d2x
 from mm3d2x.mm3d.read.reader import read_mm3d
@@ -252,10 +261,11 @@ def test_model_hidden_test_tables() -> None:
 FORMAT_DOC = Path("/usr/share/doc/mm3d/html/olh_mm3dformat.html")
 
 
+@pytest.mark.external
 def test_format_document_hex_dump() -> None:
     """The example cube of the program's own format document (spec §12.4)."""
-    if not FORMAT_DOC.is_file():
-        pytest.skip("the program's format document is not installed")
+    mm3d_program()  # the document is installed with the program
+    require(FORMAT_DOC.is_file(), f"the program's format document {FORMAT_DOC}")
     page = FORMAT_DOC.read_text(encoding="utf-8", errors="replace")
     text = html.unescape(re.sub(r"<[^>]+>", "", page))  # the dump is colour-coded
     rows = re.findall(r"^\s*([0-9a-f]{7}): ((?:[0-9a-f]{4} ?){1,8})", text, re.M)
@@ -278,9 +288,7 @@ def test_format_document_hex_dump() -> None:
 def test_resaved_file_background_names() -> None:
     """The 1.3.13 re-save cut each background path's last character; the reader
     resynchronises on the element size so the second background is intact."""
-    path = SHARED_SAMPLES / "mm3d_model_equal_test" / "model_equal_test.resave-gui.mm3d"
-    if not path.is_file():
-        pytest.skip("re-saved sample missing")
+    path = shared_file(SHARED_SAMPLES / "mm3d_model_equal_test" / "model_equal_test.resave-gui.mm3d")
     report = Report()
     scene = read_mm3d(path, report=report)
     bg = scene.editor.canvas_backgrounds

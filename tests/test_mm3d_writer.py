@@ -81,6 +81,7 @@ def test_samples_round_trip_to_an_equal_scene(sample_path: Path) -> None:
     assert_scenes_equal(original, again, ignore=("source", "name"))
 
 
+@pytest.mark.slow
 @settings(max_examples=80, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(scenes())
 def test_random_scenes_round_trip_exactly(scene: Scene) -> None:

@@ -95,6 +95,7 @@ def _tile_ious(scene: Scene, sheet: mm3d2x.preview.PreviewSheet) -> list[tuple[s
     return out
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("folder,clips", [
     ("ms3d_bird", None),
     ("cal3d_cally", None),

@@ -97,6 +97,7 @@ def test_roundtrip_from_bytes(tmp_path: Path) -> None:
     assert_same_model(scene, back)
 
 
+@pytest.mark.slow
 @settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture,
                                                                   HealthCheck.too_slow])
 @given(scene=scenes(with_editor=False), layout=st.sampled_from(["timeline", "variants"]),
@@ -109,6 +110,7 @@ def test_random_scenes_roundtrip(tmp_path: Path, scene: Scene, layout: str, suff
     assert_same_model(scene, back)
 
 
+@pytest.mark.external
 def test_usdc_to_glb_validates(tmp_path: Path) -> None:
     from conftest import ROOT, gltf_validator_dir, shared_sample
 

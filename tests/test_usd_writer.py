@@ -162,10 +162,9 @@ def validate(stage: Usd.Stage) -> tuple[list[str], list[str]]:
 
 def test_validators_catch_a_known_defect() -> None:
     """The harness can fail: a foreign file with a token-typed varname is flagged."""
-    from conftest import FOREIGN_SAMPLES, require
+    from conftest import foreign
 
-    path = FOREIGN_SAMPLES / "CesiumMan_usdwg.usdz"
-    require(path.is_file(), str(path))
+    path = foreign("CesiumMan_usdwg.usdz")
     errors, _ = validate(Usd.Stage.Open(str(path)))
     assert any("ShaderSdrCompliance" in e and "varname" in e for e in errors)
 
@@ -178,6 +177,7 @@ def test_synthetic_scenes_validate(tmp_path: Path, layout: str) -> None:
         assert errors == [] and warnings == []
 
 
+@pytest.mark.slow
 @settings(max_examples=30, deadline=None,
           suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow])
 @given(scene=scenes(with_editor=False), layout=st.sampled_from(["timeline", "variants"]))

@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import importlib.util
 import json
-import shutil
 import struct
 import subprocess
 from dataclasses import dataclass
@@ -23,11 +22,13 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import NODE_MODULES, ROOT, gltf_validator_dir, require, shared_sample
+from conftest import NODE_MODULES, ROOT, gltf_validator_dir, node_package, require, shared_sample
 
 import mm3d2x
 from mm3d2x import anim
 from mm3d2x.scene import FrameClip
+
+pytestmark = pytest.mark.external
 
 TOOLS = ROOT / "tests" / "tools"
 CLIP_SAMPLES = ["cal3d_cally", "md2_faerie", "md3_teleporter", "mm3d_model_equal_test",
@@ -38,14 +39,11 @@ FRAME_TOLERANCE = 1e-5
 
 
 def _need(mode: str) -> None:
-    require(shutil.which("node") is not None, "node")
-    require((NODE_MODULES / "three" / "package.json").is_file(),
-            f"the npm package three in {NODE_MODULES} (make tools)")
+    node_package("three")
     if mode == "draco":
         require(importlib.util.find_spec("DracoPy") is not None,
                 "DracoPy (the draco extra: pip install -e '.[draco]')")
-        require((NODE_MODULES / "draco3d" / "package.json").is_file(),
-                f"the npm package draco3d in {NODE_MODULES} (make tools)")
+        node_package("draco3d")
 
 
 def _read_glb(path: Path) -> tuple[dict, bytes]:

@@ -72,21 +72,6 @@ KNOWN_UNREAD = frozenset(
     {TRIANGLE_NORMALS, UNKNOWN_TYPE_INFO, EMBEDDED_TEXTURES, FRAME_RELATIVE_ANIMS}
 )
 
-#: Codes written with the uniform (Type B) layout by the reference writer.
-UNIFORM_CODES = frozenset(
-    {
-        VERTICES,
-        TRIANGLES,
-        TRIANGLE_NORMALS,
-        JOINTS,
-        JOINT_VERTICES,
-        POINTS,
-        SMOOTHNESS_ANGLES,
-        WEIGHTED_INFLUENCES,
-        TEXTURE_PROJECTIONS,
-        TEXTURE_COORDINATES,
-    }
-)
 
 # Little-endian packed record types of the fixed-size elements.
 VERTEX_DTYPE = np.dtype([("flags", "<u2"), ("xyz", "<f4", (3,))])

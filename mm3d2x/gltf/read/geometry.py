@@ -16,7 +16,6 @@ _KNOWN_ATTRIBUTES = {"POSITION", "NORMAL", "TEXCOORD_0", "JOINTS_0", "WEIGHTS_0"
                      VERTEX_ID_ATTRIBUTE}
 
 
-
 @dataclass
 class _Instance:
     """One drawn primitive: where its vertices went in the scene's vertex list."""
@@ -49,7 +48,6 @@ class GeometryPart(SkeletonPart):
         parts = []  # per primitive: dict of arrays
         dropped_attrs: set[str] = set()
         dropped_modes = 0
-        unskinned_targets = 0
         for node in self.order:
             n = self.nodes[node]
             if "mesh" not in n or not self.reachable[node]:
@@ -105,8 +103,6 @@ class GeometryPart(SkeletonPart):
                                   deltas=deltas, ids=ids, material=material,
                                   extras=self._extras(prim), mesh_name=mesh.get("name"),
                                   node_name=n.get("name"), n_prims=len(mesh["primitives"])))
-                if deltas is not None and not skinned:
-                    unskinned_targets += 1
         if dropped_modes:
             self.report.warn("primitives-dropped",
                              f"{dropped_modes} point/line primitive(s) dropped (MM3D holds "

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import io
 import json
 import struct
 import urllib.parse
@@ -71,12 +70,6 @@ class Document:
         """The binary buffer, piece by piece."""
         for piece in self.chunks:
             out.write(piece)
-
-    def glb_bytes(self) -> bytes:
-        """The GLB container as bytes."""
-        buf = io.BytesIO()
-        self.write_glb(buf)
-        return buf.getvalue()
 
 
 def build_document(scene: Scene, options: Options, report: Report, *, embed: bool,
@@ -234,16 +227,6 @@ def _morph_plans(scene: Scene, selected: list[tuple[str, Any]], options: Options
         plans.append(MorphPlan(cid, clip, offset, frames))
         offset += frames
     return plans
-
-
-
-
-
-
-
-
-
-
 
 
 def _assemble(b: GltfBuilder, scene: Scene, root_nodes: list[int]) -> dict[str, Any]:

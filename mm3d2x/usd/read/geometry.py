@@ -33,13 +33,6 @@ def triangulate(counts: np.ndarray, indices: np.ndarray) -> tuple[np.ndarray, np
     return corners, face_of_tri, kept
 
 
-def _value_at(attr: Usd.Attribute, time: Usd.TimeCode):  # type: ignore[no-untyped-def]
-    value = attr.Get(time)
-    if value is None and attr.GetNumTimeSamples() > 0:
-        value = attr.Get(Usd.TimeCode.EarliestTime())
-    return value
-
-
 def corner_uvs(mesh: UsdGeom.Mesh, corners: np.ndarray, face_of_tri: np.ndarray,
                vertex_of_corner: np.ndarray, report: Report) -> np.ndarray:
     """(T, 3, 2) texture coordinates per triangle corner (zeros when the mesh has none)."""

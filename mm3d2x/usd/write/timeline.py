@@ -40,10 +40,6 @@ class ClipPlacement:
     effective_loop: bool
     variant: str | None = None
 
-    def time_code(self, seconds: float, time_codes_per_second: float) -> float:
-        """The time code of ``seconds`` into this clip."""
-        return self.start + seconds * time_codes_per_second
-
 
 @dataclass
 class Timeline:
