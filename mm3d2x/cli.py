@@ -1,5 +1,6 @@
 """Command line: ``mm3d2x IN OUT [options]``, ``mm3d2x info FILE [--json]`` and
-``mm3d2x preview MODEL OUT.png [options]``.
+``mm3d2x preview MODEL OUT.png [options]`` and ``mm3d2x batch SRC… -o OUTDIR --to FMT,…``
+(:mod:`mm3d2x.batch.cli`).
 
 Exit codes: 0 success (warnings allowed), 1 bad input, 2 usage, 3 output not writable.
 """
@@ -10,15 +11,21 @@ import argparse
 import json
 import sys
 from collections.abc import Sequence
+from dataclasses import fields
 from pathlib import Path
+from typing import Any
 
 from . import __version__
 from .api import BACKENDS, read, write
-from .atomic import staged_output
+from .atomic import recording_writes, staged_output
 from .options import Options
 from .report import InputError, MM3DError, OutputError, Report, UsageError
 
-EXIT_OK, EXIT_INPUT, EXIT_USAGE, EXIT_OUTPUT = 0, 1, 2, 3
+EXIT_OK, EXIT_INPUT, EXIT_USAGE = 0, 1, 2  # an OutputError exits 3 (its exit_code)
+
+
+class StrictError(MM3DError):
+    """Warnings under ``--strict``: the output is written, the run fails."""
 
 
 class _Parser(argparse.ArgumentParser):
@@ -28,21 +35,8 @@ class _Parser(argparse.ArgumentParser):
         raise SystemExit(EXIT_USAGE)
 
 
-def _convert_parser() -> argparse.ArgumentParser:
-    formats = ", ".join(sorted(BACKENDS))
-    p = _Parser(
-        prog="mm3d2x",
-        usage="%(prog)s [options] IN OUT\n"
-        "       %(prog)s info [--json] FILE\n"
-        "       %(prog)s preview [options] MODEL OUT.png",
-        description=f"Convert 3D models between MM3D, glTF 2.0 and OpenUSD ({formats}). "
-        "The input's format is recognised by its content, the output's follows OUT's "
-        "extension. 'mm3d2x info FILE' describes a file instead, 'mm3d2x preview MODEL "
-        "OUT.png' draws it (see 'mm3d2x info --help', 'mm3d2x preview --help').",
-    )
-    p.add_argument("--version", action="version", version=f"mm3d2x {__version__}")
-    p.add_argument("input", metavar="IN", help="model to read (.mm3d, .glb, .gltf, .usd[acz])")
-    p.add_argument("output", metavar="OUT", help="file to write; format by extension")
+def add_conversion_options(p: argparse.ArgumentParser) -> None:
+    """The conversion options, shared by the single-file and the batch command."""
     g = p.add_argument_group("geometry")
     g.add_argument("--scale", type=float, default=1.0, help="multiply positions (default 1)")
     g.add_argument("--normals", choices=("final", "vn"), default="final",
@@ -79,8 +73,36 @@ def _convert_parser() -> argparse.ArgumentParser:
                    help="leave frame-clip normals out (the mesh then holds none; consumers "
                    "compute them): a much smaller file for vertex-animated models")
     u.add_argument("--arkit", action="store_true", help="usdz: also follow ARKit's rules")
+
+
+def conversion_kwargs(args: argparse.Namespace) -> dict[str, Any]:
+    """The parsed conversion options as :class:`Options` keyword arguments (every
+    option field the parser defines, under the same name)."""
+    return {f.name: getattr(args, f.name) for f in fields(Options) if hasattr(args, f.name)}
+
+
+def _convert_parser() -> argparse.ArgumentParser:
+    formats = ", ".join(sorted(BACKENDS))
+    p = _Parser(
+        prog="mm3d2x",
+        usage="%(prog)s [options] IN OUT\n"
+        "       %(prog)s info [--json] FILE\n"
+        "       %(prog)s preview [options] MODEL OUT.png\n"
+        "       %(prog)s batch [options] SRC... -o OUTDIR --to FMT,...",
+        description=f"Convert 3D models between MM3D, glTF 2.0 and OpenUSD ({formats}). "
+        "The input's format is recognised by its content, the output's follows OUT's "
+        "extension. 'mm3d2x info FILE' describes a file instead, 'mm3d2x preview MODEL "
+        "OUT.png' draws it (see 'mm3d2x info --help', 'mm3d2x preview --help').",
+    )
+    p.add_argument("--version", action="version", version=f"mm3d2x {__version__}")
+    p.add_argument("input", metavar="IN", help="model to read (.mm3d, .glb, .gltf, .usd[acz])")
+    p.add_argument("output", metavar="OUT", help="file to write; format by extension")
+    add_conversion_options(p)
     o = p.add_argument_group("output")
-    o.add_argument("--report", type=Path, metavar="FILE.json", help="write the report as JSON")
+    o.add_argument("--report", type=Path, metavar="FILE.json",
+                   help="write the report (with every file written) as JSON")
+    o.add_argument("--strict", action="store_true",
+                   help="fail (exit 1) when the conversion gives a warning")
     o.add_argument("-q", "--quiet", action="store_true", help="print nothing but errors")
     o.add_argument("-v", "--verbose", action="store_true", help="also print informational notes")
     return p
@@ -175,9 +197,11 @@ def error_object(error: MM3DError) -> dict[str, object]:
     }
 
 
-def _write_report(path: Path, report: Report, error: MM3DError | None) -> None:
+def _write_report(path: Path, report: Report, error: MM3DError | None,
+                  written: Sequence[Path] = ()) -> None:
     doc = report.to_dict()
     doc["ok"] = error is None
+    doc["files_written"] = [str(p) for p in written]
     if error is not None:
         doc["error"] = error_object(error)
     with staged_output(path) as stage:
@@ -212,24 +236,9 @@ def _run_convert(argv: Sequence[str]) -> int:
     args = _convert_parser().parse_args(argv)
     report = Report(file=args.input)
     error: MM3DError | None = None
+    written: list[Path] = []
     try:
-        options = Options.from_kwargs(
-            scale=args.scale,
-            normals=args.normals,
-            morph_normals=args.morph_normals,
-            vertex_anim=args.vertex_anim,
-            clips=args.clips,
-            texture_dir=args.texture_dir,
-            legacy_loop=args.legacy_loop,
-            fps=args.fps,
-            usd_clips=args.usd_clips,
-            meters_per_unit=args.meters_per_unit,
-            usd_step_hold=args.usd_step_hold,
-            usd_frame_normals=args.usd_frame_normals,
-            arkit=args.arkit,
-            quantize=args.quantize,
-            compress=args.compress,
-        )
+        options = Options.from_kwargs(**conversion_kwargs(args))
         from .api import backend_for
 
         backend_for(args.output, role="output")
@@ -240,15 +249,19 @@ def _run_convert(argv: Sequence[str]) -> int:
         except OSError as exc:
             raise MM3DError(f"cannot read: {exc.strerror or exc}", file=args.input) from exc
         try:
-            report.extend(write(scene, args.output, options=options))
+            with recording_writes() as written:
+                report.extend(write(scene, args.output, options=options))
         except OSError as exc:
             raise OutputError(f"cannot write: {exc.strerror or exc}", file=args.output) from exc
+        if args.strict and report.warnings:
+            raise StrictError(f"{len(report.warnings)} warning(s) under --strict",
+                              file=args.input)
     except MM3DError as exc:
         error = exc
     _print_report(report, quiet=args.quiet, verbose=args.verbose)
     if args.report is not None:
         try:
-            _write_report(args.report, report, error)
+            _write_report(args.report, report, error, written)
         except MM3DError as exc:
             print(f"mm3d2x: error: {exc}", file=sys.stderr)
             return exc.exit_code
@@ -266,6 +279,10 @@ def main(argv: Sequence[str] | None = None) -> int:
             return _run_info(args[1:])
         if args and args[0] == "preview":
             return _run_preview(args[1:])
+        if args and args[0] == "batch":
+            from .batch.cli import run_batch
+
+            return run_batch(args[1:])
         if args and args[0] == "convert":
             args = args[1:]
         return _run_convert(args)
