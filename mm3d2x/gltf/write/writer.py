@@ -162,7 +162,7 @@ def build_document(scene: Scene, options: Options, report: Report, *, embed: boo
     if options.compress == "meshopt" and b.length:
         from ..meshopt import compress_document
 
-        chunks, length = compress_document(tree, b.blob())
+        chunks, length = compress_document(tree, b"".join(b.chunks()))
         return Document(tree, chunks, length, mats.files.files)
     return Document(tree, b.chunks(), b.length, mats.files.files)
 
