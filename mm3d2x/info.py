@@ -10,6 +10,8 @@ import math
 import os
 from typing import Any
 
+import numpy as np
+
 from . import anim
 from .report import Report
 from .scene import Interpolation, MaterialShading, Scene, SkeletalClip, Texture
@@ -69,6 +71,18 @@ def _actual_counts(scene: Scene) -> dict[str, int]:
         "skeletal_clips": len(scene.skeletal_clips),
         "frame_clips": len(scene.frame_clips),
     }
+
+
+def rest_bounding_box(scene: Scene) -> dict[str, list[float]] | None:
+    """``min``, ``max`` and ``size`` of the rest-pose vertices (finite ones), in model
+    units as the file holds them; ``None`` without vertices."""
+    positions = np.asarray(scene.positions, dtype=np.float64).reshape(-1, 3)
+    positions = positions[np.isfinite(positions).all(axis=1)]
+    if not len(positions):
+        return None
+    lo, hi = positions.min(axis=0), positions.max(axis=0)
+    return {"min": [float(v) for v in lo], "max": [float(v) for v in hi],
+            "size": [float(v) for v in hi - lo]}
 
 
 def describe(scene: Scene, report: Report, *, legacy_loop: bool = True) -> dict[str, Any]:
@@ -178,6 +192,9 @@ def describe(scene: Scene, report: Report, *, legacy_loop: bool = True) -> dict[
         "magic": scene.source.magic or None,
         "name": scene.name,
         "counts": counts,
+        "bounding_box": rest_bounding_box(scene),
+        "up_axis": scene.up_axis,
+        "meters_per_unit": scene.meters_per_unit,
         "sections": sections,
         "joints": joints,
         "clips": clips,
@@ -234,6 +251,15 @@ def format_text(doc: dict[str, Any]) -> str:
         f"{magic}",
         "  counts: " + ", ".join(f"{k.replace('_', ' ')} {c[k]}" for k in _COUNT_KEYS),
     ]
+    box = doc.get("bounding_box")
+    if box is not None:
+        def triple(v: list[float]) -> str:
+            return "(" + ", ".join(f"{x:.6g}" for x in v) + ")"
+
+        units = (f", {doc['meters_per_unit']:g} m per unit" if doc.get("meters_per_unit")
+                 else "")
+        out.append(f"  rest bounding box: min {triple(box['min'])}, max {triple(box['max'])}, "
+                   f"size {triple(box['size'])}; up axis {doc['up_axis'].upper()}{units}")
     if doc["sections"]:
         out.append("  sections:")
         for s in doc["sections"]:

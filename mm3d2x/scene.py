@@ -2,7 +2,9 @@
 
 Conventions (all readers and writers keep them):
 
-- Column vectors, right-handed, +Y up, the model faces +Z; lengths in model units.
+- Column vectors, right-handed, +Y up, the model faces +Z; lengths in model units
+  (:attr:`Scene.up_axis` and :attr:`Scene.meters_per_unit` say what the source
+  declares where it declares otherwise).
 - Rotations are Euler angles in radians meaning ``R = Rz(z) · Ry(y) · Rx(x)``
   (rotate about X, then Y, then Z, fixed axes); :mod:`mm3d2x.anim` converts them.
 - Float arrays are ``float64`` holding the values exactly as read, except
@@ -438,6 +440,12 @@ class Scene:
     metadata: list[tuple[str, str]] = field(default_factory=list)
     editor: EditorData = field(default_factory=EditorData)
     source: SourceInfo = field(default_factory=SourceInfo)
+    #: The up axis the source declares. Coordinates stay as the file holds them: a
+    #: ``"z"`` scene lies on its back until the conversion layer turns it (--up-axis).
+    up_axis: Literal["y", "z"] = "y"
+    #: Metres per model unit the source declares (USD ``metersPerUnit``; glTF is in
+    #: metres), ``None`` when it declares none (MM3D).
+    meters_per_unit: float | None = None
 
     # -- derived views -------------------------------------------------------------
 

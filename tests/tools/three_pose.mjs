@@ -3,7 +3,8 @@
 // Usage: node three_pose.mjs NODE_MODULES IN.glb OUT.bin SPEC.json
 // SPEC.json: {"poses": [{"animation": INDEX, "time": SECONDS}, ...]} (INDEX = the glTF
 // animation's index; the loader keeps the file's order in gltf.animations).
-// OUT.bin: uint32 header length, a JSON header {vertex_count, pose_count, meshes}, then
+// OUT.bin: uint32 header length, a JSON header {vertex_count, pose_count, animations
+// (the loaded clips' names), meshes}, then
 // float64 positions (1 + pose_count, vertex_count, 3): the rest pose (no action) first.
 // Meshes are taken in scene traversal order; each one's vertices in attribute order.
 // Images are not decodable here (no DOM), so images, textures and samplers are removed
@@ -109,6 +110,7 @@ spec.poses.forEach((request, n) => {
 
 const header = new TextEncoder().encode(JSON.stringify({
   vertex_count: vertexCount, pose_count: poseCount, revision: three.REVISION,
+  animations: gltf.animations.map((a) => a.name),
   meshes: meshes.map((m) => ({ name: m.name, count: m.geometry.attributes.position.count })),
 }));
 const head = new Uint8Array(4);

@@ -34,6 +34,7 @@ class _SceneReader(MaterialsPart, ClipsPart):
     def read(self) -> Scene:
         """The whole scene: textures, materials, joints, geometry, points, clips, metadata."""
         scene = Scene(name=self._model_name())
+        scene.meters_per_unit = 1.0  # glTF lengths are metres
         scene.source = SourceInfo(format="gltf", version=str(self.tree["asset"].get("version")),
                                   path=None if self.doc.name == "<bytes>" else Path(self.doc.name))
         scene.textures, texture_of_image = self._textures()

@@ -11,7 +11,7 @@ import numpy as np
 from ... import anim
 from ...options import Options
 from ...report import Report
-from ...scene import FrameClip, Scene, SkeletalClip
+from ...scene import Clip, FrameClip, Scene, SkeletalClip
 from .buffer import GltfBuilder, sparse_is_smaller
 from .skin import NodeLayout, rigid_inverse, scaled, unit_quats
 
@@ -66,6 +66,8 @@ class AnimationWriter:
         self.report = report
         self.scale = float(options.scale)
         self._attach = layout.point_parent_joint
+        #: Clip id → animation name, unique within the file (see :func:`animation_names`).
+        self.names: dict[str, str] = {}
 
     # -- helpers ----------------------------------------------------------------------
 
@@ -136,7 +138,7 @@ class AnimationWriter:
                              "not written")
             return
         self.b.add("animations", {
-            "name": clip.name, "samplers": samplers, "channels": channels,
+            "name": self.names.get(clip_id, clip.name), "samplers": samplers, "channels": channels,
             "extras": self._extras(clip_id, clip, bake.fps, bake.frame_count, bake.loop)})
 
     def _point_channels(self, samplers: list[dict[str, Any]], channels: list[dict[str, Any]],
@@ -184,5 +186,28 @@ class AnimationWriter:
         extras = self._extras(plan.clip_id, clip, bake.fps, bake.frame_count, bake.loop)
         extras["target_offset"] = plan.offset
         extras["target_count"] = plan.count
-        self.b.add("animations", {"name": clip.name, "samplers": samplers,
+        self.b.add("animations", {"name": self.names.get(plan.clip_id, clip.name),
+                                  "samplers": samplers,
                                   "channels": channels, "extras": extras})
+
+
+def animation_names(clips: list[tuple[str, Clip]]) -> dict[str, str]:
+    """Clip id → animation name, unique within one file, since players look clips up by
+    name. In scene order (skeletal clips first) a clip keeps its name unless an
+    earlier one has it; then it gets ``_frame`` (a frame clip) or ``_2``, ``_3``… until
+    the name is no clip's. The original name stays in the animation's ``extras.name``."""
+    taken = {clip.name for _, clip in clips}
+    used: set[str] = set()
+    out: dict[str, str] = {}
+    for cid, clip in clips:
+        name = clip.name
+        if name in used:
+            stem = f"{name}_frame" if clip.kind == "frame" else name
+            candidate, k = stem, 1
+            while candidate in used or candidate in taken:  # never another clip's name
+                k += 1
+                candidate = f"{stem}_{k}"
+            name = candidate
+        used.add(name)
+        out[cid] = name
+    return out

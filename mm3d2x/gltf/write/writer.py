@@ -17,7 +17,7 @@ from ...naming import file_safe_name, gltf_safe_name, unique_names
 from ...options import Options
 from ...report import OutputError, Report
 from ...scene import FrameClip, Scene, SkeletalClip
-from .animation import AnimationWriter, MorphPlan
+from .animation import AnimationWriter, MorphPlan, animation_names
 from .buffer import GltfBuilder
 from .dropped import report_dropped
 from .materials import MaterialWriter
@@ -126,7 +126,8 @@ def build_document(scene: Scene, options: Options, report: Report, *, embed: boo
     if target_count > MORPH_TARGET_COMFORT:
         report.warn("morph-targets-many",
                     f"{target_count} morph targets (one per frame); many viewers handle "
-                    f"at most {MORPH_TARGET_COMFORT}")
+                    f"at most {MORPH_TARGET_COMFORT}: choose clips with --clips SEL,... or "
+                    "leave frame clips out with --vertex-anim none")
 
     storage = vertex_storage(options.quantize, options.compress,
                              [welded.positions] + _frame_positions(plans, welded, scale))
@@ -148,6 +149,7 @@ def build_document(scene: Scene, options: Options, report: Report, *, embed: boo
             nodes[mesh_node]["skin"] = b.add("skins", skin)
 
     writer = AnimationWriter(b, scene, layout, options, report)
+    writer.names = animation_names(selected)
     animated_points = np.flatnonzero(point_influenced(scene) & (layout.point_parent_joint < 0))
     plan_of = {p.clip_id: p for p in plans}
     for cid, clip in selected:

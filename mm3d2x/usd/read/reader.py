@@ -207,6 +207,7 @@ class _StageReader:
         scene.name = self._model_name()
         scene.metadata = self._metadata()
         scene.source = SourceInfo(format="usd", version=_usd_version(self.stage), path=self.path)
+        scene.meters_per_unit = float(UsdGeom.GetStageMetersPerUnit(self.stage))
         self._clips(scene, skel, skeleton, [m.part for m in meshes], point_prims)
         return scene
 
