@@ -27,10 +27,13 @@ def large_scene(
     frame_clips: int = 0,
     frame_clip_frames: int = 8,
     seed: int = 1,
+    key_every: int = 5,
+    turn: float = 0.2,
 ) -> Scene:
     """A grid mesh of about ``triangles`` triangles bent by a chain of ``joints`` joints,
     every vertex with two influences, ``skeletal_clips`` clips of ``frames`` frames
-    keying every joint every 5 frames, and ``frame_clips`` vertex clips of
+    keying every joint every ``key_every`` frames (rotations drawn with spread ``turn``
+    radians per axis), and ``frame_clips`` vertex clips of
     ``frame_clip_frames`` frames."""
     rng = np.random.default_rng(seed)
     side = int(np.ceil(np.sqrt(triangles / 2))) + 1
@@ -64,11 +67,11 @@ def large_scene(
     inf.weights[:, 0] = np.round(1 - frac, 2)
     inf.weights[:, 1] = np.where(j1 == j0, 0.0, np.round(frac, 2))
     clips = []
-    key_frames = np.arange(0, frames, 5, dtype=np.int64)
+    key_frames = np.arange(0, frames, key_every, dtype=np.int64)
     for ci in range(skeletal_clips):
         keys = {}
         for j in range(joints):
-            rot = rng.normal(scale=0.2, size=(len(key_frames), 3))
+            rot = rng.normal(scale=turn, size=(len(key_frames), 3))
             trans = rng.normal(scale=0.05, size=(len(key_frames), 3))
             keys[j] = JointKeys(KeyTrack(key_frames.copy(), rot), KeyTrack(key_frames.copy(), trans))
         clips.append(SkeletalClip(f"clip{ci}", 30.0, frames, bool(ci % 2), keys))

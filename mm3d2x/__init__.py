@@ -7,7 +7,8 @@
 
 from __future__ import annotations
 
-from .anim import vertex_positions
+from typing import TYPE_CHECKING, Any
+
 from .api import convert, read, write
 from .options import Options
 from .report import (
@@ -47,3 +48,16 @@ __all__ = [
     "vertex_positions",
     "write",
 ]
+
+if TYPE_CHECKING:
+    from .anim import vertex_positions
+
+
+def __getattr__(name: str) -> Any:
+    # The animation evaluator loads on first use: reading, writing and `info` of
+    # models without clips never need it.
+    if name == "vertex_positions":
+        from .anim import vertex_positions
+
+        return vertex_positions
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

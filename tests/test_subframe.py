@@ -127,16 +127,16 @@ def test_the_bound_alone_settles_gentle_clips() -> None:
         keys.rotation.frames[:] = np.arange(keys.rotation.frames.size) * 10
         keys.rotation.values[:] = np.clip(keys.rotation.values, -0.1, 0.1)
     from mm3d2x.anim import subframe
-    from mm3d2x.anim.bake import _PoseError
 
     bake = anim.bake_skeletal(scene, clip, subframe_tolerance=None)
     pose = skeletal_local_pose(scene, clip, bake.times)
-    err = _PoseError(scene, anim.SUBFRAME_TOLERANCE)
+    limit = anim.SUBFRAME_TOLERANCE * anim.rest_bbox_diagonal(scene)
     reach = np.linalg.norm(pose.translations, axis=-1).max(axis=0)
+    radii = subframe.joint_radii(scene, anim.rest_world_matrices(scene)[:, :3, 3])
     bounds = subframe.interval_bounds(
         subframe.rotation_gaps(scene, clip, bake.times, pose, bake.fps, True,
                                np.arange(bake.times.size - 1)),
-        subframe.chain_levers(err.parents, err.radii, reach))
-    assert np.isfinite(bounds).all() and (bounds < err.limit).all()
+        subframe.chain_levers(anim.joint_parents(scene), radii, reach))
+    assert np.isfinite(bounds).all() and (bounds < limit).all()
     # and the bound does bound what is measured between frames
     assert worst_between_frames(scene, clip, anim.bake_skeletal(scene, clip)) <= bounds.max()

@@ -29,7 +29,7 @@ from .pose import LocalPose, local_to_world, pack_tracks, skeletal_local_pose
 from .rotations import compose_matrix, quat_slerp, rigid_inverse, sign_continuous
 from .skeleton import compose_hierarchy, joint_parents, rest_world_matrices
 from .skinning import pose_points, rest_point_matrices
-from .subframe import chain_levers, interval_bounds, rotation_gaps
+from .subframe import chain_levers, interval_bounds, joint_radii, rotation_gaps
 
 #: Jump samples sit this fraction of a frame before a non-looping track's first key.
 JUMP_FRACTION = 1e-3
@@ -220,9 +220,6 @@ class _PoseError:
         rest = rest_world_matrices(scene)
         self.inv_bind = rigid_inverse(rest)
         self.corners = _joint_boxes(scene, rest[:, :3, 3])  # (J, 4, 8)
-        # How far each box corner lies from its joint's rest position.
-        offsets = self.corners[:, :3, :] - rest[:, :3, 3, None]
-        self.radii = np.sqrt(np.einsum("jac,jac->jc", offsets, offsets)).max(axis=1)
 
     def skinning(self, pose: LocalPose) -> np.ndarray:
         local = compose_matrix(pose.translations, pose.rotations)
@@ -269,7 +266,6 @@ def _refine_between_samples(
     the worst failing point of an interval becomes a sample, and the halves are
     checked again (until none fails: the four rounds there used to be could leave
     fast turns outside the tolerance)."""
-    err = _PoseError(scene, tolerance)
     fractions = np.array([0.25, 0.5, 0.75])
     # Intervals shorter than this are the first-key jumps: steps, not motion.
     min_span = _JUMP_INTERVAL_FRAMES / fps
@@ -278,17 +274,24 @@ def _refine_between_samples(
     # (the gap between the two curves shrinks with the square of the step).
     cos_half = np.abs(np.sum(pose.rotations[1:] * pose.rotations[:-1], axis=-1)).min(axis=1)
     check = cos_half < math.cos(_SMALL_TURN / 2)
+    if not check.any():
+        return times, pose
+    limit = tolerance * rest_bbox_diagonal(scene)
+    parents = joint_parents(scene)
     # Sample translations bound every lever: they move linearly between samples.
     reach = np.sqrt(np.einsum("njc,njc->nj", pose.translations, pose.translations)).max(axis=0)
-    levers = chain_levers(err.parents, err.radii, reach)
+    levers = chain_levers(parents, joint_radii(scene, rest_world_matrices(scene)[:, :3, 3]),
+                          reach)
+    err: _PoseError | None = None
     for _ in range(_MAX_SUBFRAME_PASSES):
         span = np.diff(times)
         rows = np.flatnonzero(check & (span > min_span))
         if rows.size:  # what the analytic bound settles needs no measuring
             gaps = rotation_gaps(scene, clip, times, pose, fps, legacy_loop, rows)
-            rows = rows[interval_bounds(gaps, levers) > err.limit]
+            rows = rows[interval_bounds(gaps, levers) > limit]
         if rows.size == 0:
             break
+        err = err or _PoseError(scene, tolerance)
         at = (times[rows, None] + span[rows, None] * fractions).ravel()
         exact = err.skinning(skeletal_local_pose(scene, clip, at, legacy_loop=legacy_loop))
         played = err.skinning(interpolate_samples(times, pose, at))

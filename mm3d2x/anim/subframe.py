@@ -5,9 +5,9 @@ and intervals.
 Within one key segment both curves run along the same great circle (NLERP of two
 unit quaternions stays on their arc; slerp of two points on it too): only the pace
 differs. NLERP's angle along the arc is θ(s) = atan2(s·sin Ω, 1 − s + s·cos Ω), and
-slerp between two samples is linear in that angle, so the angle gap is the error of
-linear interpolation of θ over the interval: at most h²/8 · max|θ''|, with
-θ''(s) = −2 sin Ω (1 − cos Ω)(2s − 1) / |v(s)|⁴, |v(s)|² = 1 − 2s(1 − s)(1 − cos Ω).
+slerp between two samples is linear in that angle, so the angle gap is how far θ
+strays from its chord over the interval, found exactly where θ' meets the chord's
+slope (θ'(s) = sin Ω / |v(s)|², |v(s)|² = 1 − 2s(1 − s)(1 − cos Ω)).
 
 A local rotation off by an angle δ (the quaternion gap doubled) about a joint moves a
 point at distance r from that joint by at most δ·r, and the rest of the chain is rigid,
@@ -26,11 +26,27 @@ from .clips import effective_loop
 from .pose import LocalPose, clip_frames_at, pack_tracks, rest_local_trs, track_segments
 from .rotations import quat_multiply, quat_nlerp
 from .skeleton import depth_levels
+from .skinning import rest_point_matrices
 
 #: Key parameters may overshoot a segment by float rounding this much.
 _SEGMENT_SLACK = 1e-9
 #: A sample must match its segment's NLERP this closely (|dot| of unit quaternions).
 _SAME_ROTATION = 1.0 - 1e-12
+
+
+def joint_radii(scene: Scene, joint_positions: np.ndarray) -> np.ndarray:
+    """(J,) how far the rest vertices and points each joint influences lie from its
+    rest position (0 for a joint that moves nothing)."""
+    radii = np.zeros(joint_positions.shape[0])
+    for influences, where in ((scene.vertex_influences, np.asarray(scene.positions)),
+                              (scene.point_influences, rest_point_matrices(scene)[:, :3, 3])):
+        joints = np.asarray(influences.joints, dtype=np.int64)
+        if joints.shape[0] != where.shape[0] or joints.size == 0:
+            continue
+        row, slot = np.nonzero((joints >= 0) & (joints < radii.shape[0]))
+        joint = joints[row, slot]
+        np.maximum.at(radii, joint, np.linalg.norm(where[row] - joint_positions[joint], axis=1))
+    return radii
 
 
 def chain_levers(parents: np.ndarray, radii: np.ndarray, reach: np.ndarray) -> np.ndarray:
@@ -76,10 +92,7 @@ def rotation_gaps(
     dot = np.sum(qa * qb, axis=-1)
     cos = np.where(dot < -1e-5, -dot, dot).clip(-1.0, 1.0)
     sin = np.sqrt(1.0 - cos * cos)
-    nearest_half = np.clip(0.5, s0, s1)
-    v2 = 1.0 - 2.0 * nearest_half * (1.0 - nearest_half) * (1.0 - cos)
-    bend = 2.0 * sin * (1.0 - cos) * np.maximum(abs(2 * s0 - 1), abs(2 * s1 - 1)) / v2**2
-    gap = 2.0 * (s1 - s0) ** 2 / 8.0 * bend  # rotation angle = twice the quaternion arc
+    gap = 2.0 * _pace_gap(cos, sin, s0, s1)  # rotation angle = twice the quaternion arc
     # The samples must be the program's values at the segment's two ends.
     q_rest = rest_local_trs(scene)[1][tracks.joints]
     inside = (s0 >= -_SEGMENT_SLACK) & (s1 <= 1.0 + _SEGMENT_SLACK)
@@ -110,6 +123,34 @@ def _translations_linear(
     inside = (seg.s - half >= -_SEGMENT_SLACK) & (seg.s + half <= 1.0 + _SEGMENT_SLACK)
     held = _held_at_ends(pose.translations, tracks.joints)
     return np.asarray(np.where(moving, inside, held).all(axis=1))
+
+
+def _arc_angle(cos: np.ndarray, sin: np.ndarray, s: np.ndarray) -> np.ndarray:
+    """NLERP's angle along the arc at blend ``s``."""
+    return np.arctan2(s * sin, 1.0 - s + s * cos)
+
+
+def _pace_gap(cos: np.ndarray, sin: np.ndarray, s0: np.ndarray, s1: np.ndarray
+              ) -> np.ndarray:
+    """Largest |θ(s) − chord| over [s0, s1]: the chord from θ(s0) to θ(s1) is what slerp
+    between the two samples plays. Zero at both ends, so the largest gap sits where
+    θ'(s) = sin Ω / |v(s)|² equals the chord's slope: s(1 − s) = (1 − sin Ω / slope) /
+    (2 (1 − cos Ω)), solved exactly."""
+    a0, a1 = _arc_angle(cos, sin, s0), _arc_angle(cos, sin, s1)
+    width = s1 - s0
+    slope = np.where(width > 0, (a1 - a0) / np.where(width > 0, width, 1.0), 0.0)
+    bend = 1.0 - cos
+    product = np.where((slope > 0) & (bend > 0),
+                       (1.0 - sin / np.where(slope > 0, slope, 1.0))
+                       / (2.0 * np.where(bend > 0, bend, 1.0)), 0.25)
+    root = np.sqrt(np.clip(1.0 - 4.0 * product, 0.0, 1.0))
+    worst = np.zeros_like(s0)
+    for s in (0.5 * (1.0 - root), 0.5 * (1.0 + root)):
+        at = np.clip(s, s0, s1)
+        chord = a0 + slope * (at - s0)
+        worst = np.maximum(worst, np.abs(_arc_angle(cos, sin, at) - chord))
+    # a hair above the exact value, for rounding
+    return worst * (1.0 + 1e-9) + 1e-15 * np.abs(a1 - a0)
 
 
 def _held_at_ends(values: np.ndarray, joints: np.ndarray) -> np.ndarray:

@@ -58,6 +58,11 @@ def read_texcoords(ctx: ReadContext, entry: Entry | None, triangle_count: int) -
     if not valid.all():
         ctx.warn("texcoord-triangle-missing", f"{int((~valid).sum())} records name "
                  "triangles that do not exist; ignored", entry.offset)
+    if tri.shape[0] == triangle_count and (np.diff(tri) == 1).all() and (
+            triangle_count == 0 or tri[0] == 0):
+        # One record per triangle, in order (what the program writes).
+        uvs[:, :, 0], uvs[:, :, 1] = rec["s"], rec["t"]
+        return uvs
     # Repeated triangles: the last record wins.
     keep = last_occurrences(tri, np.flatnonzero(valid))
     uvs[tri[keep], :, 0] = rec["s"][keep]

@@ -47,6 +47,8 @@ def _resolve_plain(out: Influences, joint_count: int, obj: np.ndarray, joint: np
     if obj.size == 0:
         return 0
     key = obj * max(joint_count, 1) + joint
+    if _assign_in_file_order(out, obj, key, joint, kind, weight):
+        return 0
     # One stable sort: each run of equal keys starts at its first record, ends at its last.
     by_key = np.argsort(key, kind="stable")
     sorted_key = key[by_key]
@@ -69,6 +71,29 @@ def _resolve_plain(out: Influences, joint_count: int, obj: np.ndarray, joint: np
     out.kinds[o, s] = kind[last[kept]]
     out.weights[o, s] = weight[last[kept]]
     return int((~kept).sum())
+
+
+def _assign_in_file_order(out: Influences, obj: np.ndarray, key: np.ndarray,
+                          joint: np.ndarray, kind: np.ndarray, weight: np.ndarray) -> bool:
+    """The usual layout, without sorting: records grouped by object in ascending order,
+    at most 4 per object, no joint twice in one object — so every record is appended
+    and its slot is its place in the object's run. False (nothing written) otherwise."""
+    step = np.diff(obj)
+    if (step < 0).any():
+        return False
+    new_owner = np.ones(obj.size, dtype=bool)
+    new_owner[1:] = step != 0
+    run_start = np.flatnonzero(new_owner)
+    slot = np.arange(obj.size) - np.repeat(run_start, np.diff(np.append(run_start, obj.size)))
+    if slot.max(initial=0) >= MAX_INFLUENCES:
+        return False
+    for back in range(1, MAX_INFLUENCES):
+        if (key[back:] == key[:-back])[slot[back:] >= back].any():
+            return False  # a joint listed again in its object
+    out.joints[obj, slot] = joint
+    out.kinds[obj, slot] = kind
+    out.weights[obj, slot] = weight
+    return True
 
 
 def _replay(out: Influences, obj: np.ndarray, joint: np.ndarray, kind: np.ndarray,
