@@ -40,6 +40,7 @@ from .frames import (
 from .keyed import DenseTracks, evaluate_dense
 from .pose import LocalPose, local_to_world, skeletal_local_pose, skeletal_world_matrices
 from .rotations import (
+    affine_inverse,
     compose_matrix,
     decompose_matrix,
     euler_to_matrix,
@@ -76,6 +77,7 @@ __all__ = [
     "FrameBake",
     "LocalPose",
     "SkeletalBake",
+    "affine_inverse",
     "animated_joints",
     "animated_uvs",
     "bake_frame_clip",

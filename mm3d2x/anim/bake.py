@@ -22,10 +22,17 @@ from typing import Any
 import numpy as np
 
 from ..report import Report
-from ..scene import FrameClip, Scene, SkeletalClip
-from .clips import animated_joints, clip_fps, effective_loop
-from .frames import frame_point_matrices
-from .pose import LocalPose, local_to_world, pack_tracks, skeletal_local_pose
+from ..scene import FrameClip, Interpolation, Playback, Scene, SkeletalClip
+from .clips import animated_joints, clip_duration, clip_fps, effective_loop
+from .frames import frame_point_matrices, per_key_point_matrices
+from .keyed import clip_length, frame_times_of
+from .pose import (
+    LocalPose,
+    local_to_world,
+    pack_tracks,
+    skeletal_local_pose,
+    skeletal_world_matrices,
+)
 from .rotations import compose_matrix, quat_slerp, rigid_inverse, sign_continuous
 from .skeleton import compose_hierarchy, joint_parents, rest_world_matrices
 from .skinning import pose_points, rest_point_matrices
@@ -68,13 +75,16 @@ class SkeletalBake:
     translations: np.ndarray
     rotations: np.ndarray
     point_matrices: np.ndarray
+    scales: np.ndarray | None = None
 
 
 @dataclass
 class FrameBake:
     """A frame clip sampled for exporters: ``times`` (F+1,) = f/fps plus the end at
     ``duration``; ``frames`` (F+1,) the frame shown from each time on;
-    ``point_matrices`` (F+1, P, 4, 4)."""
+    ``point_matrices`` (F+1, P, 4, 4). ``blend``: the source blends linearly from each
+    sample to the next (per-key clips; jump samples δ before step keys make steps),
+    rather than showing each frame until the next one."""
 
     clip_id: str
     name: str
@@ -86,6 +96,7 @@ class FrameBake:
     times: np.ndarray
     frames: np.ndarray
     point_matrices: np.ndarray
+    blend: bool = False
 
 
 def _clip_id(scene: Scene, clip: SkeletalClip | FrameClip) -> str:
@@ -107,7 +118,7 @@ def _clip_header(
         "name": clip.name,
         "fps": fps,
         "frame_count": count,
-        "duration": count / fps,
+        "duration": clip_duration(clip),
         "loop": effective_loop(scene, clip, legacy_loop=legacy_loop),
         "stored_loop": bool(clip.loop),
     }
@@ -147,6 +158,8 @@ def bake_skeletal(
     frames would stray more than ``subframe_tolerance`` × bbox from the program's own
     motion (None: frames only)."""
     header = _clip_header(scene, clip, legacy_loop, report)
+    if clip.playback is Playback.PER_KEY:
+        return _bake_per_key(scene, clip, header, legacy_loop, report)
     fps, count, loop = header["fps"], header["frame_count"], header["loop"]
     dense = frame_times(count, fps)
     extra = np.zeros(0) if loop else jump_times(scene, clip, fps)
@@ -170,6 +183,61 @@ def bake_skeletal(
         rotations=sign_continuous(pose.rotations[:, joints]),
         point_matrices=pose_points(scene, world, report),
     )
+
+
+def per_key_sample_times(times: np.ndarray, key_frames: list[np.ndarray],
+                         step_frames: list[np.ndarray], length: float, fps: float
+                         ) -> np.ndarray:
+    """Samples at which linear playback (lerp, slerp) of per-key motion is exact: 0,
+    every key time, the end, and a sample δ before each step key (the held value)."""
+    keys = np.concatenate([times[f] for f in key_frames]) if key_frames else np.zeros(0)
+    steps = np.concatenate([times[f] for f in step_frames]) if step_frames else np.zeros(0)
+    whole = np.arange(int(math.floor(length)) + 1, dtype=np.float64)
+    jumps = steps[steps > JUMP_FRACTION] - JUMP_FRACTION
+    frames = np.concatenate([[0.0, length], keys, jumps, whole])
+    frames = frames[(frames >= 0.0) & (frames <= length)]
+    return np.unique(frames) / fps
+
+
+def _bake_per_key(scene: Scene, clip: SkeletalClip, header: dict[str, Any],
+                  legacy_loop: bool, report: Report | None) -> SkeletalBake:
+    """Per-key clips: keys are sampled where they are, so players' linear playback
+    of the samples is the source's motion (within δ at step keys)."""
+    fps, count = header["fps"], header["frame_count"]
+    times = frame_times_of(clip.frame_times, count)
+    tracks = [t for k in clip.keys.values() for t in (k.rotation, k.translation, k.scale)
+              if len(t)]
+    key_frames = [np.asarray(t.frames, np.int64) for t in tracks]
+    key_frames = [f[(f >= 0) & (f < count)] for f in key_frames]
+    steps = [np.asarray(t.frames, np.int64)[t.modes() == Interpolation.STEP] for t in tracks]
+    steps = [f[(f >= 0) & (f < count)] for f in steps]
+    length = clip_length(clip.length, count)
+    if not math.isfinite(length) or length < 0:
+        length = float(count)
+    samples = per_key_sample_times(times, key_frames, steps, length, fps)
+    pose = skeletal_local_pose(scene, clip, samples, legacy_loop=legacy_loop)
+    world = skeletal_world_matrices(scene, clip, samples, legacy_loop=legacy_loop)
+    joints = animated_joints(scene)
+    scales = None if pose.scales is None else pose.scales[:, joints]
+    return SkeletalBake(
+        **header,
+        times=samples,
+        joints=joints,
+        translations=pose.translations[:, joints],
+        rotations=sign_continuous(pose.rotations[:, joints]),
+        point_matrices=_points_of(scene, clip, world, samples, legacy_loop, report),
+        scales=scales,
+    )
+
+
+def _points_of(scene: Scene, clip: SkeletalClip, world: np.ndarray, samples: np.ndarray,
+               legacy_loop: bool, report: Report | None) -> np.ndarray:
+    if clip.morph is None:
+        return pose_points(scene, world, report)
+    return np.stack([pose_points(scene, w, report, base=per_key_point_matrices(
+        scene, clip.morph, float(t), legacy_loop=legacy_loop))
+        for w, t in zip(world, samples, strict=True)]) if samples.size else \
+        rest_point_matrices(scene)[None][:0]
 
 
 def rest_bbox_corners(scene: Scene) -> np.ndarray:
@@ -367,6 +435,8 @@ def bake_frame_clip(
     """Sample a frame clip at every frame plus the end."""
     header = _clip_header(scene, clip, legacy_loop, report)
     fps, count, loop = header["fps"], header["frame_count"], header["loop"]
+    if clip.playback is Playback.PER_KEY and count > 0:
+        return _bake_frames_per_key(scene, clip, header, legacy_loop)
     times = frame_times(count, fps)
     if count == 0:
         if report is not None:
@@ -383,3 +453,29 @@ def bake_frame_clip(
         frames=frames,
         point_matrices=points,
     )
+
+
+def _bake_frames_per_key(scene: Scene, clip: FrameClip, header: dict[str, Any],
+                         legacy_loop: bool) -> FrameBake:
+    """A per-key frame clip: its frames at their times, blended linearly from one to
+    the next as the source does per vertex; a frame reached by a step key of any
+    vertex gets a sample δ before it showing the frame before."""
+    fps, count, loop = header["fps"], header["frame_count"], header["loop"]
+    times = frame_times_of(clip.frame_times, count)
+    length = clip_length(clip.length, count)
+    if not math.isfinite(length) or length < times[-1]:
+        length = float(times[-1])
+    frames = np.arange(count, dtype=np.int64)
+    if clip.key_modes is not None:
+        stepped = np.flatnonzero((np.asarray(clip.key_modes) == Interpolation.STEP).any(axis=1))
+        stepped = stepped[(stepped > 0) & (times[stepped] - times[stepped - 1] > JUMP_FRACTION)]
+    else:
+        stepped = np.zeros(0, np.int64)
+    at = np.concatenate([times, times[stepped] - JUMP_FRACTION, [length]])
+    shown = np.concatenate([frames, stepped - 1, [0 if loop else count - 1]])
+    order = np.argsort(at, kind="stable")
+    at, shown = at[order], shown[order]
+    samples = at / fps
+    points = np.stack([per_key_point_matrices(scene, clip, float(t), legacy_loop=legacy_loop)
+                       for t in samples])
+    return FrameBake(**header, times=samples, frames=shown, point_matrices=points, blend=True)

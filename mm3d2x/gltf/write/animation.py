@@ -71,9 +71,13 @@ class AnimationWriter:
 
     def _channels(self, samplers: list[dict[str, Any]], channels: list[dict[str, Any]],
                   input_acc: int, node: int, translations: np.ndarray,
-                  rotations: np.ndarray, interpolation: str) -> None:
-        for path, values in (("translation", translations.astype(np.float32)),
-                             ("rotation", unit_quats(rotations))):
+                  rotations: np.ndarray, interpolation: str,
+                  scales: np.ndarray | None = None) -> None:
+        paths = [("translation", translations.astype(np.float32)),
+                 ("rotation", unit_quats(rotations))]
+        if scales is not None:
+            paths.append(("scale", np.asarray(scales, np.float64).astype(np.float32)))
+        for path, values in paths:
             out = self.b.add_accessor(values)
             samplers.append({"input": input_acc, "output": out, "interpolation": interpolation})
             channels.append({"sampler": len(samplers) - 1,
@@ -112,10 +116,11 @@ class AnimationWriter:
         samplers: list[dict[str, Any]] = []
         channels: list[dict[str, Any]] = []
         input_acc = self.b.add_accessor(times, min_max=True)
+        scales = None if bake.scales is None else np.asarray(bake.scales)[keep]
         for k, j in enumerate(np.asarray(bake.joints, np.int64)):
             self._channels(samplers, channels, input_acc, self.layout.joint_nodes[j],
                            bake.translations[keep, k] * self.scale, bake.rotations[keep, k],
-                           "LINEAR")
+                           "LINEAR", None if scales is None else scales[:, k])
         if animated_points.size:
             world = scaled(np.asarray(bake.point_matrices)[keep], self.scale)
             self._point_channels(samplers, channels, input_acc, world, animated_points,
@@ -159,7 +164,9 @@ class AnimationWriter:
         keep = strictly_increasing_times(bake.times, self.report, clip.name)
         times = float32_times(np.asarray(bake.times, np.float64)[keep])
         frames = np.asarray(bake.frames, np.int64)[keep]
-        interpolation = "LINEAR" if self.options.vertex_anim == "linear" else "STEP"
+        # Per-key clips blend from frame to frame (their bake has δ-jumps for steps).
+        interpolation = ("LINEAR" if self.options.vertex_anim == "linear" or bake.blend
+                         else "STEP")
         samplers: list[dict[str, Any]] = []
         channels: list[dict[str, Any]] = []
         input_acc = self.b.add_accessor(times, min_max=True)

@@ -59,8 +59,10 @@ def unit_quats(q: np.ndarray) -> np.ndarray:
     return (q / n).astype(np.float32)
 
 
-def trs_json(translation: np.ndarray, rotation: np.ndarray) -> dict[str, Any]:
-    """Node ``translation``/``rotation`` as float32 values, identity parts omitted."""
+def trs_json(translation: np.ndarray, rotation: np.ndarray,
+             scale: np.ndarray | None = None) -> dict[str, Any]:
+    """Node ``translation``/``rotation``/``scale`` as float32 values, identity parts
+    omitted."""
     out: dict[str, Any] = {}
     t = np.asarray(translation, np.float64).astype(np.float32)
     q = unit_quats(rotation)
@@ -68,6 +70,8 @@ def trs_json(translation: np.ndarray, rotation: np.ndarray) -> dict[str, Any]:
         out["translation"] = [float(v) for v in t]
     if not (q[0] == 0 and q[1] == 0 and q[2] == 0 and q[3] == 1):
         out["rotation"] = [float(v) for v in q]
+    if scale is not None and np.any(np.asarray(scale) != 1.0):
+        out["scale"] = [float(v) for v in np.asarray(scale, np.float64).astype(np.float32)]
     return out
 
 
@@ -132,7 +136,8 @@ def add_skeleton_nodes(nodes: list[dict[str, Any]], scene: Scene, names: list[st
     for j in order:
         joint = scene.joints[j]
         node = {"name": names[j]}
-        node.update(trs_json(np.asarray(joint.translation, np.float64) * scale, quats[j]))
+        node.update(trs_json(np.asarray(joint.translation, np.float64) * scale, quats[j],
+                             joint.scale))
         node["extras"] = {ROLE: "joint", "name": joint.name, "index": int(j)}
         nodes.append(node)
     layout.joint_nodes = [int(n) for n in node_of]
@@ -157,7 +162,7 @@ def add_skeleton_nodes(nodes: list[dict[str, Any]], scene: Scene, names: list[st
 
 def inverse_bind_matrices(layout: NodeLayout) -> np.ndarray:
     """(J[+1], 16) float32 column-major inverse bind matrices (rest root: identity)."""
-    inv = rigid_inverse(layout.rest_world)
+    inv = anim.affine_inverse(layout.rest_world)  # rigid unless joints have a rest scale
     if layout.rest_root is not None:
         inv = np.concatenate([inv, np.eye(4)[None]], axis=0)
     cols = np.swapaxes(inv, -1, -2).reshape(-1, 16).astype(np.float32)

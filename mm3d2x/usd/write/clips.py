@@ -33,7 +33,7 @@ from pxr import Sdf, Usd, UsdGeom, UsdSkel, Vt
 from ... import anim
 from ...options import Options
 from ...report import Report
-from ...scene import FrameClip, Scene, SkeletalClip
+from ...scene import FrameClip, Playback, Scene, SkeletalClip
 from .mesh import extent_of
 from .names import prim_names
 from .points import scaled_translations, to_gf_matrix
@@ -78,33 +78,42 @@ class SkeletalSamples:
         self.rest_t = local[:, :3, 3] * scale
         self.rest_q = (anim.euler_to_quat(np.array([scene.joints[j].rotation for j in joints]))
                        if len(joints) else np.zeros((0, 4)))
-        self.samples: dict[float, tuple[np.ndarray, np.ndarray]] = {}
+        self.rest_s = (np.array([scene.joints[j].scale for j in joints], np.float64)
+                       .reshape(-1, 3))
+        self.scaled = bool((self.rest_s != 1.0).any())
+        self.samples: dict[float, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
 
     def add_rest(self, code: float) -> None:
-        self.samples.setdefault(code, (self.rest_t, self.rest_q))
+        self.samples.setdefault(code, (self.rest_t, self.rest_q, self.rest_s))
 
     def add_bake(self, bake: anim.SkeletalBake, codes: np.ndarray, keep: np.ndarray) -> None:
         column = {int(j): c for c, j in enumerate(np.asarray(bake.joints).tolist())}
         pick = np.array([column.get(int(j), -1) for j in self.joints], np.int64)
+        self.scaled |= bake.scales is not None
         for i in np.nonzero(keep)[0]:
             t = np.array(self.rest_t, copy=True)
             q = np.array(self.rest_q, copy=True)
+            s = np.array(self.rest_s, copy=True)
             have = pick >= 0
             t[have] = bake.translations[i][pick[have]] * self.scale
             q[have] = bake.rotations[i][pick[have]]
-            self.samples[float(codes[i])] = (t, q)
+            if bake.scales is not None:
+                s[have] = bake.scales[i][pick[have]]
+            self.samples[float(codes[i])] = (t, q, s)
 
     def author(self, animation: UsdSkel.Animation) -> None:
         tr = animation.CreateTranslationsAttr()
         ro = animation.CreateRotationsAttr()
-        animation.CreateScalesAttr().Set(
-            Vt.Vec3hArray.FromNumpy(np.ones((len(self.joints), 3), np.float16)))
+        sc = animation.CreateScalesAttr()
+        sc.Set(Vt.Vec3hArray.FromNumpy(self.rest_s.astype(np.float16)))
         tr.Set(Vt.Vec3fArray.FromNumpy(self.rest_t.astype(np.float32)))
         ro.Set(Vt.QuatfArray.FromNumpy(self.rest_q.astype(np.float32)))
         for code in sorted(self.samples):
-            t, q = self.samples[code]
+            t, q, s = self.samples[code]
             tr.Set(Vt.Vec3fArray.FromNumpy(np.ascontiguousarray(t, np.float32)), code)
             ro.Set(Vt.QuatfArray.FromNumpy(np.ascontiguousarray(q, np.float32)), code)
+            if self.scaled:  # half floats: scale keys of joint scale are sampled as is
+                sc.Set(Vt.Vec3hArray.FromNumpy(np.ascontiguousarray(s, np.float16)), code)
 
 
 def rest_runs(placements: list[ClipPlacement], at_rest) -> list[tuple[float, float]]:  # type: ignore[no-untyped-def]
@@ -170,7 +179,9 @@ def author_clips(
         bake = anim.bake_skeletal(scene, clip, legacy_loop=options.legacy_loop, report=report)
         times = np.asarray(bake.times, np.float64)
         codes = p.start + times * tcps
-        keep = np.ones(len(times), bool) if options.usd_step_hold else _on_frame(times, p.fps, bake.duration)
+        keep = (np.ones(len(times), bool)
+                if options.usd_step_hold or clip.playback is Playback.PER_KEY
+                else _on_frame(times, p.fps, bake.duration))
         if skel_samples is not None:
             skel_samples.add_bake(bake, codes, keep)
         if targets.point_ops:
@@ -195,7 +206,8 @@ def author_clips(
             mesh_samples[code] = (slot, int(shown[i]))
             if frame_mats is not None:
                 point_samples[code] = frame_mats[i]
-            if options.usd_step_hold and i + 1 < len(codes):
+            # Per-key clips blend from frame to frame (their bake makes the steps).
+            if options.usd_step_hold and not frame_bake.blend and i + 1 < len(codes):
                 mesh_samples[codes[i + 1] - hold] = (slot, int(shown[i]))
                 if frame_mats is not None:
                     point_samples[codes[i + 1] - hold] = frame_mats[i]

@@ -98,7 +98,7 @@ def layout_clips(
     previous_fps: float | None = None
     for index, ((cid, clip), fps) in enumerate(zip(clips, rates, strict=False)):
         frame_count = max(int(clip.frame_count), 0)
-        length = frame_count / fps * tcps
+        length = anim.clip_duration(clip) * tcps if frame_count else 0.0
         if variants:
             start = 0.0
         else:
