@@ -42,10 +42,6 @@ class ClipPlacement:
     #: Path of the clip's own SkelAnimation (``usd_clips="per-prim"``).
     animation: str | None = None
 
-    def time_code(self, seconds: float, time_codes_per_second: float) -> float:
-        """The time code of ``seconds`` into this clip."""
-        return self.start + seconds * time_codes_per_second
-
 
 @dataclass
 class Timeline:
