@@ -152,6 +152,12 @@ _declare(
 )
 
 _declare(
+    "reading any format",
+    ("format-mismatch", "warning",
+     "the file's content is another format than its extension says; it is read by its content"),
+)
+
+_declare(
     "reading glTF and USD",
     ("up-axis-z", "info",
      "the stage is Z-up; it is turned to Y-up",
@@ -321,6 +327,27 @@ _declare(
 )
 
 _declare(
+    "writing per-key clips as classic ones",
+    ("slerp-as-nlerp", "info",
+     "the output blends rotations by normalised lerp and wraps loops across the loop "
+     "point; the source's per-key rules agree at its keys, not always between them"),
+    ("step-keys-held", "info",
+     "step keys are written as a hold key one frame before each (exact at whole frames)"),
+    ("frame-times-resampled", "warning",
+     "keys or frames at fractional or uneven times are resampled at every whole frame"),
+    ("scale-keys-dropped", "warning", "scale keys are dropped: the output has none"),
+    ("rest-scale-dropped", "warning",
+     "rest scales of joints or points are dropped: the output has none"),
+    ("clip-split", "warning",
+     "a clip with joint keys and vertex frames becomes a skeletal and a frame clip"),
+    ("uv-animation-dropped", "warning", "UV animations are dropped: the output has none"),
+    ("corner-colors-dropped", "warning",
+     "triangle corner colours are dropped: the output has none"),
+    ("additive-blend-dropped", "warning",
+     "additive blending of materials is dropped: the output has none"),
+)
+
+_declare(
     "writing MM3D",
     ("model-flags-dropped", "info",
      "the reserved model flags are written as 0, as the program writes them",
@@ -344,11 +371,6 @@ _declare(
      "frame data is for a different number of objects than the model has; resized",
      ("mm3d-frame-data-resized",)),
 )
-
-
-def lookup(name: str) -> ReportCode:
-    """The declared code ``name`` (KeyError for an undeclared one)."""
-    return REGISTRY[name]
 
 
 def renamed() -> dict[str, str]:
