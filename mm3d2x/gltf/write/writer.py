@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import io
 import json
 import struct
 import urllib.parse
@@ -71,12 +70,6 @@ class Document:
         """The binary buffer, piece by piece."""
         for piece in self.chunks:
             out.write(piece)
-
-    def glb_bytes(self) -> bytes:
-        """The GLB container as bytes."""
-        buf = io.BytesIO()
-        self.write_glb(buf)
-        return buf.getvalue()
 
 
 def build_document(scene: Scene, options: Options, report: Report, *, embed: bool,
@@ -168,6 +161,11 @@ def build_document(scene: Scene, options: Options, report: Report, *, embed: boo
         if not embed:
             buffer["uri"] = urllib.parse.quote(bin_name or "buffer.bin")
         tree["buffers"] = [buffer]
+    if options.compress == "meshopt" and b.length:
+        from ..meshopt import compress_document
+
+        chunks, length = compress_document(tree, b.blob())
+        return Document(tree, chunks, length, mats.files.files)
     return Document(tree, b.chunks(), b.length, mats.files.files)
 
 
@@ -236,16 +234,6 @@ def _morph_plans(scene: Scene, selected: list[tuple[str, Any]], options: Options
         plans.append(MorphPlan(cid, clip, offset, frames))
         offset += frames
     return plans
-
-
-
-
-
-
-
-
-
-
 
 
 def _assemble(b: GltfBuilder, scene: Scene, root_nodes: list[int]) -> dict[str, Any]:
