@@ -11,7 +11,7 @@ import numpy as np
 from ... import anim
 from ...options import Options
 from ...report import Report
-from ...scene import FrameClip, Scene, SkeletalClip
+from ...scene import Clip, FrameClip, Scene, SkeletalClip
 from .buffer import GltfBuilder, sparse_is_smaller
 from .skin import NodeLayout, rigid_inverse, scaled, unit_quats
 
@@ -66,14 +66,20 @@ class AnimationWriter:
         self.report = report
         self.scale = float(options.scale)
         self._attach = layout.point_parent_joint
+        #: Clip id → animation name, unique within the file (see :func:`animation_names`).
+        self.names: dict[str, str] = {}
 
     # -- helpers ----------------------------------------------------------------------
 
     def _channels(self, samplers: list[dict[str, Any]], channels: list[dict[str, Any]],
                   input_acc: int, node: int, translations: np.ndarray,
-                  rotations: np.ndarray, interpolation: str) -> None:
-        for path, values in (("translation", translations.astype(np.float32)),
-                             ("rotation", unit_quats(rotations))):
+                  rotations: np.ndarray, interpolation: str,
+                  scales: np.ndarray | None = None) -> None:
+        paths = [("translation", translations.astype(np.float32)),
+                 ("rotation", unit_quats(rotations))]
+        if scales is not None:
+            paths.append(("scale", np.asarray(scales, np.float64).astype(np.float32)))
+        for path, values in paths:
             out = self.b.add_accessor(values)
             samplers.append({"input": input_acc, "output": out, "interpolation": interpolation})
             channels.append({"sampler": len(samplers) - 1,
@@ -112,10 +118,11 @@ class AnimationWriter:
         samplers: list[dict[str, Any]] = []
         channels: list[dict[str, Any]] = []
         input_acc = self.b.add_accessor(times, min_max=True)
+        scales = None if bake.scales is None else np.asarray(bake.scales)[keep]
         for k, j in enumerate(np.asarray(bake.joints, np.int64)):
             self._channels(samplers, channels, input_acc, self.layout.joint_nodes[j],
                            bake.translations[keep, k] * self.scale, bake.rotations[keep, k],
-                           "LINEAR")
+                           "LINEAR", None if scales is None else scales[:, k])
         if animated_points.size:
             world = scaled(np.asarray(bake.point_matrices)[keep], self.scale)
             self._point_channels(samplers, channels, input_acc, world, animated_points,
@@ -136,7 +143,7 @@ class AnimationWriter:
                              "not written")
             return
         self.b.add("animations", {
-            "name": clip.name, "samplers": samplers, "channels": channels,
+            "name": self.names.get(clip_id, clip.name), "samplers": samplers, "channels": channels,
             "extras": self._extras(clip_id, clip, bake.fps, bake.frame_count, bake.loop)})
 
     def _point_channels(self, samplers: list[dict[str, Any]], channels: list[dict[str, Any]],
@@ -159,7 +166,9 @@ class AnimationWriter:
         keep = strictly_increasing_times(bake.times, self.report, clip.name)
         times = float32_times(np.asarray(bake.times, np.float64)[keep])
         frames = np.asarray(bake.frames, np.int64)[keep]
-        interpolation = "LINEAR" if self.options.vertex_anim == "linear" else "STEP"
+        # Per-key clips blend from frame to frame (their bake has δ-jumps for steps).
+        interpolation = ("LINEAR" if self.options.vertex_anim == "linear" or bake.blend
+                         else "STEP")
         samplers: list[dict[str, Any]] = []
         channels: list[dict[str, Any]] = []
         input_acc = self.b.add_accessor(times, min_max=True)
@@ -184,5 +193,28 @@ class AnimationWriter:
         extras = self._extras(plan.clip_id, clip, bake.fps, bake.frame_count, bake.loop)
         extras["target_offset"] = plan.offset
         extras["target_count"] = plan.count
-        self.b.add("animations", {"name": clip.name, "samplers": samplers,
+        self.b.add("animations", {"name": self.names.get(plan.clip_id, clip.name),
+                                  "samplers": samplers,
                                   "channels": channels, "extras": extras})
+
+
+def animation_names(clips: list[tuple[str, Clip]]) -> dict[str, str]:
+    """Clip id → animation name, unique within one file, since players look clips up by
+    name. In scene order (skeletal clips first) a clip keeps its name unless an
+    earlier one has it; then it gets ``_frame`` (a frame clip) or ``_2``, ``_3``… until
+    the name is no clip's. The original name stays in the animation's ``extras.name``."""
+    taken = {clip.name for _, clip in clips}
+    used: set[str] = set()
+    out: dict[str, str] = {}
+    for cid, clip in clips:
+        name = clip.name
+        if name in used:
+            stem = f"{name}_frame" if clip.kind == "frame" else name
+            candidate, k = stem, 1
+            while candidate in used or candidate in taken:  # never another clip's name
+                k += 1
+                candidate = f"{stem}_{k}"
+            name = candidate
+        used.add(name)
+        out[cid] = name
+    return out
