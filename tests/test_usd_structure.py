@@ -221,3 +221,42 @@ def test_samples_validate_in_every_layout(sample_path: Path, tmp_path: Path, lay
     assert validate(stage) == ([], [])
     if layout == "per-prim":
         _posed_everywhere(stage, scene)
+
+
+def test_frame_clip_normals_are_indexed_per_vertex(tmp_path: Path) -> None:
+    from mm3d2x.normals import corner_normals
+
+    src = shared_sample("md2_faerie")
+    scene, _ = mm3d2x.read(src)
+    out = tmp_path / "faerie.usdc"
+    mm3d2x.convert(src, out)
+    stage = Usd.Stage.Open(str(out))
+    mesh = next(UsdGeom.Mesh(p) for p in stage.Traverse() if p.IsA(UsdGeom.Mesh))
+    normals = UsdGeom.PrimvarsAPI(mesh).GetPrimvar("normals")
+    assert normals.IsIndexed() and normals.GetInterpolation() == "faceVarying"
+    assert not mesh.GetNormalsAttr().HasAuthoredValue()
+    rest = corner_normals(scene).final.reshape(-1, 3)
+    assert np.allclose(np.asarray(normals.ComputeFlattened()), rest, atol=1e-6)
+    corners = scene.triangles.reshape(-1)
+    table = stage.GetRootLayer().customLayerData["mm3d2x"]["clips"]
+    tcps = stage.GetTimeCodesPerSecond()
+    checked = 0
+    for cid, clip in scene.clips():
+        entry = table[cid]
+        for f in range(0, int(clip.frame_count), 5):
+            code = entry["startTimeCode"] + f / entry["fps"] * tcps
+            values = np.asarray(normals.Get(code))
+            assert values.shape == (scene.vertex_count, 3)  # one per vertex, not per corner
+            assert np.array_equal(np.asarray(normals.GetIndices(code)), corners)
+            expected = anim.frame_vertex_normals(scene, clip, f)[corners]
+            assert np.allclose(np.asarray(normals.ComputeFlattened(code)), expected, atol=1e-6)
+            checked += 1
+    assert checked > 10
+    assert validate(stage) == ([], [])
+    # ARKit's Quick Look gets the plain attribute.
+    arkit = tmp_path / "faerie.usdz"
+    mm3d2x.convert(src, arkit, arkit=True)
+    arkit_stage = Usd.Stage.Open(str(arkit))
+    mesh = next(UsdGeom.Mesh(p) for p in arkit_stage.Traverse() if p.IsA(UsdGeom.Mesh))
+    assert mesh.GetNormalsAttr().HasAuthoredValue()
+    assert not UsdGeom.PrimvarsAPI(mesh).GetPrimvar("normals")

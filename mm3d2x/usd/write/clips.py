@@ -34,7 +34,7 @@ from ... import anim
 from ...options import Options
 from ...report import Report
 from ...scene import FrameClip, Playback, Scene, SkeletalClip
-from .mesh import extent_of
+from .mesh import MeshNormals, extent_of
 from .names import prim_names
 from .points import scaled_translations, to_gf_matrix
 from .skel import Rig
@@ -53,10 +53,9 @@ class Targets:
     mesh: UsdGeom.Mesh | None
     point_ops: list[UsdGeom.XformOp]
     rest_points: np.ndarray  # (V, 3) scaled
-    rest_normals: np.ndarray  # (T·3, 3)
     rest_point_matrices: np.ndarray  # (P, 4, 4) column-vector, scaled
-    #: Whether the mesh carries normals (frame clips then sample them too).
-    with_normals: bool = True
+    #: The mesh's normals (frame clips sample them too); None: the mesh has none.
+    normals: MeshNormals | None = None
 
 
 def _hold_offset(timeline: Timeline, p: ClipPlacement) -> float:
@@ -154,9 +153,8 @@ def author_clips(
     holds the rest pose. Returns the SkelAnimation defined, if any."""
     if rest_mesh_defaults and targets.mesh is not None:
         targets.mesh.GetPointsAttr().Set(Vt.Vec3fArray.FromNumpy(targets.rest_points.astype(np.float32)))
-        if targets.with_normals:
-            targets.mesh.GetNormalsAttr().Set(
-                Vt.Vec3fArray.FromNumpy(targets.rest_normals.astype(np.float32)))
+        if targets.normals is not None:
+            targets.normals.set_rest()
         targets.mesh.GetExtentAttr().Set(extent_of(targets.rest_points))
     if rest_point_defaults:
         for pi, op in enumerate(targets.point_ops):
@@ -258,19 +256,17 @@ def _author_mesh_samples(
     mesh = targets.mesh
     assert mesh is not None
     points_attr = mesh.GetPointsAttr()
-    normals_attr = mesh.GetNormalsAttr() if targets.with_normals else None
+    normals = targets.normals
     extent_attr = mesh.GetExtentAttr()
     rest_points = Vt.Vec3fArray.FromNumpy(targets.rest_points.astype(np.float32))
-    rest_normals = Vt.Vec3fArray.FromNumpy(targets.rest_normals.astype(np.float32))
     rest_extent = extent_of(targets.rest_points)
-    cache: dict[tuple[int, int], tuple[Vt.Vec3fArray, Vt.Vec3fArray | None, Vt.Vec3fArray]] = {}
-    corners = scene.triangles.reshape(-1)
+    cache: dict[tuple[int, int], tuple[Vt.Vec3fArray, np.ndarray | None, Vt.Vec3fArray]] = {}
     for code in sorted(samples):
         key = samples[code]
         if key[0] < 0:
             points_attr.Set(rest_points, code)
-            if normals_attr is not None:
-                normals_attr.Set(rest_normals, code)
+            if normals is not None:
+                normals.set_rest(code)
             extent_attr.Set(rest_extent, code)
             continue
         if key not in cache:
@@ -278,16 +274,16 @@ def _author_mesh_samples(
             assert isinstance(clip, FrameClip)
             pos = np.asarray(clip.positions[key[1]], np.float64) * scale
             nrm_value = None
-            if normals_attr is not None:
-                vn = np.asarray(anim.frame_vertex_normals(scene, clip, key[1]), np.float64)
-                nrm_value = Vt.Vec3fArray.FromNumpy(vn[corners].astype(np.float32))
+            if normals is not None:
+                nrm_value = np.asarray(anim.frame_vertex_normals(scene, clip, key[1]),
+                                       np.float64)
             cache.clear()  # one frame at a time bounds memory; samples come in order
             cache[key] = (Vt.Vec3fArray.FromNumpy(pos.astype(np.float32)), nrm_value,
                           extent_of(pos))
         pts, nrm, ext = cache[key]
         points_attr.Set(pts, code)
-        if normals_attr is not None and nrm is not None:
-            normals_attr.Set(nrm, code)
+        if normals is not None and nrm is not None:
+            normals.set_frame(nrm, code)
         extent_attr.Set(ext, code)
 
 
@@ -303,8 +299,7 @@ def _author_per_prim(stage: Usd.Stage, scene: Scene, timeline: Timeline, targets
     if skeleton is None or rig is None or not skeletal:
         return
     names = prim_names([p.clip.name or p.clip_id for p in skeletal])
-    skeleton_only = Targets(None, [], targets.rest_points, targets.rest_normals,
-                            targets.rest_point_matrices, with_normals=False)
+    skeleton_only = Targets(None, [], targets.rest_points, targets.rest_point_matrices)
     first = None
     for p, name in zip(skeletal, names, strict=True):
         others = tuple(c for q in timeline.placements if q is not p for c in (q.start, q.end))
@@ -358,10 +353,10 @@ def author_timeline(
     moves_mesh = targets.mesh is not None and any(p.clip.kind == "frame" for p in timeline.placements)
     if moves_mesh:
         assert targets.mesh is not None
-        for attr in (targets.mesh.GetPointsAttr(), targets.mesh.GetNormalsAttr(),
-                     targets.mesh.GetExtentAttr()):
-            if attr:
-                attr.ClearDefault()
+        for attr in (targets.mesh.GetPointsAttr(), targets.mesh.GetExtentAttr()):
+            attr.ClearDefault()
+        if targets.normals is not None:
+            targets.normals.clear_default()
     for op in targets.point_ops:
         op.GetAttr().ClearDefault()
     vset = owner.GetVariantSets().AddVariantSet(VARIANT_SET)

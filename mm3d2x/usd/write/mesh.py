@@ -2,7 +2,7 @@
 
 Every scene vertex is kept (indices stay stable for frame clips); texture coordinates
 (``primvars:st``, USD's lower-left origin like ours: no flip) and normals are
-face-varying. Each non-empty group is one GeomSubset of the ``materialBind`` family
+face-varying (see :class:`MeshNormals`). Each non-empty group is one GeomSubset of the ``materialBind`` family
 bound to its material (the default material when it has none); ungrouped faces form a
 subset bound to the default material, which also binds the mesh as a whole.
 """
@@ -34,12 +34,11 @@ def author_mesh(
     scene: Scene,
     *,
     points: np.ndarray,
-    corner_normals: np.ndarray | None,
     group_materials: list[UsdShade.Material],
     default_material: UsdShade.Material,
 ) -> UsdGeom.Mesh:
-    """Define the mesh: points (already scaled), topology, st, normals (none when
-    ``corner_normals`` is None), subsets."""
+    """Define the mesh: points (already scaled), topology, st, subsets (normals:
+    :class:`MeshNormals`)."""
     mesh = UsdGeom.Mesh.Define(stage, path)
     tri_count = scene.triangle_count
     mesh.CreatePointsAttr().Set(Vt.Vec3fArray.FromNumpy(points.astype(np.float32)))
@@ -50,10 +49,6 @@ def author_mesh(
     mesh.CreateOrientationAttr().Set(UsdGeom.Tokens.rightHanded)
     mesh.CreateDoubleSidedAttr().Set(False)
     mesh.CreateExtentAttr().Set(extent_of(points))
-    if corner_normals is not None:
-        normals = mesh.CreateNormalsAttr()
-        normals.Set(Vt.Vec3fArray.FromNumpy(corner_normals.reshape(-1, 3).astype(np.float32)))
-        mesh.SetNormalsInterpolation(UsdGeom.Tokens.faceVarying)
     st = UsdGeom.PrimvarsAPI(mesh).CreatePrimvar(
         "st", Sdf.ValueTypeNames.TexCoord2fArray, UsdGeom.Tokens.faceVarying)
     uvs = scene.uvs if scene.uvs.shape == (tri_count, 3, 2) else np.zeros((tri_count, 3, 2))
@@ -63,6 +58,60 @@ def author_mesh(
     binding.Bind(default_material)
     _author_subsets(mesh, scene, binding, group_materials, default_material)
     return mesh
+
+
+class MeshNormals:
+    """The mesh's face-varying normals, rest and (for frame clips) per frame.
+
+    Without frame clips they are the plain ``normals`` attribute. With frame clips they
+    are the indexed primvar ``primvars:normals`` (the ``normals`` attribute cannot be
+    indexed): a frame's normals are per vertex, so each frame sample holds one value per
+    vertex plus the corners' vertex indices — the same index array every frame, which
+    usdc stores once — instead of one value per corner; the rest sample holds the
+    distinct corner normals and their indices."""
+
+    def __init__(self, mesh: UsdGeom.Mesh, corner_normals: np.ndarray, corners: np.ndarray,
+                 *, indexed: bool) -> None:
+        rows = np.ascontiguousarray(corner_normals.reshape(-1, 3), np.float32)
+        self.corners = Vt.IntArray.FromNumpy(np.asarray(corners, np.int32).reshape(-1))
+        self.primvar: UsdGeom.Primvar | None = None
+        if indexed:
+            values, inverse = np.unique(rows, axis=0, return_inverse=True)
+            self.rest_values = Vt.Vec3fArray.FromNumpy(np.ascontiguousarray(values))
+            self.rest_indices: Vt.IntArray | None = Vt.IntArray.FromNumpy(
+                inverse.reshape(-1).astype(np.int32))
+            self.primvar = UsdGeom.PrimvarsAPI(mesh).CreatePrimvar(
+                "normals", Sdf.ValueTypeNames.Normal3fArray, UsdGeom.Tokens.faceVarying)
+            self.attr = self.primvar.GetAttr()
+        else:
+            self.rest_values = Vt.Vec3fArray.FromNumpy(rows)
+            self.rest_indices = None
+            self.attr = mesh.CreateNormalsAttr()
+            mesh.SetNormalsInterpolation(UsdGeom.Tokens.faceVarying)
+        self.set_rest()
+
+    def set_rest(self, code: float | None = None) -> None:
+        """The rest normals, as the default value (``code`` None) or a sample at ``code``."""
+        when = Usd.TimeCode.Default() if code is None else Usd.TimeCode(code)
+        self.attr.Set(self.rest_values, when)
+        if self.primvar is not None:
+            self.primvar.SetIndices(self.rest_indices, when)
+
+    def set_frame(self, vertex_normals: np.ndarray, code: float) -> None:
+        """A frame's per-vertex normals as the sample at ``code``."""
+        values = np.ascontiguousarray(vertex_normals, np.float32)
+        if self.primvar is None:
+            corner_values = values[np.asarray(self.corners)]
+            self.attr.Set(Vt.Vec3fArray.FromNumpy(np.ascontiguousarray(corner_values)), code)
+            return
+        self.attr.Set(Vt.Vec3fArray.FromNumpy(values), code)
+        self.primvar.SetIndices(self.corners, code)
+
+    def clear_default(self) -> None:
+        """Drop the default values (inside variants they would override the samples)."""
+        self.attr.ClearDefault()
+        if self.primvar is not None:
+            self.primvar.GetIndicesAttr().ClearDefault()
 
 
 def _author_subsets(

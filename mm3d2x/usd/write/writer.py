@@ -138,28 +138,29 @@ def write_layer(
 
     # Mesh.
     mesh = None
+    mesh_normals = None
     rest_points = scene.positions * options.scale
-    normals = np.zeros((scene.triangle_count, 3, 3))
     if has_mesh:
         assert default_material is not None
-        normals = _corner_normals(scene, options)
-        # Rest normals alone would be wrong during frame clips: without frame-clip
-        # normals the mesh holds none, and consumers compute them from the points.
-        frame_normals = options.usd_frame_normals or not any(
-            c.kind == "frame" for _cid, c in clips)
         mesh = _mesh.author_mesh(stage, parent_path.AppendChild(_mesh.MESH_NAME), scene,
                                  points=rest_points,
-                                 corner_normals=normals if frame_normals else None,
                                  group_materials=materials, default_material=default_material)
+        # Rest normals alone would be wrong during frame clips: without frame-clip
+        # normals the mesh holds none, and consumers compute them from the points.
+        with_frames = any(c.kind == "frame" for _cid, c in clips)
+        if options.usd_frame_normals or not with_frames:
+            # Indexed when frames sample them (ARKit's Quick Look: the plain attribute).
+            mesh_normals = _mesh.MeshNormals(mesh, _corner_normals(scene, options),
+                                             scene.triangles.reshape(-1),
+                                             indexed=with_frames and not options.arkit)
         mesh.GetPrim().SetCustomDataByKey("mm3d2x", {"groups": _mesh.group_table(scene)})
         if skel is not None and rig is not None:
             _skel.bind_mesh(mesh, skel, scene, rig)
 
     point_ops, rest_point_matrices = _points.author_points(
         stage, parent_path, scene, scale=options.scale, reserved=RESERVED_CHILDREN)
-    targets = _clips.Targets(mesh, point_ops, rest_points, normals.reshape(-1, 3),
-                             rest_point_matrices,
-                             with_normals=mesh is not None and mesh.GetNormalsAttr().HasAuthoredValue())
+    targets = _clips.Targets(mesh, point_ops, rest_points, rest_point_matrices,
+                             normals=mesh_normals)
 
     # Clips.
     variants = options.usd_clips == "variants"
