@@ -10,7 +10,7 @@ from pathlib import Path
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
 
-SCRIPTS = ["bench_mm3d", "bench_anim", "bench_gltf", "bench_usd", "bench_goals"]
+SCRIPTS = ["bench_mm3d", "bench_anim", "bench_gltf", "bench_usd", "bench_goals", "bench_batch"]
 
 
 def main() -> int:

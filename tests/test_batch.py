@@ -65,6 +65,7 @@ def by_name(doc: dict) -> dict[str, dict]:
     return {item["name"]: item for item in doc["inputs"]}
 
 
+@pytest.mark.slow
 def test_good_files_converted_bad_ones_reported(first_run: tuple[int, Path, dict],
                                                 library: Path) -> None:
     code, out, doc = first_run
@@ -90,6 +91,7 @@ def test_good_files_converted_bad_ones_reported(first_run: tuple[int, Path, dict
                              "interrupted": 0}
 
 
+@pytest.mark.slow
 def test_outputs_mirror_the_tree_and_match_the_single_file_command(
         first_run: tuple[int, Path, dict], library: Path, tmp_path: Path) -> None:
     _code, out, doc = first_run
@@ -102,6 +104,7 @@ def test_outputs_mirror_the_tree_and_match_the_single_file_command(
         assert (out / rel).read_bytes() == single.read_bytes(), fmt
 
 
+@pytest.mark.slow
 def test_report_lists_every_file_written_with_its_hash(first_run: tuple[int, Path, dict]) -> None:
     _code, out, doc = first_run
     listed: set[str] = set()
@@ -119,12 +122,14 @@ def test_report_lists_every_file_written_with_its_hash(first_run: tuple[int, Pat
     assert any(p.lower().endswith(".png") for p in bird)
 
 
+@pytest.mark.slow
 def test_no_staging_left(first_run: tuple[int, Path, dict]) -> None:
     _code, out, _doc = first_run
     leftovers = [p for p in out.rglob("*") if p.name.startswith(".") and p.name != MANIFEST_NAME]
     assert leftovers == []
 
 
+@pytest.mark.slow
 def test_second_run_skips_everything_and_a_changed_input_redoes_only_itself(
         library: Path, tmp_path: Path) -> None:
     lib = tmp_path / "lib"
@@ -162,6 +167,7 @@ def test_second_run_skips_everything_and_a_changed_input_redoes_only_itself(
     assert [r.status for r in forced.inputs] == ["converted", "converted"]
 
 
+@pytest.mark.slow
 def test_same_inputs_give_identical_bytes(first_run: tuple[int, Path, dict], library: Path,
                                           tmp_path: Path) -> None:
     """A second run into another folder, with one worker instead of two, writes the
@@ -198,6 +204,7 @@ def two_models_sharing_a_texture_name(root: Path) -> tuple[Path, Path]:
 
 
 @pytest.mark.xfail(strict=True, reason="needs side files named from their output")
+@pytest.mark.slow
 def test_models_sharing_texture_names_keep_their_own_pixels(tmp_path: Path) -> None:
     from PIL import Image
     from pxr import Usd, UsdShade
@@ -325,6 +332,7 @@ def test_fail_fast_stops_at_the_first_failure(tmp_path: Path) -> None:
     assert report.stopped and report.exit_code == 1
 
 
+@pytest.mark.slow
 def test_interrupt_leaves_finished_outputs_and_the_manifest_consistent(tmp_path: Path) -> None:
     src = tmp_path / "src"
     for folder in ("ms3d_bird", "md2_faerie", "cal3d_cally"):
@@ -351,6 +359,7 @@ def test_interrupt_leaves_finished_outputs_and_the_manifest_consistent(tmp_path:
     assert sorted(r.status for r in resumed.inputs) == ["converted", "converted", "skipped"]
 
 
+@pytest.mark.slow
 def test_plain_progress_one_line_per_file(tmp_path: Path, capsys: pytest.CaptureFixture[str]
                                           ) -> None:
     copy_sample("ms3d_bird", tmp_path / "src" / "a")

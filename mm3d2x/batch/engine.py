@@ -100,8 +100,8 @@ def _option_kwargs(options: Options) -> dict[str, Any]:
 
 
 def _make_executor(executor: Any, jobs: int | None, timeout: float | None,
-                   max_memory: int | None, scheduler: str | None, ship: bool
-                   ) -> tuple[Executor, bool]:
+                   max_memory: int | None, scheduler: str | None, ship: bool,
+                   extensions: set[str]) -> tuple[Executor, bool]:
     """The executor to use, and whether this call owns it (closes it at the end)."""
     if isinstance(executor, Executor):
         return executor, False
@@ -121,9 +121,10 @@ def _make_executor(executor: Any, jobs: int | None, timeout: float | None,
         return InlineExecutor(), True
     if executor not in (None, "processes"):
         raise UsageError(f"unknown executor {executor!r} (processes, inline or dask)")
-    from .pool import ProcessPoolExecutor
+    from .pool import ProcessPoolExecutor, backend_modules
 
-    return ProcessPoolExecutor(jobs, timeout=timeout, max_memory=max_memory), True
+    return ProcessPoolExecutor(jobs, timeout=timeout, max_memory=max_memory,
+                               preload=backend_modules(extensions)), True
 
 
 def convert_many(
@@ -212,7 +213,9 @@ def convert_many(
         run.report.inputs.append(item)
         tracker.advance(item)
 
-    runner, owned = _make_executor(executor, jobs, timeout, max_memory, scheduler, ship)
+    extensions = {"." + f for f in fmts} | {job.source.suffix.lower() for job, _ in pending}
+    runner, owned = _make_executor(executor, jobs, timeout, max_memory, scheduler, ship,
+                                   extensions)
     by_name = {job.name: (job, todo) for job, todo in pending}
     done: set[str] = set()
     try:

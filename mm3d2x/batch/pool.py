@@ -9,7 +9,7 @@ import os
 import queue
 import signal
 import threading
-from collections.abc import Iterator, Sequence
+from collections.abc import Iterable, Iterator, Sequence
 
 from ..isolation import (
     DEFAULT_MEMORY_LIMIT,
@@ -20,8 +20,17 @@ from .executors import lost_task
 from .failures import exception_code
 from .task import Task, TaskResult, run_task
 
-#: What a worker imports once, before its first file.
-PRELOAD = ("mm3d2x.api", "mm3d2x.batch.task", "mm3d2x.mm3d", "mm3d2x.gltf", "mm3d2x.usd")
+#: What every worker imports once, before its first file (the backends a batch needs
+#: are added: see :func:`backend_modules`).
+PRELOAD = ("mm3d2x.api", "mm3d2x.batch.task")
+
+
+def backend_modules(extensions: Iterable[str]) -> tuple[str, ...]:
+    """The backend packages reading or writing these extensions (``.glb``, ``.usdc``…)."""
+    from ..api import BACKENDS
+
+    names = {"mm3d2x" + BACKENDS[e] for e in (x.lower() for x in extensions) if e in BACKENDS}
+    return tuple(sorted(names))
 
 
 def call_in(runner: ChildRunner, task: Task, timeout: float | None) -> TaskResult:
@@ -39,17 +48,18 @@ class ProcessPoolExecutor:
     shared_filesystem = True
 
     def __init__(self, jobs: int | None = None, *, timeout: float | None = None,
-                 max_memory: int | None = None) -> None:
+                 max_memory: int | None = None, preload: Sequence[str] = ()) -> None:
         self.jobs = max(1, jobs if jobs is not None else (os.cpu_count() or 1))
         self.timeout = timeout
         self.max_memory = max_memory
+        self.preload = PRELOAD + tuple(m for m in preload if m not in PRELOAD)
         self._runners: list[ChildRunner] = []
 
     def _runner(self, index: int) -> ChildRunner:
         while len(self._runners) <= index:
             self._runners.append(ChildRunner(
                 memory_limit=self.max_memory if self.max_memory is not None
-                else DEFAULT_MEMORY_LIMIT, preload=PRELOAD))
+                else DEFAULT_MEMORY_LIMIT, preload=self.preload))
         return self._runners[index]
 
     def results(self, tasks: Sequence[Task]) -> Iterator[TaskResult]:
