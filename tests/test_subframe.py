@@ -138,5 +138,12 @@ def test_the_bound_alone_settles_gentle_clips() -> None:
                                np.arange(bake.times.size - 1)),
         subframe.chain_levers(anim.joint_parents(scene), radii, reach))
     assert np.isfinite(bounds).all() and (bounds < limit).all()
+    # the same bound from where the samples themselves sit between keys
+    segments: dict = {}
+    pose = skeletal_local_pose(scene, clip, bake.times, segments=segments)
+    from_samples = subframe.interval_bounds(
+        subframe.sample_gaps(scene, segments, pose, np.arange(bake.times.size - 1)),
+        subframe.chain_levers(anim.joint_parents(scene), radii, reach))
+    np.testing.assert_allclose(from_samples, bounds, rtol=1e-9, atol=1e-15)
     # and the bound does bound what is measured between frames
     assert worst_between_frames(scene, clip, anim.bake_skeletal(scene, clip)) <= bounds.max()

@@ -28,15 +28,17 @@ from .frames import frame_point_matrices, per_key_point_matrices
 from .keyed import clip_length, frame_times_of
 from .pose import (
     LocalPose,
+    PackedTracks,
+    TrackSegments,
     local_to_world,
     pack_tracks,
     skeletal_local_pose,
     skeletal_world_matrices,
 )
 from .rotations import compose_matrix, quat_slerp, rigid_inverse, sign_continuous
-from .skeleton import compose_hierarchy, joint_parents, rest_world_matrices
+from .skeleton import compose_hierarchy, joint_parents, rest_scales, rest_world_matrices
 from .skinning import pose_points, rest_point_matrices
-from .subframe import chain_levers, interval_bounds, joint_radii, rotation_gaps
+from .subframe import chain_levers, interval_bounds, joint_radii, rotation_gaps, sample_gaps
 
 #: Jump samples sit this fraction of a frame before a non-looping track's first key.
 JUMP_FRACTION = 1e-3
@@ -164,7 +166,9 @@ def bake_skeletal(
     dense = frame_times(count, fps)
     extra = np.zeros(0) if loop else jump_times(scene, clip, fps)
     candidates = np.unique(np.concatenate([dense, extra]))
-    pose = skeletal_local_pose(scene, clip, candidates, legacy_loop=legacy_loop)
+    segments: dict[str, tuple[PackedTracks, TrackSegments]] = {}
+    pose = skeletal_local_pose(scene, clip, candidates, legacy_loop=legacy_loop,
+                               segments=segments)
     if sparse and count > 0 and scene.joints:
         keep = _sparse_selection(scene, clip, candidates, pose, dense[:-1], extra,
                                  fps, tolerance)
@@ -172,7 +176,7 @@ def bake_skeletal(
         pose = LocalPose(pose.translations[keep], pose.rotations[keep])
     elif count > 0 and scene.joints and subframe_tolerance is not None:
         candidates, pose = _refine_between_samples(scene, clip, candidates, pose, fps,
-                                                   subframe_tolerance, legacy_loop)
+                                                   subframe_tolerance, legacy_loop, segments)
     world = local_to_world(scene, pose)
     joints = animated_joints(scene)
     return SkeletalBake(
@@ -326,6 +330,7 @@ def _refine_between_samples(
     fps: float,
     tolerance: float,
     legacy_loop: bool,
+    segments: dict[str, tuple[PackedTracks, TrackSegments]] | None = None,
 ) -> tuple[np.ndarray, LocalPose]:
     """Add samples inside frame intervals where players' slerp between per-frame samples
     strays from the program's NLERP between keys (fast turns over keys several frames
@@ -351,12 +356,19 @@ def _refine_between_samples(
     levers = chain_levers(parents, joint_radii(scene, rest_world_matrices(scene)[:, :3, 3]),
                           reach)
     err: _PoseError | None = None
+    # The bound's levers are rigid distances: scaled joints are measured instead.
+    rigid = pose.scales is None and rest_scales(scene) is None
+    first = True
     for _ in range(_MAX_SUBFRAME_PASSES):
         span = np.diff(times)
         rows = np.flatnonzero(check & (span > min_span))
-        if rows.size:  # what the analytic bound settles needs no measuring
-            gaps = rotation_gaps(scene, clip, times, pose, fps, legacy_loop, rows)
+        if rows.size and rigid:  # what the analytic bound settles needs no measuring
+            if first and segments:  # the samples' own key segments, already found
+                gaps = sample_gaps(scene, segments, pose, rows)
+            else:
+                gaps = rotation_gaps(scene, clip, times, pose, fps, legacy_loop, rows)
             rows = rows[interval_bounds(gaps, levers) > limit]
+        first = False
         if rows.size == 0:
             break
         err = err or _PoseError(scene, tolerance)

@@ -150,13 +150,17 @@ def evaluate_tracks(
     of where a delta applies (False = non-looping, before the track's first key).
     """
     seg = track_segments(tracks, frames, frame_count, loop)
+    return _blend_keys(tracks, seg), seg.valid
+
+
+def _blend_keys(tracks: PackedTracks, seg: TrackSegments) -> np.ndarray:
+    """The program's blend between the keys around each (time, track): NLERP of
+    rotation quaternions, lerp of translations."""
     ci, ni, s = seg.cur, seg.nxt, seg.s
     if tracks.quats is not None:
-        out = quat_nlerp(tracks.quats[ci], tracks.quats[ni], s)
-    else:
-        a, b = tracks.values[ci], tracks.values[ni]
-        out = a + s[..., None] * (b - a)
-    return out, seg.valid
+        return quat_nlerp(tracks.quats[ci], tracks.quats[ni], s)
+    a, b = tracks.values[ci], tracks.values[ni]
+    return a + s[..., None] * (b - a)
 
 
 def clip_frames_at(
@@ -212,9 +216,12 @@ def per_key_deltas(
 
 
 def key_deltas(
-    scene: Scene, clip: SkeletalClip, times: np.ndarray, *, legacy_loop: bool = True
+    scene: Scene, clip: SkeletalClip, times: np.ndarray, *, legacy_loop: bool = True,
+    segments: dict[str, tuple[PackedTracks, TrackSegments]] | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """(n, J, 3) key translations and (n, J, 4) key quaternions (identity = no delta)."""
+    """(n, J, 3) key translations and (n, J, 4) key quaternions (identity = no delta).
+    ``segments``, when given, receives each kind's tracks and where ``times`` sit
+    between their keys."""
     if clip.playback is Playback.PER_KEY:
         tk, qk, _ = per_key_deltas(scene, clip, times, legacy_loop=legacy_loop)
         return tk, qk
@@ -232,21 +239,25 @@ def key_deltas(
         tracks = pack_tracks(scene, clip, kind)
         if tracks.joints.size == 0:
             continue
-        values, valid = evaluate_tracks(tracks, frames, int(clip.frame_count), loop)
-        target[:, tracks.joints] = np.where(valid[..., None], values, neutral)
+        seg = track_segments(tracks, frames, int(clip.frame_count), loop)
+        values = _blend_keys(tracks, seg)
+        target[:, tracks.joints] = np.where(seg.valid[..., None], values, neutral)
+        if segments is not None:
+            segments[kind] = (tracks, seg)
     return tk, qk
 
 
 def skeletal_local_pose(
-    scene: Scene, clip: SkeletalClip, times: np.ndarray, *, legacy_loop: bool = True
+    scene: Scene, clip: SkeletalClip, times: np.ndarray, *, legacy_loop: bool = True,
+    segments: dict[str, tuple[PackedTracks, TrackSegments]] | None = None,
 ) -> LocalPose:
     """Local TRS of every joint at each time (seconds). Past the end of a
-    non-looping clip the last pose holds."""
+    non-looping clip the last pose holds. ``segments``: see :func:`key_deltas`."""
     sk: np.ndarray | None = None
     if clip.playback is Playback.PER_KEY:
         tk, qk, sk = per_key_deltas(scene, clip, times, legacy_loop=legacy_loop)
     else:
-        tk, qk = key_deltas(scene, clip, times, legacy_loop=legacy_loop)
+        tk, qk = key_deltas(scene, clip, times, legacy_loop=legacy_loop, segments=segments)
     t_rest, q_rest = rest_local_trs(scene)
     if not scene.joints:
         return LocalPose(tk, qk)

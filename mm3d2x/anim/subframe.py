@@ -23,7 +23,15 @@ import numpy as np
 
 from ..scene import Scene, SkeletalClip
 from .clips import effective_loop
-from .pose import LocalPose, clip_frames_at, pack_tracks, rest_local_trs, track_segments
+from .pose import (
+    LocalPose,
+    PackedTracks,
+    TrackSegments,
+    clip_frames_at,
+    pack_tracks,
+    rest_local_trs,
+    track_segments,
+)
 from .rotations import quat_multiply, quat_nlerp
 from .skeleton import depth_levels
 from .skinning import rest_point_matrices
@@ -104,6 +112,47 @@ def rotation_gaps(
     gaps[:, tracks.joints] = np.where(moving & inside, gap, np.where(held, 0.0, np.inf))
     gaps[~_translations_linear(scene, clip, times, mid, ends, fps, loop, legacy_loop)] = np.inf
     return gaps
+
+
+def sample_gaps(
+    scene: Scene, segments: dict[str, tuple[PackedTracks, TrackSegments]], pose: LocalPose,
+    rows: np.ndarray,
+) -> np.ndarray:
+    """As :func:`rotation_gaps`, from where the samples themselves sit between keys
+    (``segments`` of :func:`~mm3d2x.anim.pose.skeletal_local_pose` at the sample
+    times, ``pose`` the samples): an interval whose two ends lie in one key segment,
+    or whose end is that segment's closing key, needs nothing evaluated again."""
+    gaps = np.zeros((rows.shape[0], len(scene.joints)))
+    for kind in ("rotation", "translation"):
+        if kind not in segments:
+            continue
+        tracks, seg = segments[kind]
+        one, same, s0, s1 = _one_segment(seg, rows)
+        values = pose.rotations if kind == "rotation" else pose.translations
+        ends = np.stack([values[rows], values[rows + 1]])
+        moving = seg.valid[rows] & (seg.span[rows] > 0.0)
+        held = ~moving & _held_at_ends(ends, tracks.joints)
+        if kind == "translation" or tracks.quats is None:
+            gaps[~np.where(moving, one, held).all(axis=1)] = np.inf
+            continue
+        qa, qb = tracks.quats[seg.cur[rows]], tracks.quats[seg.nxt[rows]]
+        dot = np.sum(qa * qb, axis=-1)
+        cos = np.where(dot < -1e-5, -dot, dot).clip(-1.0, 1.0)
+        gap = 2.0 * _pace_gap(cos, np.sqrt(1.0 - cos * cos), s0, s1)
+        gaps[:, tracks.joints] = np.where(moving & one, gap, np.where(held, 0.0, np.inf))
+    return gaps
+
+
+def _one_segment(seg: TrackSegments, rows: np.ndarray
+                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """(k, m) whether each interval lies in the key segment of its start (both ends in
+    it, or the end on its closing key), whether both ends are in it, and the blend at
+    both ends within it."""
+    nxt_row = rows + 1
+    same = (seg.cur[rows] == seg.cur[nxt_row]) & (seg.nxt[rows] == seg.nxt[nxt_row]) & (
+        seg.s[nxt_row] >= seg.s[rows]) & seg.valid[nxt_row]
+    closing = (seg.cur[nxt_row] == seg.nxt[rows]) & (seg.s[nxt_row] == 0.0) & seg.valid[nxt_row]
+    return same | closing, same, seg.s[rows], np.where(same, seg.s[nxt_row], 1.0)
 
 
 def _translations_linear(
