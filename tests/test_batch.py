@@ -374,3 +374,59 @@ def test_plain_progress_one_line_per_file(tmp_path: Path, capsys: pytest.Capture
     main(["batch", str(tmp_path / "src"), "-o", str(tmp_path / "out"), "--to", "glb", "-q"])
     quiet = capsys.readouterr().err.splitlines()
     assert len(quiet) == 1 and quiet[0].startswith("failed")
+
+
+@pytest.mark.slow
+def test_ctrl_c_on_the_command_line(tmp_path: Path) -> None:
+    """SIGINT to a running ``mm3d2x batch`` (as a terminal's Ctrl-C): exit 130, the
+    finished output and its manifest entry stay, nothing half-written is left."""
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    src = tmp_path / "src"
+    copy_sample("ms3d_bird", src / "a")
+    slow_file(src / "b" / "slow.mm3d")  # still converting when the signal comes
+    out = tmp_path / "out"
+    proc = subprocess.Popen([sys.executable, "-m", "mm3d2x", "batch", str(src), "-o", str(out),
+                             "--to", "glb", "-j", "1"], stderr=subprocess.PIPE, text=True,
+                            start_new_session=True)
+    assert proc.stderr is not None
+    line = proc.stderr.readline()
+    assert line.startswith("converted") and "Bird.mm3d" in line
+    time.sleep(0.5)
+    os.killpg(proc.pid, signal.SIGINT)  # the whole process group, as a terminal does
+    assert proc.wait(timeout=60) == 130
+    manifest = json.loads((out / MANIFEST_NAME).read_text())["outputs"]
+    assert sorted(manifest) == ["a/Bird.glb"]
+    assert sha(out / "a" / "Bird.glb") == manifest["a/Bird.glb"]["files"]["a/Bird.glb"]
+    assert sorted(p.relative_to(out).as_posix() for p in out.rglob("*") if p.is_file()) == \
+        [MANIFEST_NAME, "a/Bird.glb"]
+    assert not (out / ".mm3d2x-staging").exists()
+
+
+def test_summary_table_names_each_failure() -> None:
+    import io
+
+    from mm3d2x.batch import BatchReport
+    from mm3d2x.batch.progress import BarProgress, summary_text
+
+    report = BatchReport("out", ["glb"], inputs=[
+        InputReport("a.mm3d", "a.mm3d", "converted"),
+        InputReport("b.mm3d", "b.mm3d", "skipped"),
+        InputReport("c.mm3d", "c.mm3d", "failed", error={
+            "code": "truncated", "type": "TruncatedError", "message": "ends early",
+            "file": "c.mm3d", "section": "groups", "offset": 40})])
+    assert summary_text(report).splitlines() == [
+        "1 converted, 1 up to date, 1 failed in 0.0 s",
+        "  failed: c.mm3d: c.mm3d, section groups, offset 40: ends early [truncated]"]
+    stream = io.StringIO()
+    bar = BarProgress(stream)
+    bar.start(3, 1)
+    for item in report.inputs:
+        bar.advance(item)
+    bar.finish(report)
+    text = stream.getvalue()
+    for cell in ("converted", "up to date", "failed", "ends early [truncated]"):
+        assert cell in text

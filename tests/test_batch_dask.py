@@ -121,3 +121,24 @@ def test_bundles_carry_only_files_the_model_may_read(tmp_path: Path) -> None:
     bundle, _ = bundle_for(stray, {"texture_dir": [str(outside.parent)]})
     assert bundle.files.get("_texture_dirs/0/secret.png") == outside.read_bytes()
     assert bundle.texture_dirs == ("_texture_dirs/0",)
+
+
+def test_bundles_of_gltf_and_usd_inputs_carry_their_side_files(tmp_path: Path) -> None:
+    bird = copy_sample("ms3d_bird", tmp_path / "src")
+    gltf = tmp_path / "as-gltf" / "bird.gltf"
+    gltf.parent.mkdir()
+    mm3d2x.convert(bird, gltf)
+    side = sorted(p.relative_to(gltf.parent).as_posix() for p in gltf.parent.rglob("*")
+                  if p.is_file() and p != gltf)
+    bundle, carried = bundle_for(gltf, {"texture_dir": []})
+    assert sorted(bundle.files) == sorted(["bird.gltf", *side])
+    assert any(name.endswith(".bin") for name in side) and len(carried) == len(side)
+
+    usda = tmp_path / "as-usda" / "bird.usda"
+    usda.parent.mkdir()
+    mm3d2x.convert(bird, usda)
+    side = sorted(p.relative_to(usda.parent).as_posix() for p in usda.parent.rglob("*")
+                  if p.is_file() and p != usda)
+    assert side, "the usda output has its texture beside it"
+    bundle, _ = bundle_for(usda, {"texture_dir": []})
+    assert sorted(bundle.files) == sorted(["bird.usda", *side])

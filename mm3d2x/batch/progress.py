@@ -68,7 +68,9 @@ class BarProgress(Progress):
     def advance(self, item: InputReport) -> None:
         if item.status == "failed":
             self._failed += 1
-            self.console.print(f"[red]failed[/red] {item.input}: {item.reason}",
+            from rich.markup import escape
+
+            self.console.print(f"[red]failed[/red] {escape(item.input)}: {escape(item.reason)}",
                                markup=True, highlight=False)
         if self._bar is not None:
             self._bar.update(self._task, advance=1, failed=self._failed)
@@ -95,6 +97,7 @@ def summary_text(report: BatchReport) -> str:
 
 def summary_table(report: BatchReport) -> Any:
     """The end-of-batch summary as a rich table (failures with their reasons)."""
+    from rich.markup import escape
     from rich.table import Table
 
     table = Table(title=f"mm3d2x batch: {report.seconds:.1f} s", show_lines=False)
@@ -106,7 +109,7 @@ def summary_table(report: BatchReport) -> Any:
             continue
         table.add_row(what, str(n), "")
     for r in report.failed:
-        table.add_row("[red]failed[/red]", r.input, r.reason)
+        table.add_row("[red]failed[/red]", escape(r.input), escape(r.reason))
     interrupted = report.with_status("interrupted")
     if interrupted:
         table.add_row("not run", str(len(interrupted)), "stopped before they ran")
