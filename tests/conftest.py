@@ -12,11 +12,19 @@ required, and the markers that keep the inner loop fast.
 
 from __future__ import annotations
 
+import json
 import os
 import shutil
+import struct
+import subprocess
 from pathlib import Path
+from typing import Any
 
+import numpy as np
 import pytest
+
+from mm3d2x.report import Report
+from mm3d2x.scene import Scene
 
 ROOT = Path(__file__).resolve().parent.parent
 SHARED = Path(os.environ.get("MM3D2X_SHARED", ROOT.parent / "shared"))
@@ -72,6 +80,31 @@ def sample_export(folder: str, name: str) -> Path:
         if candidate.is_file():
             return candidate
     return shared_file(base / name)
+
+
+def read_glb(path: Path) -> tuple[dict[str, Any], bytes]:
+    """(JSON chunk, BIN chunk) of a .glb, read by hand (independent of the package)."""
+    data = path.read_bytes()
+    assert data[:4] == b"glTF", path
+    (length,) = struct.unpack_from("<I", data, 12)
+    return json.loads(data[20:20 + length]), data[20 + length + 8:]
+
+
+def read_mm3d_bytes(data: bytes) -> tuple[Scene, Report]:
+    """An MM3D file's scene and report, decoded from bytes (no folder for textures)."""
+    from mm3d2x.mm3d.read.reader import read_mm3d
+
+    report = Report(file="<bytes>")
+    return read_mm3d(data, report=report), report
+
+
+def run_cli(*args: str, capsys: pytest.CaptureFixture[str]) -> tuple[int, str, str]:
+    """``mm3d2x ARGS`` in this process: (exit code, stdout, stderr)."""
+    from mm3d2x.cli import main
+
+    code = main(list(args))
+    out, err = capsys.readouterr()
+    return code, out, err
 
 
 def read_text_maybe_gz(path: Path) -> str:
@@ -137,6 +170,26 @@ def node_package(name: str) -> Path:
 def gltf_validator_dir() -> Path:
     """Folder of the npm gltf-validator package."""
     return node_package("gltf-validator")
+
+
+def three_pose(glb: Path, poses: list[tuple[int, float]], tmp: Path,
+               timeout: float = 300) -> tuple[np.ndarray, np.ndarray]:
+    """(rest (n, 3), poses (P, n, 3)): three.js's vertices of ``glb`` at each
+    ``(animation, time)`` (tests/tools/three_pose.mjs)."""
+    node_package("three")
+    spec = tmp / "three-spec.json"
+    spec.write_text(json.dumps({"poses": [{"animation": a, "time": t} for a, t in poses]}))
+    out = tmp / "three.bin"
+    proc = subprocess.run(["node", str(ROOT / "tests" / "tools" / "three_pose.mjs"),
+                           str(NODE_MODULES), str(glb), str(out), str(spec)],
+                          capture_output=True, text=True, timeout=timeout)
+    assert proc.returncode == 0 and out.is_file(), proc.stdout[-2000:] + proc.stderr[-2000:]
+    data = out.read_bytes()
+    (length,) = struct.unpack_from("<I", data, 0)
+    header = json.loads(data[4:4 + length])
+    positions = np.frombuffer(data[4 + length:], dtype=np.float64)
+    positions = positions.reshape(1 + header["pose_count"], header["vertex_count"], 3)
+    return positions[0], positions[1:]
 
 
 @pytest.fixture(params=sorted(SAMPLE_FILES))

@@ -11,10 +11,8 @@ import zipfile
 from pathlib import Path
 
 import pytest
-from conftest import BUNDLED_SAMPLES, foreign, require, shared_sample
+from conftest import BUNDLED_SAMPLES, foreign, require, run_cli, shared_sample
 from pygltflib import GLTF2
-
-from mm3d2x.cli import main
 
 # Counts from each sample's MANIFEST.md (the section headers as stored), independent of us.
 MANIFEST_COUNTS = {
@@ -35,12 +33,6 @@ MANIFEST_COUNTS = {
                        joints=0, points=0, skeletal_clips=0, frame_clips=0),
 }
 MANIFEST_VERSIONS = {"mm3d_model_equal_test": "1.5", "mm3d_model_hidden_test": "1.5"}
-
-
-def run_cli(*args: str, capsys: pytest.CaptureFixture[str]) -> tuple[int, str, str]:
-    code = main(list(args))
-    out, err = capsys.readouterr()
-    return code, out, err
 
 
 @pytest.mark.parametrize("folder", sorted(MANIFEST_COUNTS))

@@ -19,14 +19,13 @@ from __future__ import annotations
 
 import json
 import os
-import struct
 import subprocess
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import BLENDER_NUMPY, NODE_MODULES, ROOT, blender_program, node_package, shared_sample
+from conftest import BLENDER_NUMPY, ROOT, blender_program, read_glb, shared_sample, three_pose
 
 import mm3d2x
 from mm3d2x import anim
@@ -87,20 +86,12 @@ def _accessor_floats(doc: dict, binary: bytes, index: int) -> np.ndarray:
     return np.frombuffer(binary, dtype="<f4", count=acc["count"], offset=start)
 
 
-def _read_glb(path: Path) -> tuple[dict, bytes]:
-    data = path.read_bytes()
-    length = struct.unpack_from("<I", data, 12)[0]
-    doc = json.loads(data[20:20 + length])
-    binary = data[20 + length + 8:]
-    return doc, binary
-
-
 def _plan(folder: str, tmp: Path) -> Plan:
     src = shared_sample(folder)
     scene, _report = mm3d2x.read(src)
     glb = tmp / f"{folder}.glb"
     mm3d2x.convert(src, glb)
-    doc, binary = _read_glb(glb)
+    doc, binary = read_glb(glb)
     animations = doc.get("animations", [])
     index_of = {a.get("extras", {}).get("clip_id"): i for i, a in enumerate(animations)}
     clips = dict(scene.clips())
@@ -186,18 +177,7 @@ def _blender_to_gltf(points: np.ndarray) -> np.ndarray:
 
 def _three_pose(plan: Plan, tmp: Path) -> tuple[np.ndarray, np.ndarray]:
     """(rest (n, 3), poses (P, n, 3)) from three.js."""
-    node_package("three")
-    out = tmp / "three.bin"
-    proc = subprocess.run(
-        ["node", str(TOOLS / "three_pose.mjs"), str(NODE_MODULES), str(plan.glb), str(out),
-         str(_spec(plan, tmp))], capture_output=True, text=True, timeout=120)
-    assert proc.returncode == 0 and out.is_file(), proc.stdout[-2000:] + proc.stderr[-2000:]
-    data = out.read_bytes()
-    length = struct.unpack_from("<I", data, 0)[0]
-    header = json.loads(data[4:4 + length])
-    positions = np.frombuffer(data[4 + length:], dtype=np.float64)
-    positions = positions.reshape(1 + header["pose_count"], header["vertex_count"], 3)
-    return positions[0], positions[1:]
+    return three_pose(plan.glb, [(p.animation, p.time) for p in plan.poses], tmp, timeout=120)
 
 
 # -- correspondence -----------------------------------------------------------------

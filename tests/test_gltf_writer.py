@@ -19,6 +19,7 @@ from conftest import (
     SAMPLE_FILES,
     SHARED_SAMPLES,
     gltf_validator_dir,
+    read_glb,
     shared_file,
     shared_sample,
 )
@@ -75,10 +76,7 @@ def assert_valid(*paths: Path) -> None:
 
 
 def glb_json(path: Path) -> dict[str, Any]:
-    data = path.read_bytes()
-    assert data[:4] == b"glTF"
-    (length,) = struct.unpack_from("<I", data, 12)
-    return json.loads(data[20:20 + length])
+    return read_glb(path)[0]
 
 
 def glb_accessor(path: Path, tree: dict[str, Any], index: int) -> np.ndarray:

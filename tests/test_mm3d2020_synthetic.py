@@ -11,10 +11,10 @@ import tracemalloc
 
 import numpy as np
 import pytest
+from conftest import read_mm3d_bytes as read
 from test_mm3d_bad_input import ONE_TRI, TRI_VERTS, build, influence, type_a, type_b
 
 from mm3d2x import anim
-from mm3d2x.mm3d.read.reader import read_mm3d
 from mm3d2x.report import CorruptDataError, MM3DError, Report, TruncatedError
 from mm3d2x.scene import Interpolation, Playback
 
@@ -23,11 +23,6 @@ V20 = {"magic": b"MM3D2020", "version": (2, 0)}
 NONE, COPY, STEP, LERP = 0, 1, 2, 3
 TRANSLATE, ROTATE, SCALE = 1, 2, 4
 BASE = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0]], dtype=np.float64)
-
-
-def read(data: bytes):  # type: ignore[no-untyped-def]
-    report = Report(file="<bytes>")
-    return read_mm3d(data, report=report), report
 
 
 # -- builders ------------------------------------------------------------------------

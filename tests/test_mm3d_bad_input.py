@@ -14,6 +14,7 @@ from pathlib import Path
 
 import pytest
 from conftest import SAMPLE_FILES, mm3d_program, shared_sample
+from conftest import read_mm3d_bytes as read
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -108,11 +109,6 @@ def frame_anim(name: bytes, frames: int, coords: list[float], fps: float = 10.0)
 TRI_VERTS = type_b(0x0001, [vertex(0, 0, 0), vertex(1, 0, 0), vertex(0, 1, 0)])
 ONE_TRI = type_b(0x0021, [triangle(0, 1, 2)])
 TWO_JOINTS = type_b(0x0041, [joint(b"root", -1), joint(b"child", 0, (1, 2, 3))])
-
-
-def read(data: bytes) -> tuple[Scene, Report]:
-    report = Report(file="<bytes>")
-    return read_mm3d(data, report=report), report
 
 
 def outcome(data: bytes) -> str:

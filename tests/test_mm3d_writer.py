@@ -91,6 +91,7 @@ def test_random_scenes_round_trip_exactly(scene: Scene) -> None:
     assert_scenes_equal(scene, again)
 
 
+@pytest.mark.slow
 @settings(max_examples=25, deadline=None)
 @given(scenes(with_skeleton=True, with_frame_clips=True, with_points=True,
               with_materials=True))

@@ -104,6 +104,7 @@ def check_promise(scene: Scene, clip: SkeletalClip, tolerance: float) -> tuple[i
     return bake.times.size - frames, before.size - frames
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("tolerance", [1e-3, 1e-4])
 def test_random_rigs_stay_within_tolerance_between_frames(tolerance: float) -> None:
     counts = np.array([check_promise(scene, scene.skeletal_clips[0], tolerance)

@@ -11,18 +11,11 @@ import tomllib
 from pathlib import Path
 
 import pytest
-from conftest import FOREIGN_SAMPLES, ROOT, require, shared_sample
+from conftest import ROOT, foreign, require, run_cli, shared_sample
 
 import mm3d2x
 from mm3d2x import cli
 from mm3d2x.report import FormatError
-
-
-def run_cli(*args: str, capsys: pytest.CaptureFixture[str]) -> tuple[int, str, str]:
-    code = cli.main(list(args))
-    out, err = capsys.readouterr()
-    return code, out, err
-
 
 # -- JSON error objects ------------------------------------------------------------------
 
@@ -135,8 +128,7 @@ def test_mm3d_named_glb_is_read_as_mm3d(tmp_path: Path) -> None:
 
 
 def test_glb_named_mm3d_and_bytes_are_read_as_gltf(tmp_path: Path) -> None:
-    fox = FOREIGN_SAMPLES / "Fox.glb"
-    require(fox.is_file(), str(fox))
+    fox = foreign("Fox.glb")
     renamed = tmp_path / "Fox.mm3d"
     shutil.copy(fox, renamed)
     scene, report = mm3d2x.read(renamed)
@@ -149,8 +141,7 @@ def test_glb_named_mm3d_and_bytes_are_read_as_gltf(tmp_path: Path) -> None:
 
 
 def test_gltf_json_with_another_extension_is_read_as_gltf(tmp_path: Path) -> None:
-    simple = FOREIGN_SAMPLES / "SimpleSkin.gltf"
-    require(simple.is_file(), str(simple))
+    simple = foreign("SimpleSkin.gltf")
     renamed = tmp_path / "SimpleSkin.mm3d"
     renamed.write_bytes(b"\xef\xbb\xbf\n  " + simple.read_bytes())
     scene, report = mm3d2x.read(renamed)
@@ -159,8 +150,7 @@ def test_gltf_json_with_another_extension_is_read_as_gltf(tmp_path: Path) -> Non
 
 
 def test_usd_content_under_another_name_is_a_clear_error(tmp_path: Path) -> None:
-    usda = FOREIGN_SAMPLES / "handmade_skinned_quad.usda"
-    require(usda.is_file(), str(usda))
+    usda = foreign("handmade_skinned_quad.usda")
     renamed = tmp_path / "quad.glb"
     shutil.copy(usda, renamed)
     with pytest.raises(FormatError) as info:

@@ -15,14 +15,22 @@ from __future__ import annotations
 
 import importlib.util
 import json
-import struct
 import subprocess
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import NODE_MODULES, ROOT, gltf_validator_dir, node_package, require, shared_sample
+from conftest import (
+    NODE_MODULES,
+    ROOT,
+    gltf_validator_dir,
+    node_package,
+    read_glb,
+    require,
+    shared_sample,
+    three_pose,
+)
 
 import mm3d2x
 from mm3d2x import anim
@@ -46,12 +54,6 @@ def _need(mode: str) -> None:
         node_package("draco3d")
 
 
-def _read_glb(path: Path) -> tuple[dict, bytes]:
-    data = path.read_bytes()
-    length = struct.unpack_from("<I", data, 12)[0]
-    return json.loads(data[20:20 + length]), data[20 + length + 8:]
-
-
 def _plain_accessor(doc: dict, binary: bytes, index: int, dtype: str, width: int) -> np.ndarray:
     acc = doc["accessors"][index]
     view = doc["bufferViews"][acc["bufferView"]]
@@ -73,21 +75,6 @@ def _model_vertices(doc: dict, binary: bytes) -> np.ndarray:
             pairs = _plain_accessor(doc, binary, prim["attributes"]["_MM3D_VERTEX"], "<u2", 2)
             ids.append(pairs[:, 0].astype(np.int64) + (pairs[:, 1].astype(np.int64) << 16))
     return np.concatenate(ids)
-
-
-def _three_pose(glb: Path, poses: list[tuple[int, float]], tmp: Path) -> tuple[np.ndarray, np.ndarray]:
-    spec = tmp / "spec.json"
-    spec.write_text(json.dumps({"poses": [{"animation": a, "time": t} for a, t in poses]}))
-    out = tmp / "three.bin"
-    proc = subprocess.run(["node", str(TOOLS / "three_pose.mjs"), str(NODE_MODULES), str(glb),
-                           str(out), str(spec)], capture_output=True, text=True, timeout=300)
-    assert proc.returncode == 0 and out.is_file(), proc.stdout[-2000:] + proc.stderr[-2000:]
-    data = out.read_bytes()
-    length = struct.unpack_from("<I", data, 0)[0]
-    header = json.loads(data[4:4 + length])
-    positions = np.frombuffer(data[4 + length:], np.float64)
-    positions = positions.reshape(1 + header["pose_count"], header["vertex_count"], 3)
-    return positions[0], positions[1:]
 
 
 def draco_decode(glb: Path, out: Path) -> dict:
@@ -144,7 +131,7 @@ def converted(request: pytest.FixtureRequest,
     if mode == "draco":
         plain = tmp / f"{folder}.decoded.glb"
         summary = draco_decode(glb, plain)
-        doc, _ = _read_glb(glb)
+        doc, _ = read_glb(glb)
         prims = sum(len(m["primitives"]) for m in doc["meshes"])
         assert summary["primitives"] == prims  # every primitive was compressed
     return Converted(folder, mode, scene, glb, plain)
@@ -160,7 +147,7 @@ def test_compressed_outputs_are_valid(converted: Converted) -> None:
         result = json.loads(line)
         bad = [m for m in result["messages"] if m["severity"] <= 1]
         assert result["errors"] == 0 and result["warnings"] == 0, (result["file"], bad[:5])
-    doc, _ = _read_glb(converted.glb)
+    doc, _ = read_glb(converted.glb)
     extension = {"quantize": "KHR_mesh_quantization",
                  "draco": "KHR_draco_mesh_compression"}[converted.mode]
     assert doc["extensionsRequired"] == [extension]
@@ -169,7 +156,7 @@ def test_compressed_outputs_are_valid(converted: Converted) -> None:
 def test_three_poses_compressed_output_within_the_quantisation(converted: Converted,
                                                                tmp_path: Path) -> None:
     scene = converted.scene
-    doc, binary = _read_glb(converted.plain)
+    doc, binary = read_glb(converted.plain)
     index_of = {a["extras"]["clip_id"]: i for i, a in enumerate(doc.get("animations", []))}
     requests, expected = [], []
     for clip_id, clip in scene.clips():
@@ -177,7 +164,7 @@ def test_three_poses_compressed_output_within_the_quantisation(converted: Conver
         for f in range(int(clip.frame_count)):
             requests.append((index_of[clip_id], f / fps))
             expected.append(anim.vertex_positions(scene, clip_id, f / fps))
-    rest, poses = _three_pose(converted.plain, requests, tmp_path)
+    rest, poses = three_pose(converted.plain, requests, tmp_path)
     model = _model_vertices(doc, binary)
     assert model.shape[0] == rest.shape[0]
     diagonal = anim.rest_bbox_diagonal(scene)
