@@ -78,10 +78,6 @@ class GltfBuilder:
         """Byte length of the padded binary buffer."""
         return self._length + (-self._length) % 4
 
-    def blob(self) -> bytes:
-        """The whole binary buffer, padded to 4 bytes."""
-        return b"".join(self.chunks())
-
     # -- accessors ------------------------------------------------------------------
 
     def add_accessor(
