@@ -68,10 +68,12 @@ def plan(request: pytest.FixtureRequest, tmp_path_factory: pytest.TempPathFactor
     return _plan(request.param, tmp_path_factory.mktemp(request.param))
 
 
+@pytest.mark.external
 def test_gltf_output_validates(plan: Plan) -> None:
     assert_valid(plan.glb)
 
 
+@pytest.mark.external
 def test_three_poses_like_the_1x_original(plan: Plan, tmp_path: Path) -> None:
     rest, poses = _three_pose(plan, tmp_path)
     _check(plan, "three.js", rest, poses)
