@@ -132,6 +132,11 @@ def write(
     target = Path(path)
     report = Report(file=str(target))
     backend = backend_for(target, role="output")
+    ignored = opts.not_applicable(BACKENDS[target.suffix.lower()].lstrip("."))
+    if ignored:
+        verb = "does" if len(ignored) == 1 else "do"
+        report.warn("option-not-applicable", f"{', '.join(ignored)} {verb} not apply to "
+                    f"{target.suffix.lower()} outputs; ignored")
     if opts.clips is not None:
         try:
             scene.select_clips(opts.clips)

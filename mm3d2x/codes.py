@@ -279,6 +279,8 @@ _declare(
 
 _declare(
     "writing glTF and USD",
+    ("option-not-applicable", "warning",
+     "an option given for another output format (e.g. --quantize for USD) is ignored"),
     ("editor-data-dropped", "info",
      "editor-only data (projections, backgrounds, metadata...) is not written",
      ("gltf.editor_data_dropped", "usd-editor-data-dropped")),

@@ -17,6 +17,14 @@ UsdClipLayout = Literal["timeline", "variants", "per-prim"]
 MeshCompression = Literal["none", "draco", "meshopt"]
 
 
+#: Options only some outputs use: name → (the output backends that do, the CLI flag).
+OUTPUT_ONLY: dict[str, tuple[tuple[str, ...], str]] = {
+    "quantize": (("gltf",), "--quantize"),
+    "compress": (("gltf",), "--compress"),
+    "usd_frame_normals": (("usd",), "--no-usd-frame-normals"),
+}
+
+
 @dataclass
 class Options:
     """Every conversion option, with its default."""
@@ -54,6 +62,13 @@ class Options:
     usd_step_hold: bool = True
     #: usdz: also satisfy ARKit's packaging rules.
     arkit: bool = False
+
+    def not_applicable(self, output_format: str) -> list[str]:
+        """The given (non-default) options that an output of ``output_format`` (the
+        backend: "gltf", "usd", "mm3d") does not use, as CLI flags."""
+        defaults = Options()
+        return [flag for name, (formats, flag) in OUTPUT_ONLY.items()
+                if output_format not in formats and getattr(self, name) != getattr(defaults, name)]
 
     @classmethod
     def from_kwargs(cls, **kwargs: Any) -> Options:

@@ -273,3 +273,22 @@ def test_damaged_meshopt_data_is_a_clean_error(tmp_path) -> None:  # type: ignor
     out.write_bytes(bytes(data))
     with pytest.raises(MM3DError):
         mm3d2x.read(out)
+
+
+def test_options_for_another_output_are_reported(tmp_path) -> None:  # type: ignore[no-untyped-def]
+    from pathlib import Path
+
+    from conftest import shared_sample
+
+    import mm3d2x
+
+    src = shared_sample("mm3d_model_hidden_test")
+    tmp = Path(tmp_path)
+    report = mm3d2x.convert(src, tmp / "m.usda", quantize=True, compress="meshopt")
+    notes = [str(e) for e in report if e.code == "option-not-applicable"]
+    assert len(notes) == 1 and "--quantize, --compress do not apply to .usda" in notes[0]
+    report = mm3d2x.convert(src, tmp / "m.glb", usd_frame_normals=False)
+    notes = [str(e) for e in report if e.code == "option-not-applicable"]
+    assert len(notes) == 1 and "--no-usd-frame-normals does not apply to .glb" in notes[0]
+    report = mm3d2x.convert(src, tmp / "m2.glb", quantize=True)
+    assert not [e for e in report if e.code == "option-not-applicable"]

@@ -184,7 +184,8 @@ def test_three_poses_compressed_output_within_the_quantisation(converted: Conver
 
 
 def test_reader_reads_compressed_output_back(converted: Converted) -> None:
-    back, _ = mm3d2x.read(converted.glb)
+    back, report = mm3d2x.read(converted.glb)
+    assert not [e for e in report if e.code == "extensions-ignored"]  # all interpreted
     scene = converted.scene
     assert back.vertex_count == scene.vertex_count
     bound = quantisation_bound(scene, converted.mode)

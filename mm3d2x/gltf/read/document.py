@@ -248,6 +248,13 @@ def parse_gltf(source: Path | bytes, base_dir: Path | None) -> GltfFile:
     return doc
 
 
+def decoded_extensions() -> set[str]:
+    """The geometry-storage extensions this reader interprets here (the compressed ones
+    only when their decoder is installed)."""
+    return {"KHR_mesh_quantization"} | {ext for ext, (module, _extra) in _DECODERS.items()
+                                        if _has_module(module)}
+
+
 def _has_module(name: str) -> bool:
     import importlib.util
 

@@ -9,7 +9,7 @@ from ...options import Options
 from ...report import MM3DError, Report
 from ...scene import Scene, SourceInfo
 from .clips import ClipsPart
-from .document import GltfFormatError, parse_gltf
+from .document import GltfFormatError, decoded_extensions, parse_gltf
 from .materials import MaterialsPart
 
 __all__ = ["read_gltf"]
@@ -59,7 +59,7 @@ class _SceneReader(MaterialsPart, ClipsPart):
         for kind in ("cameras",):
             if self.tree.get(kind):
                 self.report.info("content-dropped", f"{len(self.tree[kind])} {kind} dropped")
-        used = list(self.tree.get("extensionsUsed", []))
+        used = sorted(set(self.tree.get("extensionsUsed", [])) - decoded_extensions())
         if used:
             self.report.info("extensions-ignored",
                              "extensions not interpreted: " + ", ".join(sorted(used)))
