@@ -345,6 +345,17 @@ _declare(
      "triangle corner colours are dropped: the output has none"),
     ("additive-blend-dropped", "warning",
      "additive blending of materials is dropped: the output has none"),
+    ("uv-animation-shared-material", "info",
+     "a UV animation moves a material other groups share; they move with it"),
+    ("uv-animation-approximated", "info",
+     "a UV animation scales and rotates: the output's 2-D transform composes them "
+     "slightly differently from the source's matrix"),
+    ("vertex-frames-dropped", "warning",
+     "the vertex frames of a clip that also has joint keys are not written in this "
+     "output; its joint motion is"),
+    ("rest-scale-approximated", "warning",
+     "a joint with a non-uniform rest scale turns: node TRS cannot hold rest · key "
+     "exactly"),
 )
 
 _declare(

@@ -64,7 +64,7 @@ from .skinning import (
     skin_positions,
     skinning_matrices,
 )
-from .uv import animated_uvs, uv_matrices
+from .uv import animated_uvs, uv_channels, uv_matrices
 
 __all__ = [
     "posed_bounds",
@@ -119,6 +119,7 @@ __all__ = [
     "skin_corner_normals",
     "skin_positions",
     "skinning_matrices",
+    "uv_channels",
     "uv_matrices",
     "vertex_positions",
 ]

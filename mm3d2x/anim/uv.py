@@ -25,12 +25,9 @@ def _channel(track: UvTrack, t: np.ndarray, length: float, wrap: bool, rest: flo
     return evaluate_dense(dense, t, length, wrap)[:, 0]
 
 
-def uv_matrices(animation: UvAnimation, times: np.ndarray) -> np.ndarray:
-    """(n, 2, 3) texture matrices at ``times`` seconds: ``(s, t) → M · (s, t, 1)``.
-
-    As the fork builds it (row 0 ``[cos·su, −sin·sv, tu]``, row 1
-    ``[sin, cos·sv, tv]``): a rotation, then a scale, then a translation.
-    """
+def uv_channels(animation: UvAnimation, times: np.ndarray
+                ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Rotation (n,) radians, scale (n, 2) and translation (n, 2) at ``times`` seconds."""
     t = np.asarray(times, dtype=np.float64).reshape(-1) * float(animation.fps)
     length = float(animation.length)
     if np.isfinite(length) and length > 0.0:
@@ -39,8 +36,18 @@ def uv_matrices(animation: UvAnimation, times: np.ndarray) -> np.ndarray:
     angle = _channel(animation.rotation, t, length, wrap, 0.0)[:, 0]
     scale = _channel(animation.scale, t, length, wrap, 1.0)
     move = _channel(animation.translation, t, length, wrap, 0.0)
+    return angle, scale, move
+
+
+def uv_matrices(animation: UvAnimation, times: np.ndarray) -> np.ndarray:
+    """(n, 2, 3) texture matrices at ``times`` seconds: ``(s, t) → M · (s, t, 1)``.
+
+    As the fork builds it (row 0 ``[cos·su, −sin·sv, tu]``, row 1
+    ``[sin, cos·sv, tv]``): a rotation, then a scale, then a translation.
+    """
+    angle, scale, move = uv_channels(animation, times)
     c, s = np.cos(angle), np.sin(angle)
-    out = np.zeros((t.size, 2, 3))
+    out = np.zeros((angle.size, 2, 3))
     out[:, 0, 0], out[:, 0, 1], out[:, 0, 2] = c * scale[:, 0], -s * scale[:, 1], move[:, 0]
     out[:, 1, 0], out[:, 1, 1], out[:, 1, 2] = s, c * scale[:, 1], move[:, 1]
     return out

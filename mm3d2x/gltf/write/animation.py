@@ -104,9 +104,12 @@ class AnimationWriter:
 
     # -- skeletal ---------------------------------------------------------------------
 
-    def skeletal(self, clip_id: str, clip: SkeletalClip, animated_points: np.ndarray) -> None:
+    def skeletal(self, clip_id: str, clip: SkeletalClip, animated_points: np.ndarray,
+                 morph: MorphPlan | None = None, mesh_node: int | None = None,
+                 target_count: int = 0) -> None:
         """One animation from the clip's dense bake: every baked joint, plus the
-        points that follow several joints."""
+        points that follow several joints, plus the morph weights of a clip that also
+        plays vertex frames (``morph``: glTF morphs before it skins, as the source)."""
         if clip.frame_count <= 0:
             self.report.info("clip-empty",
                              f"skeletal clip {clip.name!r} has no frames; not written")
@@ -127,6 +130,12 @@ class AnimationWriter:
             world = scaled(np.asarray(bake.point_matrices)[keep], self.scale)
             self._point_channels(samplers, channels, input_acc, world, animated_points,
                                  "LINEAR")
+        if morph is not None and mesh_node is not None and target_count:
+            frame_bake = anim.bake_frame_clip(self.scene, morph.clip,
+                                              legacy_loop=self.options.legacy_loop,
+                                              report=self.report)
+            self._weights_channel(samplers, channels, morph, frame_bake, mesh_node,
+                                  target_count, "LINEAR" if frame_bake.blend else "STEP")
         if not channels and self.layout.joint_nodes:
             # A clip keying nothing still exists (and lasts T): hold the first joint
             # at rest, since a glTF animation needs a channel.
@@ -142,9 +151,13 @@ class AnimationWriter:
                              f"skeletal clip {clip.name!r} animates nothing (no joints); "
                              "not written")
             return
+        extras = self._extras(clip_id, clip, bake.fps, bake.frame_count, bake.loop)
+        if morph is not None:
+            extras["target_offset"] = morph.offset
+            extras["target_count"] = morph.count
         self.b.add("animations", {
             "name": self.names.get(clip_id, clip.name), "samplers": samplers, "channels": channels,
-            "extras": self._extras(clip_id, clip, bake.fps, bake.frame_count, bake.loop)})
+            "extras": extras})
 
     def _point_channels(self, samplers: list[dict[str, Any]], channels: list[dict[str, Any]],
                         input_acc: int, world: np.ndarray, points: np.ndarray,
@@ -173,14 +186,8 @@ class AnimationWriter:
         channels: list[dict[str, Any]] = []
         input_acc = self.b.add_accessor(times, min_max=True)
         if mesh_node is not None and target_count:
-            weights = np.zeros((times.shape[0], target_count), np.float32)
-            weights[np.arange(times.shape[0]), plan.offset + np.clip(frames, 0, plan.count - 1)] = 1
-            if sparse_is_smaller(weights):
-                out = self.b.add_sparse_accessor(weights.reshape(-1))
-            else:
-                out = self.b.add_accessor(weights.reshape(-1))
-            samplers.append({"input": input_acc, "output": out, "interpolation": interpolation})
-            channels.append({"sampler": 0, "target": {"node": mesh_node, "path": "weights"}})
+            self._weights_channel(samplers, channels, plan, bake, mesh_node, target_count,
+                                  interpolation, input_acc=input_acc, keep=keep)
         if len(self.scene.points):
             world = scaled(np.asarray(bake.point_matrices)[keep], self.scale)
             self._point_channels(samplers, channels, input_acc, world,
@@ -196,6 +203,29 @@ class AnimationWriter:
         self.b.add("animations", {"name": self.names.get(plan.clip_id, clip.name),
                                   "samplers": samplers,
                                   "channels": channels, "extras": extras})
+
+
+    def _weights_channel(self, samplers: list[dict[str, Any]], channels: list[dict[str, Any]],
+                         plan: MorphPlan, bake: anim.FrameBake, mesh_node: int,
+                         target_count: int, interpolation: str, *,
+                         input_acc: int | None = None, keep: np.ndarray | None = None) -> None:
+        """One-hot weights over all targets: the plan's target of the frame shown at
+        each of the bake's times."""
+        if keep is None:
+            keep = strictly_increasing_times(bake.times, self.report, plan.clip.name)
+        if input_acc is None:
+            times = float32_times(np.asarray(bake.times, np.float64)[keep])
+            input_acc = self.b.add_accessor(times, min_max=True)
+        frames = np.asarray(bake.frames, np.int64)[keep]
+        weights = np.zeros((frames.shape[0], target_count), np.float32)
+        weights[np.arange(frames.shape[0]), plan.offset + np.clip(frames, 0, plan.count - 1)] = 1
+        if sparse_is_smaller(weights):
+            out = self.b.add_sparse_accessor(weights.reshape(-1))
+        else:
+            out = self.b.add_accessor(weights.reshape(-1))
+        samplers.append({"input": input_acc, "output": out, "interpolation": interpolation})
+        channels.append({"sampler": len(samplers) - 1,
+                         "target": {"node": mesh_node, "path": "weights"}})
 
 
 def animation_names(clips: list[tuple[str, Clip]]) -> dict[str, str]:

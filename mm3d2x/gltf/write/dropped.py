@@ -29,7 +29,32 @@ def report_dropped(scene: Scene, report: Report) -> None:
         pieces.append("selection (" + ", ".join(selected) + ")")
     if pieces:
         report.info("editor-data-dropped", "editor data not written: " + "; ".join(pieces))
+    _report_unkept(scene, report)
     _report_approximations(scene, report)
+
+
+def _report_unkept(scene: Scene, report: Report) -> None:
+    """Scene content this writer leaves out (glTF could hold some with extensions)."""
+    if scene.uv_animations:
+        report.warn("uv-animation-dropped", f"{len(scene.uv_animations)} UV animation(s) "
+                    "dropped: glTF animates texture transforms only through "
+                    "KHR_animation_pointer, which this writer does not use")
+    if scene.corner_colors is not None:
+        report.warn("corner-colors-dropped", "triangle corner colours dropped")
+    if any(m.additive for m in scene.materials):
+        report.warn("additive-blend-dropped", "additive blending dropped: glTF materials "
+                    "blend by alpha only")
+    if rest_scale_turns(scene):
+        report.warn("rest-scale-approximated", "joints with a non-uniform rest scale turn "
+                    "in a clip; their node TRS holds rest · key only approximately")
+
+
+def rest_scale_turns(scene: Scene) -> bool:
+    """Whether a joint with a non-uniform rest scale has rotation keys."""
+    odd = {i for i, j in enumerate(scene.joints)
+           if not np.allclose(np.asarray(j.scale), np.asarray(j.scale)[0])}
+    return bool(odd) and any(len(k.rotation) for c in scene.skeletal_clips
+                             for i, k in c.keys.items() if i in odd)
 
 
 def _report_approximations(scene: Scene, report: Report) -> None:

@@ -147,7 +147,8 @@ def build_document(scene: Scene, options: Options, report: Report, *, embed: boo
     plan_of = {p.clip_id: p for p in plans}
     for cid, clip in selected:
         if isinstance(clip, SkeletalClip):
-            writer.skeletal(cid, clip, animated_points if scene.joints else np.zeros(0, int))
+            writer.skeletal(cid, clip, animated_points if scene.joints else np.zeros(0, int),
+                            plan_of.get(cid), mesh_node, target_count)
         elif cid in plan_of:
             writer.frame(plan_of[cid], mesh_node, target_count)
 
@@ -217,6 +218,8 @@ def _morph_plans(scene: Scene, selected: list[tuple[str, Any]], options: Options
     plans: list[MorphPlan] = []
     offset = 0
     for cid, clip in selected:
+        if isinstance(clip, SkeletalClip) and clip.morph is not None:
+            clip = clip.morph  # its vertex frames: morph targets of the same animation
         if not isinstance(clip, FrameClip):
             continue
         if options.vertex_anim == "none":

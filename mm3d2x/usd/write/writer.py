@@ -32,13 +32,14 @@ from pxr import Sdf, Tf, Usd, UsdGeom, UsdSkel, Vt
 from ... import __version__, anim
 from ...options import Options
 from ...report import OutputError, Report, UsageError
-from ...scene import Scene
+from ...scene import Scene, SkeletalClip
 from . import clips as _clips
 from . import materials as _materials
 from . import mesh as _mesh
 from . import points as _points
 from . import skel as _skel
 from . import timeline as _timeline
+from . import uv_animation as _uv
 from .names import prim_name, prim_names
 
 SKELROOT_NAME = "Rig"
@@ -78,6 +79,15 @@ def _report_not_written(scene: Scene, options: Options, report: Report) -> None:
     ) if present]
     if dropped:
         report.info("editor-data-dropped", "editor-only data not written: " + ", ".join(dropped))
+    for _cid, clip in scene.clips():
+        if isinstance(clip, SkeletalClip) and clip.morph is not None:
+            report.warn("vertex-frames-dropped", f"clip {clip.name!r}: its vertex frames are "
+                        "not written in USD (its joint motion is)")
+    if scene.corner_colors is not None:
+        report.warn("corner-colors-dropped", "triangle corner colours dropped")
+    if any(m.additive for m in scene.materials):
+        report.warn("additive-blend-dropped", "additive blending dropped: UsdPreviewSurface "
+                    "blends by opacity only")
     if options.arkit and options.usd_clips == "variants" and len(list(scene.clips())) > 1:
         report.info("arkit-variants", "Quick Look plays only the selected clip variant")
 
@@ -172,6 +182,8 @@ def write_layer(
     if timeline.placements:
         stage.SetStartTimeCode(timeline.start)
         stage.SetEndTimeCode(timeline.end)
+    _uv.author_uv_animations(stage, scene, materials, timeline, variants=variants,
+                             report=report)
     _clips.author_timeline(stage, scene, timeline, targets, rig=rig, skeleton=skel,
                            owner=root.GetPrim(),
                            animation_path=parent_path.AppendChild(ANIMATION_NAME),
