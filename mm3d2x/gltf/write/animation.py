@@ -178,7 +178,6 @@ class AnimationWriter:
                                     report=self.report)
         keep = strictly_increasing_times(bake.times, self.report, clip.name)
         times = float32_times(np.asarray(bake.times, np.float64)[keep])
-        frames = np.asarray(bake.frames, np.int64)[keep]
         # Per-key clips blend from frame to frame (their bake has δ-jumps for steps).
         interpolation = ("LINEAR" if self.options.vertex_anim == "linear" or bake.blend
                          else "STEP")
