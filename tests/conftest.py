@@ -12,12 +12,14 @@ required, and the markers that keep the inner loop fast.
 
 from __future__ import annotations
 
+import importlib
 import json
 import os
 import shutil
 import struct
 import subprocess
 from pathlib import Path
+from types import ModuleType
 from typing import Any
 
 import numpy as np
@@ -53,7 +55,16 @@ def require(condition: bool, what: str) -> None:
         return
     if IN_CI:
         pytest.fail(f"required in CI but missing: {what}")
-    pytest.skip(f"missing: {what}")
+    pytest.skip(f"missing: {what}", allow_module_level=True)
+
+
+def require_module(name: str, what: str) -> ModuleType:
+    """Import an optional extra, or :func:`require` it (skip locally, fail in CI)."""
+    try:
+        return importlib.import_module(name)
+    except ImportError:
+        require(False, what)
+        raise
 
 
 def shared_file(path: Path) -> Path:

@@ -10,13 +10,14 @@ from pathlib import Path
 
 import pytest
 from batch_models import copy_sample, png, textured_file
+from conftest import require_module
 
 import mm3d2x
 from mm3d2x.batch import InputReport, convert_many
 from mm3d2x.batch.manifest import MANIFEST_NAME
 from mm3d2x.batch.ship import bundle_for
 
-distributed = pytest.importorskip("distributed", reason="the dask extra (make install)")
+distributed = require_module("distributed", "the dask extra (make install)")
 pytestmark = pytest.mark.slow
 
 SAMPLES = ("ms3d_bird", "md2_faerie", "md3_teleporter", "cal3d_cally")
