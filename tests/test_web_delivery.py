@@ -16,14 +16,22 @@ from __future__ import annotations
 
 import importlib.util
 import json
-import struct
 import subprocess
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import NODE_MODULES, ROOT, gltf_validator_dir, node_package, require, shared_sample
+from conftest import (
+    NODE_MODULES,
+    ROOT,
+    gltf_validator_dir,
+    node_package,
+    read_glb,
+    require,
+    shared_sample,
+    three_pose,
+)
 
 import mm3d2x
 from mm3d2x import anim
@@ -60,12 +68,6 @@ def _need(mode: str) -> None:
         node_package("draco3d")
 
 
-def _read_glb(path: Path) -> tuple[dict, bytes]:
-    data = path.read_bytes()
-    length = struct.unpack_from("<I", data, 12)[0]
-    return json.loads(data[20:20 + length]), data[20 + length + 8:]
-
-
 def _model_vertices(path: Path) -> np.ndarray:
     """The model vertex of every glTF vertex, primitives in order (three.js's order for
     a mesh of several primitives), from the file's _MM3D_VERTEX attribute (meshopt
@@ -77,21 +79,6 @@ def _model_vertices(path: Path) -> np.ndarray:
             pairs = doc.accessor(prim["attributes"]["_MM3D_VERTEX"]).astype(np.int64)
             ids.append(pairs[:, 0] + (pairs[:, 1] << 16))
     return np.concatenate(ids)
-
-
-def _three_pose(glb: Path, poses: list[tuple[int, float]], tmp: Path) -> tuple[np.ndarray, np.ndarray]:
-    spec = tmp / "spec.json"
-    spec.write_text(json.dumps({"poses": [{"animation": a, "time": t} for a, t in poses]}))
-    out = tmp / "three.bin"
-    proc = subprocess.run(["node", str(TOOLS / "three_pose.mjs"), str(NODE_MODULES), str(glb),
-                           str(out), str(spec)], capture_output=True, text=True, timeout=300)
-    assert proc.returncode == 0 and out.is_file(), proc.stdout[-2000:] + proc.stderr[-2000:]
-    data = out.read_bytes()
-    length = struct.unpack_from("<I", data, 0)[0]
-    header = json.loads(data[4:4 + length])
-    positions = np.frombuffer(data[4 + length:], np.float64)
-    positions = positions.reshape(1 + header["pose_count"], header["vertex_count"], 3)
-    return positions[0], positions[1:]
 
 
 def draco_decode(glb: Path, out: Path) -> dict:
@@ -150,7 +137,7 @@ def converted(request: pytest.FixtureRequest,
     if mode == "draco":
         plain = tmp / f"{folder}.decoded.glb"
         summary = draco_decode(glb, plain)
-        doc, _ = _read_glb(glb)
+        doc, _ = read_glb(glb)
         prims = sum(len(m["primitives"]) for m in doc["meshes"])
         assert summary["primitives"] == prims  # every primitive was compressed
     return Converted(folder, mode, scene, glb, plain)
@@ -166,14 +153,14 @@ def test_compressed_outputs_are_valid(converted: Converted) -> None:
         result = json.loads(line)
         bad = [m for m in result["messages"] if m["severity"] <= 1]
         assert result["errors"] == 0 and result["warnings"] == 0, (result["file"], bad[:5])
-    doc, _ = _read_glb(converted.glb)
+    doc, _ = read_glb(converted.glb)
     assert doc["extensionsRequired"] == REQUIRED[converted.mode]
 
 
 def test_three_poses_compressed_output_within_the_quantisation(converted: Converted,
                                                                tmp_path: Path) -> None:
     scene = converted.scene
-    doc, _binary = _read_glb(converted.plain)
+    doc, _binary = read_glb(converted.plain)
     index_of = {a["extras"]["clip_id"]: i for i, a in enumerate(doc.get("animations", []))}
     requests, expected = [], []
     for clip_id, clip in scene.clips():
@@ -181,7 +168,7 @@ def test_three_poses_compressed_output_within_the_quantisation(converted: Conver
         for f in range(int(clip.frame_count)):
             requests.append((index_of[clip_id], f / fps))
             expected.append(anim.vertex_positions(scene, clip_id, f / fps))
-    rest, poses = _three_pose(converted.plain, requests, tmp_path)
+    rest, poses = three_pose(converted.plain, requests, tmp_path)
     model = _model_vertices(converted.plain)
     assert model.shape[0] == rest.shape[0]
     diagonal = anim.rest_bbox_diagonal(scene)
