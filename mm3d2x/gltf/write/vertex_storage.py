@@ -8,6 +8,7 @@ for its values to mean model units.
 
 from __future__ import annotations
 
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from typing import Any
 
@@ -181,10 +182,11 @@ def _indices(b: GltfBuilder, data: PrimitiveData) -> int:
 
 
 
-def vertex_storage(quantize: bool, compress: str, point_sets: list[np.ndarray]
-                   ) -> PlainStorage:
-    """The storage the options ask for; ``point_sets`` are every model-space position
-    the mesh takes (rest and frames), which the quantisation grid must cover."""
+def vertex_storage(quantize: bool, compress: str,
+                   point_sets: Callable[[], Iterable[np.ndarray]]) -> PlainStorage:
+    """The storage the options ask for; ``point_sets`` yields every model-space
+    position the mesh takes (rest and frames), which the quantisation grid must cover
+    (called only when quantising)."""
     if compress == "meshopt":  # compresses the finished buffer; fail early without it
         from ..meshopt import meshopt_module
 
@@ -195,5 +197,5 @@ def vertex_storage(quantize: bool, compress: str, point_sets: list[np.ndarray]
     if compress == "draco":
         return DracoStorage(_draco.DracoBits())
     if quantize:
-        return QuantizedStorage(_quantize.position_grid(point_sets))
+        return QuantizedStorage(_quantize.position_grid(point_sets()))
     return PlainStorage()

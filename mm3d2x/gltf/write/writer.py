@@ -5,6 +5,8 @@ from __future__ import annotations
 import json
 import struct
 import urllib.parse
+from collections.abc import Iterator
+from itertools import chain
 from pathlib import Path
 from typing import Any, BinaryIO
 
@@ -123,7 +125,8 @@ def build_document(scene: Scene, options: Options, report: Report, *, embed: boo
                     "leave frame clips out with --vertex-anim none")
 
     storage = vertex_storage(options.quantize, options.compress,
-                             [welded.positions] + _frame_positions(plans, welded, scale))
+                             lambda: chain([welded.positions],
+                                           _frame_positions(plans, welded, scale)))
     if mesh_node is not None:
         mesh = mesh_json(b, scene, welded, material_index, default_index, plans, options,
                          skin_slots=layout if skinned else None, storage=storage)
@@ -170,10 +173,12 @@ def build_document(scene: Scene, options: Options, report: Report, *, embed: boo
     return Document(tree, b.chunks(), b.length, mats.files.files)
 
 
-def _frame_positions(plans: list[MorphPlan], welded: Any, scale: float) -> list[np.ndarray]:
-    """Every exported frame's positions of the glTF vertices, scaled."""
-    return [np.asarray(p.clip.positions[:p.count], np.float64)[:, welded.source_vertex] * scale
-            for p in plans]
+def _frame_positions(plans: list[MorphPlan], welded: Any, scale: float
+                     ) -> Iterator[np.ndarray]:
+    """Every exported frame's positions of the glTF vertices, scaled, one at a time."""
+    for p in plans:
+        for f in range(p.count):
+            yield np.asarray(p.clip.positions[f], np.float64)[welded.source_vertex] * scale
 
 
 def _vertex_weights(scene: Scene) -> np.ndarray | None:
