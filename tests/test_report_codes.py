@@ -4,6 +4,7 @@ mm3d2x/codes.py, with the severity it is emitted with, and documented."""
 from __future__ import annotations
 
 import ast
+import re
 
 import pytest
 from conftest import ROOT
@@ -79,6 +80,8 @@ def test_one_spelling_and_earlier_spellings_unused() -> None:
         assert codes.SPELLING.fullmatch(name) and code.name == name
         assert code.severity in ("error", "warning", "info")
         assert code.meaning and "\n" not in code.meaning
+        # No format prefix: the same event is one code whichever format is read or written.
+        assert not re.match(r"(gltf|usd|mm3d)-", name), name
     # An earlier spelling is retired, never the name of another code now.
     assert set(codes.renamed()) & set(codes.REGISTRY) == set()
     with pytest.raises(ValueError, match="declared twice"):

@@ -141,18 +141,6 @@ def track_segments(
     return TrackSegments(ci, ni, s, span, valid)
 
 
-def evaluate_tracks(
-    tracks: PackedTracks, frames: np.ndarray, frame_count: int, loop: bool
-) -> tuple[np.ndarray, np.ndarray]:
-    """Key deltas of every track at evaluated times (in frames, already wrapped).
-
-    Returns (n, m, 3|4) values (quaternions for rotation tracks) and an (n, m) mask
-    of where a delta applies (False = non-looping, before the track's first key).
-    """
-    seg = track_segments(tracks, frames, frame_count, loop)
-    return _blend_keys(tracks, seg), seg.valid
-
-
 def _blend_keys(tracks: PackedTracks, seg: TrackSegments) -> np.ndarray:
     """The program's blend between the keys around each (time, track): NLERP of
     rotation quaternions, lerp of translations."""
