@@ -35,6 +35,17 @@ NODE_MODULES = ROOT / ".cache" / "node" / "node_modules"
 BLENDER_NUMPY = ROOT / ".cache" / "blender-numpy"
 IN_CI = os.environ.get("CI", "").lower() in ("1", "true", "yes")
 
+# Property tests draw fresh examples locally but replay a fixed sequence in CI, so a
+# submission never fails by chance (a failure found locally becomes an explicit case).
+try:
+    from hypothesis import settings as _hypothesis_settings
+
+    _hypothesis_settings.register_profile("ci", derandomize=True, print_blob=True)
+    if IN_CI:
+        _hypothesis_settings.load_profile("ci")
+except ImportError:  # hypothesis is in the dev extra
+    pass
+
 #: Every primary sample: folder name → .mm3d file name.
 SAMPLE_FILES = {
     "cal3d_cally": "cally.mm3d",

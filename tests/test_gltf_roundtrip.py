@@ -229,12 +229,23 @@ def _match_clip(src: Scene, back: Scene, clip: Any) -> Any:
 
 
 def _corner_signature(scene: Scene) -> np.ndarray:
-    """Rest triangles as sorted rows of (corner positions, UVs): comparable across
-    re-indexing and welding."""
+    """Rest triangles as rows of (corner positions, UVs), float32 as stored."""
     p = scene.positions[scene.triangles].reshape(-1, 9)
     uv = scene.uvs.reshape(-1, 6)
-    rows = np.concatenate([p, uv], axis=1).astype(np.float32).astype(np.float64)
-    return rows[np.lexsort(rows.T[::-1])]
+    return np.concatenate([p, uv], axis=1).astype(np.float32).astype(np.float64)
+
+
+def _assert_same_triangles(back: Scene, src: Scene, atol: float) -> None:
+    """Every source triangle has its own read-back triangle within ``atol`` (order and
+    vertex indexing may change on the way; a sort would be sensitive to float noise)."""
+    a, b = _corner_signature(back), _corner_signature(src)
+    assert a.shape == b.shape
+    free = np.ones(len(a), dtype=bool)
+    for row in b:
+        err = np.where(free, np.abs(a - row).max(axis=1), np.inf)
+        best = int(np.argmin(err)) if len(err) else -1
+        assert best >= 0 and err[best] <= atol, f"no read-back triangle matches {row}"
+        free[best] = False
 
 
 def _posed_corners(scene: Scene, clip: Any, t: float) -> np.ndarray:
@@ -246,8 +257,7 @@ def _assert_round_trip(src: Scene, back: Scene, tol_rel: float = 1e-5) -> None:
     diag = anim.rest_bbox_diagonal(src)
     used = np.unique(src.triangles)
     # Geometry and UVs: the same set of triangles.
-    np.testing.assert_allclose(_corner_signature(back), _corner_signature(src),
-                               atol=1e-6 * diag + 1e-7)
+    _assert_same_triangles(back, src, atol=1e-6 * diag + 1e-7)
     assert back.vertex_count == used.size  # welded back to the scene's vertices
     for g, grp in enumerate(back.groups):
         assert grp.name == src.groups[g].name

@@ -32,6 +32,7 @@ NOT_COMPARED_AS_IS = (
     "groups.triangles",  # overlaps resolve to the last group (compared per triangle)
     "skeletal_clips",  # keys come back dense (compared as poses)
     "frame_clips",  # compared as poses
+    "meters_per_unit",  # the stage declares the unit the writer chose (checked below)
 )
 
 
@@ -56,6 +57,7 @@ def assert_same_model(a: Scene, b: Scene) -> None:
     diag = max(float(np.linalg.norm(np.ptp(a.positions, axis=0))), 1e-9) if a.vertex_count else 1.0
     tolerance = 1e-5 * diag
     assert_scenes_equal(a, b, atol=1e-6, ignore=NOT_COMPARED_AS_IS, check_dtype=False)
+    assert b.meters_per_unit == 1.0  # the writer's default stage unit
     assert np.array_equal(a.triangle_groups(), b.triangle_groups())
     assert np.allclose(_weight_matrix(a), _weight_matrix(b), atol=1e-6)
     assert np.allclose(anim.rest_local_matrices(a), anim.rest_local_matrices(b), atol=1e-5)
