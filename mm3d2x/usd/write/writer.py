@@ -32,13 +32,14 @@ from pxr import Sdf, Tf, Usd, UsdGeom, UsdSkel, Vt
 from ... import __version__, anim
 from ...options import Options
 from ...report import OutputError, Report, UsageError
-from ...scene import Scene
+from ...scene import Scene, SkeletalClip
 from . import clips as _clips
 from . import materials as _materials
 from . import mesh as _mesh
 from . import points as _points
 from . import skel as _skel
 from . import timeline as _timeline
+from . import uv_animation as _uv
 from .names import prim_name, prim_names
 
 SKELROOT_NAME = "Rig"
@@ -78,6 +79,15 @@ def _report_not_written(scene: Scene, options: Options, report: Report) -> None:
     ) if present]
     if dropped:
         report.info("editor-data-dropped", "editor-only data not written: " + ", ".join(dropped))
+    for _cid, clip in scene.clips():
+        if isinstance(clip, SkeletalClip) and clip.morph is not None:
+            report.warn("vertex-frames-dropped", f"clip {clip.name!r}: its vertex frames are "
+                        "not written in USD (its joint motion is)")
+    if scene.corner_colors is not None:
+        report.warn("corner-colors-dropped", "triangle corner colours dropped")
+    if any(m.additive for m in scene.materials):
+        report.warn("additive-blend-dropped", "additive blending dropped: UsdPreviewSurface "
+                    "blends by opacity only")
     if options.arkit and options.usd_clips == "variants" and len(list(scene.clips())) > 1:
         report.info("arkit-variants", "Quick Look plays only the selected clip variant")
 
@@ -138,28 +148,29 @@ def write_layer(
 
     # Mesh.
     mesh = None
+    mesh_normals = None
     rest_points = scene.positions * options.scale
-    normals = np.zeros((scene.triangle_count, 3, 3))
     if has_mesh:
         assert default_material is not None
-        normals = _corner_normals(scene, options)
-        # Rest normals alone would be wrong during frame clips: without frame-clip
-        # normals the mesh holds none, and consumers compute them from the points.
-        frame_normals = options.usd_frame_normals or not any(
-            c.kind == "frame" for _cid, c in clips)
         mesh = _mesh.author_mesh(stage, parent_path.AppendChild(_mesh.MESH_NAME), scene,
                                  points=rest_points,
-                                 corner_normals=normals if frame_normals else None,
                                  group_materials=materials, default_material=default_material)
+        # Rest normals alone would be wrong during frame clips: without frame-clip
+        # normals the mesh holds none, and consumers compute them from the points.
+        with_frames = any(c.kind == "frame" for _cid, c in clips)
+        if options.usd_frame_normals or not with_frames:
+            # Indexed when frames sample them (ARKit's Quick Look: the plain attribute).
+            mesh_normals = _mesh.MeshNormals(mesh, _corner_normals(scene, options),
+                                             scene.triangles.reshape(-1),
+                                             indexed=with_frames and not options.arkit)
         mesh.GetPrim().SetCustomDataByKey("mm3d2x", {"groups": _mesh.group_table(scene)})
         if skel is not None and rig is not None:
             _skel.bind_mesh(mesh, skel, scene, rig)
 
     point_ops, rest_point_matrices = _points.author_points(
         stage, parent_path, scene, scale=options.scale, reserved=RESERVED_CHILDREN)
-    targets = _clips.Targets(mesh, point_ops, rest_points, normals.reshape(-1, 3),
-                             rest_point_matrices,
-                             with_normals=mesh is not None and mesh.GetNormalsAttr().HasAuthoredValue())
+    targets = _clips.Targets(mesh, point_ops, rest_points, rest_point_matrices,
+                             normals=mesh_normals)
 
     # Clips.
     variants = options.usd_clips == "variants"
@@ -172,6 +183,8 @@ def write_layer(
     if timeline.placements:
         stage.SetStartTimeCode(timeline.start)
         stage.SetEndTimeCode(timeline.end)
+    _uv.author_uv_animations(stage, scene, materials, timeline, variants=variants,
+                             report=report)
     _clips.author_timeline(stage, scene, timeline, targets, rig=rig, skeleton=skel,
                            owner=root.GetPrim(),
                            animation_path=parent_path.AppendChild(ANIMATION_NAME),
