@@ -16,7 +16,15 @@ from .report import UsageError
 NormalsMode = Literal["final", "vn"]
 VertexAnimMode = Literal["step", "linear", "none"]
 UsdClipLayout = Literal["timeline", "variants", "per-prim"]
-MeshCompression = Literal["none", "draco"]
+MeshCompression = Literal["none", "draco", "meshopt"]
+
+
+#: Options only some outputs use: name → (the output backends that do, the CLI flag).
+OUTPUT_ONLY: dict[str, tuple[tuple[str, ...], str]] = {
+    "quantize": (("gltf",), "--quantize"),
+    "compress": (("gltf",), "--compress"),
+    "usd_frame_normals": (("usd",), "--no-usd-frame-normals"),
+}
 
 
 @dataclass
@@ -51,7 +59,8 @@ class Options:
     fps: float = 30.0
     #: glTF: store vertex data as KHR_mesh_quantization integers.
     quantize: bool = False
-    #: glTF: compress mesh geometry (``draco``: KHR_draco_mesh_compression).
+    #: glTF: compress mesh geometry (``draco``: KHR_draco_mesh_compression) or every
+    #: vertex, index and animation buffer (``meshopt``: EXT_meshopt_compression).
     compress: MeshCompression = "none"
     #: USD: all clips on one timeline, one variant per clip, or the timeline with one
     #: SkelAnimation prim per skeletal clip (``per-prim``).
@@ -65,6 +74,13 @@ class Options:
     usd_step_hold: bool = True
     #: usdz: also satisfy ARKit's packaging rules.
     arkit: bool = False
+
+    def not_applicable(self, output_format: str) -> list[str]:
+        """The given (non-default) options that an output of ``output_format`` (the
+        backend: "gltf", "usd", "mm3d") does not use, as CLI flags."""
+        defaults = Options()
+        return [flag for name, (formats, flag) in OUTPUT_ONLY.items()
+                if output_format not in formats and getattr(self, name) != getattr(defaults, name)]
 
     @classmethod
     def from_kwargs(cls, **kwargs: Any) -> Options:
@@ -87,8 +103,8 @@ class Options:
         if self.usd_clips not in ("timeline", "variants", "per-prim"):
             raise UsageError("usd_clips must be timeline, variants or per-prim, not "
                              f"{self.usd_clips!r}")
-        if self.compress not in ("none", "draco"):
-            raise UsageError(f"compress must be none or draco, not {self.compress!r}")
+        if self.compress not in ("none", "draco", "meshopt"):
+            raise UsageError(f"compress must be none, draco or meshopt, not {self.compress!r}")
         if self.quantize and self.compress == "draco":
             raise UsageError("--quantize and --compress draco exclude each other: Draco "
                              "quantises the geometry it compresses")

@@ -19,22 +19,21 @@ from __future__ import annotations
 
 import json
 import os
-import shutil
-import struct
 import subprocess
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import NODE_MODULES, ROOT, require, shared_sample
+from conftest import BLENDER_NUMPY, ROOT, blender_program, read_glb, shared_sample, three_pose
 
 import mm3d2x
 from mm3d2x import anim
 from mm3d2x.scene import FrameClip, Scene
 
+pytestmark = pytest.mark.external
+
 TOOLS = ROOT / "tests" / "tools"
-BLENDER_NUMPY = ROOT / ".cache" / "blender-numpy"
 
 #: Samples that have clips.
 CLIP_SAMPLES = ["cal3d_cally", "md2_faerie", "md3_teleporter", "mm3d_model_equal_test",
@@ -87,20 +86,12 @@ def _accessor_floats(doc: dict, binary: bytes, index: int) -> np.ndarray:
     return np.frombuffer(binary, dtype="<f4", count=acc["count"], offset=start)
 
 
-def _read_glb(path: Path) -> tuple[dict, bytes]:
-    data = path.read_bytes()
-    length = struct.unpack_from("<I", data, 12)[0]
-    doc = json.loads(data[20:20 + length])
-    binary = data[20 + length + 8:]
-    return doc, binary
-
-
 def _plan(folder: str, tmp: Path) -> Plan:
     src = shared_sample(folder)
     scene, _report = mm3d2x.read(src)
     glb = tmp / f"{folder}.glb"
     mm3d2x.convert(src, glb)
-    doc, binary = _read_glb(glb)
+    doc, binary = read_glb(glb)
     animations = doc.get("animations", [])
     index_of = {a.get("extras", {}).get("clip_id"): i for i, a in enumerate(animations)}
     clips = dict(scene.clips())
@@ -163,10 +154,7 @@ def _spec(plan: Plan, tmp: Path) -> Path:
 
 def _blender_pose(plan: Plan, tmp: Path) -> tuple[np.ndarray, np.ndarray]:
     """(rest (n, 3), poses (P, n, 3)) from Blender, converted back to glTF axes."""
-    exe = shutil.which("blender")
-    require(exe is not None, "blender (apt-get install blender)")
-    require((BLENDER_NUMPY / "numpy").is_dir(),
-            f"numpy < 1.24 for Blender's Python in {BLENDER_NUMPY} (make tools)")
+    exe = blender_program()
     out = tmp / "blender.npz"
     env = dict(os.environ, PYTHONPATH=str(BLENDER_NUMPY))
     proc = subprocess.run(
@@ -189,20 +177,7 @@ def _blender_to_gltf(points: np.ndarray) -> np.ndarray:
 
 def _three_pose(plan: Plan, tmp: Path) -> tuple[np.ndarray, np.ndarray]:
     """(rest (n, 3), poses (P, n, 3)) from three.js."""
-    require(shutil.which("node") is not None, "node")
-    require((NODE_MODULES / "three" / "package.json").is_file(),
-            f"the npm package three in {NODE_MODULES} (make tools)")
-    out = tmp / "three.bin"
-    proc = subprocess.run(
-        ["node", str(TOOLS / "three_pose.mjs"), str(NODE_MODULES), str(plan.glb), str(out),
-         str(_spec(plan, tmp))], capture_output=True, text=True, timeout=120)
-    assert proc.returncode == 0 and out.is_file(), proc.stdout[-2000:] + proc.stderr[-2000:]
-    data = out.read_bytes()
-    length = struct.unpack_from("<I", data, 0)[0]
-    header = json.loads(data[4:4 + length])
-    positions = np.frombuffer(data[4 + length:], dtype=np.float64)
-    positions = positions.reshape(1 + header["pose_count"], header["vertex_count"], 3)
-    return positions[0], positions[1:]
+    return three_pose(plan.glb, [(p.animation, p.time) for p in plan.poses], tmp, timeout=120)
 
 
 # -- correspondence -----------------------------------------------------------------

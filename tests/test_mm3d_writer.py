@@ -82,6 +82,7 @@ def test_samples_round_trip_to_an_equal_scene(sample_path: Path) -> None:
     assert_scenes_equal(original, again, ignore=("source", "name"))
 
 
+@pytest.mark.slow
 @settings(max_examples=80, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(scenes())
 def test_random_scenes_round_trip_exactly(scene: Scene) -> None:
@@ -91,6 +92,7 @@ def test_random_scenes_round_trip_exactly(scene: Scene) -> None:
     assert_scenes_equal(scene, again)
 
 
+@pytest.mark.slow
 @settings(max_examples=25, deadline=None)
 @given(scenes(with_skeleton=True, with_frame_clips=True, with_points=True,
               with_materials=True))

@@ -162,10 +162,9 @@ def validate(stage: Usd.Stage) -> tuple[list[str], list[str]]:
 
 def test_validators_catch_a_known_defect() -> None:
     """The harness can fail: a foreign file with a token-typed varname is flagged."""
-    from conftest import FOREIGN_SAMPLES, require
+    from conftest import foreign
 
-    path = FOREIGN_SAMPLES / "CesiumMan_usdwg.usdz"
-    require(path.is_file(), str(path))
+    path = foreign("CesiumMan_usdwg.usdz")
     errors, _ = validate(Usd.Stage.Open(str(path)))
     assert any("ShaderSdrCompliance" in e and "varname" in e for e in errors)
 
@@ -178,6 +177,7 @@ def test_synthetic_scenes_validate(tmp_path: Path, layout: str) -> None:
         assert errors == [] and warnings == []
 
 
+@pytest.mark.slow
 @settings(max_examples=30, deadline=None,
           suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow])
 @given(scene=scenes(with_editor=False), layout=st.sampled_from(["timeline", "variants"]))
@@ -314,9 +314,12 @@ def test_mesh_topology_uvs_normals_subsets(tmp_path: Path) -> None:
         st = UsdGeom.PrimvarsAPI(mesh).GetPrimvar("st")
         assert st.GetInterpolation() == "faceVarying"
         assert np.allclose(np.array(st.Get()), scene.uvs.reshape(-1, 2), atol=1e-7)  # no flip
-        assert mesh.GetNormalsInterpolation() == "faceVarying"
+        # The scene has a frame clip, so the normals are the indexed primvar.
+        normals = UsdGeom.PrimvarsAPI(mesh).GetPrimvar("normals")
+        assert normals.GetInterpolation() == "faceVarying" and normals.IsIndexed()
+        assert not mesh.GetNormalsAttr().HasAuthoredValue()
         expected = getattr(corner_normals(scene), mode).reshape(-1, 3)
-        assert np.allclose(np.array(mesh.GetNormalsAttr().Get()), expected, atol=1e-6)
+        assert np.allclose(np.array(normals.ComputeFlattened()), expected, atol=1e-6)
         extent = np.array(mesh.GetExtentAttr().Get())
         assert np.allclose(extent, [scene.positions.min(0), scene.positions.max(0)])
     # "body" is half smoothed, so the two normal modes differ there.

@@ -1,95 +1,84 @@
-"""``--quantize`` and ``--compress draco`` outputs: valid, decodable by independent
-decoders, and posed like the program within the quantisation error.
+"""``--quantize`` and ``--compress draco|meshopt`` outputs: valid, decodable by
+independent decoders, and posed like the program within the quantisation error.
 
-Every sample with clips is converted both ways. The Khronos validator checks each
-file; Draco files are decoded by Google's own decoder (npm draco3d, through
-tests/tools/draco_decode.mjs) into plain accessors; three.js (KHR_mesh_quantization
-is core to its loader) poses the result at every frame of every clip, and each
-vertex — matched to its model vertex by the file's own vertex-id attribute — is held
-to the program's pose (:func:`mm3d2x.anim.vertex_positions`) within the float32
+Every sample with clips is converted each way. The Khronos validator checks each file
+(it cannot look inside Draco or meshopt data); Draco files are decoded by Google's own
+decoder (npm draco3d, through tests/tools/draco_decode.mjs) into plain accessors;
+three.js (KHR_mesh_quantization is core to its loader, EXT_meshopt_compression goes
+through its own MeshoptDecoder) poses the result at every frame of every clip, and
+each vertex — matched to its model vertex by the file's own vertex-id attribute — is
+held to the program's pose (:func:`mm3d2x.anim.vertex_positions`) within the float32
 tolerance of test_consumers plus the largest move the encoding's quantisation can
-make, worked out here from the model's own extent.
+make, worked out here from the model's own extent (meshopt itself is lossless).
 """
 
 from __future__ import annotations
 
 import importlib.util
 import json
-import shutil
-import struct
 import subprocess
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import NODE_MODULES, ROOT, gltf_validator_dir, require, shared_sample
+from conftest import (
+    NODE_MODULES,
+    ROOT,
+    gltf_validator_dir,
+    node_package,
+    read_glb,
+    require,
+    shared_sample,
+    three_pose,
+)
 
 import mm3d2x
 from mm3d2x import anim
+from mm3d2x.gltf.read.document import parse_gltf
 from mm3d2x.scene import FrameClip
+
+pytestmark = pytest.mark.external
 
 TOOLS = ROOT / "tests" / "tools"
 CLIP_SAMPLES = ["cal3d_cally", "md2_faerie", "md3_teleporter", "mm3d_model_equal_test",
                 "ms3d_bird"]
-MODES = {"quantize": {"quantize": True}, "draco": {"compress": "draco"}}
+MODES: dict[str, dict[str, object]] = {
+    "quantize": {"quantize": True},
+    "draco": {"compress": "draco"},
+    "meshopt": {"compress": "meshopt"},
+    "quantize-meshopt": {"quantize": True, "compress": "meshopt"},
+}
+#: Extensions each mode's files require.
+REQUIRED = {"quantize": ["KHR_mesh_quantization"], "draco": ["KHR_draco_mesh_compression"],
+            "meshopt": ["EXT_meshopt_compression"],
+            "quantize-meshopt": ["KHR_mesh_quantization", "EXT_meshopt_compression"]}
 #: float32 storage and three.js's float32 maths (as in test_consumers), × diagonal.
 FRAME_TOLERANCE = 1e-5
 
 
 def _need(mode: str) -> None:
-    require(shutil.which("node") is not None, "node")
-    require((NODE_MODULES / "three" / "package.json").is_file(),
-            f"the npm package three in {NODE_MODULES} (make tools)")
+    node_package("three")
+    if "meshopt" in mode:
+        require(importlib.util.find_spec("meshopt") is not None,
+                "meshopt (the meshopt extra: pip install -e '.[meshopt]')")
     if mode == "draco":
         require(importlib.util.find_spec("DracoPy") is not None,
                 "DracoPy (the draco extra: pip install -e '.[draco]')")
-        require((NODE_MODULES / "draco3d" / "package.json").is_file(),
-                f"the npm package draco3d in {NODE_MODULES} (make tools)")
+        node_package("draco3d")
 
 
-def _read_glb(path: Path) -> tuple[dict, bytes]:
-    data = path.read_bytes()
-    length = struct.unpack_from("<I", data, 12)[0]
-    return json.loads(data[20:20 + length]), data[20 + length + 8:]
-
-
-def _plain_accessor(doc: dict, binary: bytes, index: int, dtype: str, width: int) -> np.ndarray:
-    acc = doc["accessors"][index]
-    view = doc["bufferViews"][acc["bufferView"]]
-    start = view.get("byteOffset", 0) + acc.get("byteOffset", 0)
-    item = np.dtype(dtype).itemsize * width
-    stride = view.get("byteStride", item)
-    rows = np.frombuffer(binary, np.uint8, count=stride * (acc["count"] - 1) + item,
-                         offset=start)
-    rows = np.lib.stride_tricks.as_strided(rows, (acc["count"], item), (stride, 1))
-    return np.ascontiguousarray(rows).view(dtype).reshape(acc["count"], width)
-
-
-def _model_vertices(doc: dict, binary: bytes) -> np.ndarray:
+def _model_vertices(path: Path) -> np.ndarray:
     """The model vertex of every glTF vertex, primitives in order (three.js's order for
-    a mesh of several primitives), from the file's _MM3D_VERTEX attribute."""
+    a mesh of several primitives), from the file's _MM3D_VERTEX attribute (meshopt
+    views decoded by the reader's decoder: this only pairs vertices up)."""
+    doc = parse_gltf(path, None)
     ids = []
-    for mesh in doc["meshes"]:
+    for mesh in doc.items("meshes"):
         for prim in mesh["primitives"]:
-            pairs = _plain_accessor(doc, binary, prim["attributes"]["_MM3D_VERTEX"], "<u2", 2)
-            ids.append(pairs[:, 0].astype(np.int64) + (pairs[:, 1].astype(np.int64) << 16))
+            pairs = doc.accessor(prim["attributes"]["_MM3D_VERTEX"]).astype(np.int64)
+            ids.append(pairs[:, 0] + (pairs[:, 1] << 16))
     return np.concatenate(ids)
-
-
-def _three_pose(glb: Path, poses: list[tuple[int, float]], tmp: Path) -> tuple[np.ndarray, np.ndarray]:
-    spec = tmp / "spec.json"
-    spec.write_text(json.dumps({"poses": [{"animation": a, "time": t} for a, t in poses]}))
-    out = tmp / "three.bin"
-    proc = subprocess.run(["node", str(TOOLS / "three_pose.mjs"), str(NODE_MODULES), str(glb),
-                           str(out), str(spec)], capture_output=True, text=True, timeout=300)
-    assert proc.returncode == 0 and out.is_file(), proc.stdout[-2000:] + proc.stderr[-2000:]
-    data = out.read_bytes()
-    length = struct.unpack_from("<I", data, 0)[0]
-    header = json.loads(data[4:4 + length])
-    positions = np.frombuffer(data[4 + length:], np.float64)
-    positions = positions.reshape(1 + header["pose_count"], header["vertex_count"], 3)
-    return positions[0], positions[1:]
 
 
 def draco_decode(glb: Path, out: Path) -> dict:
@@ -116,9 +105,11 @@ def quantisation_bound(scene: mm3d2x.Scene, mode: str) -> float:
     """Largest distance the encoding may move a vertex: half a grid step on each axis.
     --quantize: 32767 steps over the largest half-extent (signed 16-bit grid);
     draco: 2^16 − 1 steps over the largest extent (Draco's 16-bit positions; its
-    per-primitive box is never larger than the model's)."""
+    per-primitive box is never larger than the model's); meshopt alone: lossless."""
     extent, half = _extent_and_half(scene)
-    step = half / 32767 if mode == "quantize" else extent / 65535
+    if mode == "meshopt":
+        return 0.0
+    step = half / 32767 if mode.startswith("quantize") else extent / 65535
     return 0.5 * step * float(np.sqrt(3.0)) * (1 + 1e-6)
 
 
@@ -146,7 +137,7 @@ def converted(request: pytest.FixtureRequest,
     if mode == "draco":
         plain = tmp / f"{folder}.decoded.glb"
         summary = draco_decode(glb, plain)
-        doc, _ = _read_glb(glb)
+        doc, _ = read_glb(glb)
         prims = sum(len(m["primitives"]) for m in doc["meshes"])
         assert summary["primitives"] == prims  # every primitive was compressed
     return Converted(folder, mode, scene, glb, plain)
@@ -162,16 +153,14 @@ def test_compressed_outputs_are_valid(converted: Converted) -> None:
         result = json.loads(line)
         bad = [m for m in result["messages"] if m["severity"] <= 1]
         assert result["errors"] == 0 and result["warnings"] == 0, (result["file"], bad[:5])
-    doc, _ = _read_glb(converted.glb)
-    extension = {"quantize": "KHR_mesh_quantization",
-                 "draco": "KHR_draco_mesh_compression"}[converted.mode]
-    assert doc["extensionsRequired"] == [extension]
+    doc, _ = read_glb(converted.glb)
+    assert doc["extensionsRequired"] == REQUIRED[converted.mode]
 
 
 def test_three_poses_compressed_output_within_the_quantisation(converted: Converted,
                                                                tmp_path: Path) -> None:
     scene = converted.scene
-    doc, binary = _read_glb(converted.plain)
+    doc, _binary = read_glb(converted.plain)
     index_of = {a["extras"]["clip_id"]: i for i, a in enumerate(doc.get("animations", []))}
     requests, expected = [], []
     for clip_id, clip in scene.clips():
@@ -179,8 +168,8 @@ def test_three_poses_compressed_output_within_the_quantisation(converted: Conver
         for f in range(int(clip.frame_count)):
             requests.append((index_of[clip_id], f / fps))
             expected.append(anim.vertex_positions(scene, clip_id, f / fps))
-    rest, poses = _three_pose(converted.plain, requests, tmp_path)
-    model = _model_vertices(doc, binary)
+    rest, poses = three_pose(converted.plain, requests, tmp_path)
+    model = _model_vertices(converted.plain)
     assert model.shape[0] == rest.shape[0]
     diagonal = anim.rest_bbox_diagonal(scene)
     bound = quantisation_bound(scene, converted.mode)
@@ -195,7 +184,8 @@ def test_three_poses_compressed_output_within_the_quantisation(converted: Conver
 
 
 def test_reader_reads_compressed_output_back(converted: Converted) -> None:
-    back, _ = mm3d2x.read(converted.glb)
+    back, report = mm3d2x.read(converted.glb)
+    assert not [e for e in report if e.code == "extensions-ignored"]  # all interpreted
     scene = converted.scene
     assert back.vertex_count == scene.vertex_count
     bound = quantisation_bound(scene, converted.mode)

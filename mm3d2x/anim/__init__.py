@@ -40,6 +40,7 @@ from .frames import (
 from .keyed import DenseTracks, evaluate_dense
 from .pose import LocalPose, local_to_world, skeletal_local_pose, skeletal_world_matrices
 from .rotations import (
+    affine_inverse,
     compose_matrix,
     decompose_matrix,
     euler_to_matrix,
@@ -63,7 +64,7 @@ from .skinning import (
     skin_positions,
     skinning_matrices,
 )
-from .uv import animated_uvs, uv_matrices
+from .uv import animated_uvs, uv_channels, uv_matrices
 
 __all__ = [
     "posed_bounds",
@@ -76,6 +77,7 @@ __all__ = [
     "FrameBake",
     "LocalPose",
     "SkeletalBake",
+    "affine_inverse",
     "animated_joints",
     "animated_uvs",
     "bake_frame_clip",
@@ -117,6 +119,7 @@ __all__ = [
     "skin_corner_normals",
     "skin_positions",
     "skinning_matrices",
+    "uv_channels",
     "uv_matrices",
     "vertex_positions",
 ]

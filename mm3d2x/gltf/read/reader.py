@@ -10,7 +10,7 @@ from ...options import Options
 from ...report import MM3DError, Report
 from ...scene import Scene, SourceInfo
 from .clips import ClipsPart
-from .document import GltfFormatError, parse_gltf
+from .document import GltfFormatError, decoded_extensions, parse_gltf
 from .materials import MaterialsPart
 
 __all__ = ["read_gltf"]
@@ -42,6 +42,7 @@ class _SceneReader(MaterialsPart, ClipsPart):
     def read(self) -> Scene:
         """The whole scene: textures, materials, joints, geometry, points, clips, metadata."""
         scene = Scene(name=self._model_name())
+        scene.meters_per_unit = 1.0  # glTF lengths are metres
         scene.source = SourceInfo(format="gltf", version=str(self.tree["asset"].get("version")),
                                   path=None if self.doc.name == "<bytes>" else Path(self.doc.name),
                                   referenced=list(self.doc.files))
@@ -67,7 +68,7 @@ class _SceneReader(MaterialsPart, ClipsPart):
         for kind in ("cameras",):
             if self.tree.get(kind):
                 self.report.info("content-dropped", f"{len(self.tree[kind])} {kind} dropped")
-        used = list(self.tree.get("extensionsUsed", []))
+        used = sorted(set(self.tree.get("extensionsUsed", [])) - decoded_extensions())
         if used:
             self.report.info("extensions-ignored",
                              "extensions not interpreted: " + ", ".join(sorted(used)))

@@ -11,7 +11,7 @@ import numpy as np
 from ... import anim
 from ...options import Options
 from ...report import Report
-from ...scene import FrameClip, Scene, SkeletalClip
+from ...scene import Clip, FrameClip, Scene, SkeletalClip
 from .buffer import GltfBuilder, sparse_is_smaller
 from .skin import NodeLayout, rigid_inverse, scaled, unit_quats
 
@@ -66,14 +66,20 @@ class AnimationWriter:
         self.report = report
         self.scale = float(options.scale)
         self._attach = layout.point_parent_joint
+        #: Clip id → animation name, unique within the file (see :func:`animation_names`).
+        self.names: dict[str, str] = {}
 
     # -- helpers ----------------------------------------------------------------------
 
     def _channels(self, samplers: list[dict[str, Any]], channels: list[dict[str, Any]],
                   input_acc: int, node: int, translations: np.ndarray,
-                  rotations: np.ndarray, interpolation: str) -> None:
-        for path, values in (("translation", translations.astype(np.float32)),
-                             ("rotation", unit_quats(rotations))):
+                  rotations: np.ndarray, interpolation: str,
+                  scales: np.ndarray | None = None) -> None:
+        paths = [("translation", translations.astype(np.float32)),
+                 ("rotation", unit_quats(rotations))]
+        if scales is not None:
+            paths.append(("scale", np.asarray(scales, np.float64).astype(np.float32)))
+        for path, values in paths:
             out = self.b.add_accessor(values)
             samplers.append({"input": input_acc, "output": out, "interpolation": interpolation})
             channels.append({"sampler": len(samplers) - 1,
@@ -98,9 +104,12 @@ class AnimationWriter:
 
     # -- skeletal ---------------------------------------------------------------------
 
-    def skeletal(self, clip_id: str, clip: SkeletalClip, animated_points: np.ndarray) -> None:
+    def skeletal(self, clip_id: str, clip: SkeletalClip, animated_points: np.ndarray,
+                 morph: MorphPlan | None = None, mesh_node: int | None = None,
+                 target_count: int = 0) -> None:
         """One animation from the clip's dense bake: every baked joint, plus the
-        points that follow several joints."""
+        points that follow several joints, plus the morph weights of a clip that also
+        plays vertex frames (``morph``: glTF morphs before it skins, as the source)."""
         if clip.frame_count <= 0:
             self.report.info("clip-empty",
                              f"skeletal clip {clip.name!r} has no frames; not written")
@@ -112,14 +121,21 @@ class AnimationWriter:
         samplers: list[dict[str, Any]] = []
         channels: list[dict[str, Any]] = []
         input_acc = self.b.add_accessor(times, min_max=True)
+        scales = None if bake.scales is None else np.asarray(bake.scales)[keep]
         for k, j in enumerate(np.asarray(bake.joints, np.int64)):
             self._channels(samplers, channels, input_acc, self.layout.joint_nodes[j],
                            bake.translations[keep, k] * self.scale, bake.rotations[keep, k],
-                           "LINEAR")
+                           "LINEAR", None if scales is None else scales[:, k])
         if animated_points.size:
             world = scaled(np.asarray(bake.point_matrices)[keep], self.scale)
             self._point_channels(samplers, channels, input_acc, world, animated_points,
                                  "LINEAR")
+        if morph is not None and mesh_node is not None and target_count:
+            frame_bake = anim.bake_frame_clip(self.scene, morph.clip,
+                                              legacy_loop=self.options.legacy_loop,
+                                              report=self.report)
+            self._weights_channel(samplers, channels, morph, frame_bake, mesh_node,
+                                  target_count, "LINEAR" if frame_bake.blend else "STEP")
         if not channels and self.layout.joint_nodes:
             # A clip keying nothing still exists (and lasts T): hold the first joint
             # at rest, since a glTF animation needs a channel.
@@ -135,9 +151,13 @@ class AnimationWriter:
                              f"skeletal clip {clip.name!r} animates nothing (no joints); "
                              "not written")
             return
+        extras = self._extras(clip_id, clip, bake.fps, bake.frame_count, bake.loop)
+        if morph is not None:
+            extras["target_offset"] = morph.offset
+            extras["target_count"] = morph.count
         self.b.add("animations", {
-            "name": clip.name, "samplers": samplers, "channels": channels,
-            "extras": self._extras(clip_id, clip, bake.fps, bake.frame_count, bake.loop)})
+            "name": self.names.get(clip_id, clip.name), "samplers": samplers, "channels": channels,
+            "extras": extras})
 
     def _point_channels(self, samplers: list[dict[str, Any]], channels: list[dict[str, Any]],
                         input_acc: int, world: np.ndarray, points: np.ndarray,
@@ -158,20 +178,15 @@ class AnimationWriter:
                                     report=self.report)
         keep = strictly_increasing_times(bake.times, self.report, clip.name)
         times = float32_times(np.asarray(bake.times, np.float64)[keep])
-        frames = np.asarray(bake.frames, np.int64)[keep]
-        interpolation = "LINEAR" if self.options.vertex_anim == "linear" else "STEP"
+        # Per-key clips blend from frame to frame (their bake has δ-jumps for steps).
+        interpolation = ("LINEAR" if self.options.vertex_anim == "linear" or bake.blend
+                         else "STEP")
         samplers: list[dict[str, Any]] = []
         channels: list[dict[str, Any]] = []
         input_acc = self.b.add_accessor(times, min_max=True)
         if mesh_node is not None and target_count:
-            weights = np.zeros((times.shape[0], target_count), np.float32)
-            weights[np.arange(times.shape[0]), plan.offset + np.clip(frames, 0, plan.count - 1)] = 1
-            if sparse_is_smaller(weights):
-                out = self.b.add_sparse_accessor(weights.reshape(-1))
-            else:
-                out = self.b.add_accessor(weights.reshape(-1))
-            samplers.append({"input": input_acc, "output": out, "interpolation": interpolation})
-            channels.append({"sampler": 0, "target": {"node": mesh_node, "path": "weights"}})
+            self._weights_channel(samplers, channels, plan, bake, mesh_node, target_count,
+                                  interpolation, input_acc=input_acc, keep=keep)
         if len(self.scene.points):
             world = scaled(np.asarray(bake.point_matrices)[keep], self.scale)
             self._point_channels(samplers, channels, input_acc, world,
@@ -184,5 +199,51 @@ class AnimationWriter:
         extras = self._extras(plan.clip_id, clip, bake.fps, bake.frame_count, bake.loop)
         extras["target_offset"] = plan.offset
         extras["target_count"] = plan.count
-        self.b.add("animations", {"name": clip.name, "samplers": samplers,
+        self.b.add("animations", {"name": self.names.get(plan.clip_id, clip.name),
+                                  "samplers": samplers,
                                   "channels": channels, "extras": extras})
+
+
+    def _weights_channel(self, samplers: list[dict[str, Any]], channels: list[dict[str, Any]],
+                         plan: MorphPlan, bake: anim.FrameBake, mesh_node: int,
+                         target_count: int, interpolation: str, *,
+                         input_acc: int | None = None, keep: np.ndarray | None = None) -> None:
+        """One-hot weights over all targets: the plan's target of the frame shown at
+        each of the bake's times."""
+        if keep is None:
+            keep = strictly_increasing_times(bake.times, self.report, plan.clip.name)
+        if input_acc is None:
+            times = float32_times(np.asarray(bake.times, np.float64)[keep])
+            input_acc = self.b.add_accessor(times, min_max=True)
+        frames = np.asarray(bake.frames, np.int64)[keep]
+        weights = np.zeros((frames.shape[0], target_count), np.float32)
+        weights[np.arange(frames.shape[0]), plan.offset + np.clip(frames, 0, plan.count - 1)] = 1
+        if sparse_is_smaller(weights):
+            out = self.b.add_sparse_accessor(weights.reshape(-1))
+        else:
+            out = self.b.add_accessor(weights.reshape(-1))
+        samplers.append({"input": input_acc, "output": out, "interpolation": interpolation})
+        channels.append({"sampler": len(samplers) - 1,
+                         "target": {"node": mesh_node, "path": "weights"}})
+
+
+def animation_names(clips: list[tuple[str, Clip]]) -> dict[str, str]:
+    """Clip id → animation name, unique within one file, since players look clips up by
+    name. In scene order (skeletal clips first) a clip keeps its name unless an
+    earlier one has it; then it gets ``_frame`` (a frame clip) or ``_2``, ``_3``… until
+    the name is no clip's. The original name stays in the animation's ``extras.name``."""
+    taken = {clip.name for _, clip in clips}
+    used: set[str] = set()
+    out: dict[str, str] = {}
+    for cid, clip in clips:
+        name = clip.name
+        if name in used:
+            stem = f"{name}_frame" if clip.kind == "frame" else name
+            candidate, k = stem, 1
+            while candidate in used or candidate in taken:  # never another clip's name
+                k += 1
+                candidate = f"{stem}_{k}"
+            name = candidate
+        used.add(name)
+        out[cid] = name
+    return out

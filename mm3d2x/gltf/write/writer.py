@@ -2,10 +2,11 @@
 
 from __future__ import annotations
 
-import io
 import json
 import struct
 import urllib.parse
+from collections.abc import Iterator
+from itertools import chain
 from pathlib import Path
 from typing import Any, BinaryIO
 
@@ -17,7 +18,7 @@ from ...naming import gltf_safe_name, unique_names
 from ...options import Options
 from ...report import OutputError, Report
 from ...scene import FrameClip, Scene, SkeletalClip
-from .animation import AnimationWriter, MorphPlan
+from .animation import AnimationWriter, MorphPlan, animation_names
 from .buffer import GltfBuilder
 from .dropped import report_dropped
 from .materials import MaterialWriter
@@ -72,12 +73,6 @@ class Document:
         for piece in self.chunks:
             out.write(piece)
 
-    def glb_bytes(self) -> bytes:
-        """The GLB container as bytes."""
-        buf = io.BytesIO()
-        self.write_glb(buf)
-        return buf.getvalue()
-
 
 def build_document(scene: Scene, options: Options, report: Report, *, embed: bool,
                    bin_name: str | None = None, texture_folder: str = "") -> Document:
@@ -126,10 +121,12 @@ def build_document(scene: Scene, options: Options, report: Report, *, embed: boo
     if target_count > MORPH_TARGET_COMFORT:
         report.warn("morph-targets-many",
                     f"{target_count} morph targets (one per frame); many viewers handle "
-                    f"at most {MORPH_TARGET_COMFORT}")
+                    f"at most {MORPH_TARGET_COMFORT}: choose clips with --clips SEL,... or "
+                    "leave frame clips out with --vertex-anim none")
 
     storage = vertex_storage(options.quantize, options.compress,
-                             [welded.positions] + _frame_positions(plans, welded, scale))
+                             lambda: chain([welded.positions],
+                                           _frame_positions(plans, welded, scale)))
     if mesh_node is not None:
         mesh = mesh_json(b, scene, welded, material_index, default_index, plans, options,
                          skin_slots=layout if skinned else None, storage=storage)
@@ -148,11 +145,13 @@ def build_document(scene: Scene, options: Options, report: Report, *, embed: boo
             nodes[mesh_node]["skin"] = b.add("skins", skin)
 
     writer = AnimationWriter(b, scene, layout, options, report)
+    writer.names = animation_names(selected)
     animated_points = np.flatnonzero(point_influenced(scene) & (layout.point_parent_joint < 0))
     plan_of = {p.clip_id: p for p in plans}
     for cid, clip in selected:
         if isinstance(clip, SkeletalClip):
-            writer.skeletal(cid, clip, animated_points if scene.joints else np.zeros(0, int))
+            writer.skeletal(cid, clip, animated_points if scene.joints else np.zeros(0, int),
+                            plan_of.get(cid), mesh_node, target_count)
         elif cid in plan_of:
             writer.frame(plan_of[cid], mesh_node, target_count)
 
@@ -166,13 +165,20 @@ def build_document(scene: Scene, options: Options, report: Report, *, embed: boo
         if not embed:
             buffer["uri"] = urllib.parse.quote(bin_name or "buffer.bin")
         tree["buffers"] = [buffer]
+    if options.compress == "meshopt" and b.length:
+        from ..meshopt import compress_document
+
+        chunks, length = compress_document(tree, b"".join(b.chunks()))
+        return Document(tree, chunks, length, mats.files.files)
     return Document(tree, b.chunks(), b.length, mats.files.files)
 
 
-def _frame_positions(plans: list[MorphPlan], welded: Any, scale: float) -> list[np.ndarray]:
-    """Every exported frame's positions of the glTF vertices, scaled."""
-    return [np.asarray(p.clip.positions[:p.count], np.float64)[:, welded.source_vertex] * scale
-            for p in plans]
+def _frame_positions(plans: list[MorphPlan], welded: Any, scale: float
+                     ) -> Iterator[np.ndarray]:
+    """Every exported frame's positions of the glTF vertices, scaled, one at a time."""
+    for p in plans:
+        for f in range(p.count):
+            yield np.asarray(p.clip.positions[f], np.float64)[welded.source_vertex] * scale
 
 
 def _vertex_weights(scene: Scene) -> np.ndarray | None:
@@ -217,6 +223,8 @@ def _morph_plans(scene: Scene, selected: list[tuple[str, Any]], options: Options
     plans: list[MorphPlan] = []
     offset = 0
     for cid, clip in selected:
+        if isinstance(clip, SkeletalClip) and clip.morph is not None:
+            clip = clip.morph  # its vertex frames: morph targets of the same animation
         if not isinstance(clip, FrameClip):
             continue
         if options.vertex_anim == "none":
@@ -234,16 +242,6 @@ def _morph_plans(scene: Scene, selected: list[tuple[str, Any]], options: Options
         plans.append(MorphPlan(cid, clip, offset, frames))
         offset += frames
     return plans
-
-
-
-
-
-
-
-
-
-
 
 
 def _assemble(b: GltfBuilder, scene: Scene, root_nodes: list[int]) -> dict[str, Any]:

@@ -33,8 +33,8 @@ from pxr import Sdf, Usd, UsdGeom, UsdSkel, Vt
 from ... import anim
 from ...options import Options
 from ...report import Report
-from ...scene import FrameClip, Scene, SkeletalClip
-from .mesh import extent_of
+from ...scene import FrameClip, Playback, Scene, SkeletalClip
+from .mesh import MeshNormals, extent_of
 from .names import prim_names
 from .points import scaled_translations, to_gf_matrix
 from .skel import Rig
@@ -53,10 +53,9 @@ class Targets:
     mesh: UsdGeom.Mesh | None
     point_ops: list[UsdGeom.XformOp]
     rest_points: np.ndarray  # (V, 3) scaled
-    rest_normals: np.ndarray  # (T·3, 3)
     rest_point_matrices: np.ndarray  # (P, 4, 4) column-vector, scaled
-    #: Whether the mesh carries normals (frame clips then sample them too).
-    with_normals: bool = True
+    #: The mesh's normals (frame clips sample them too); None: the mesh has none.
+    normals: MeshNormals | None = None
 
 
 def _hold_offset(timeline: Timeline, p: ClipPlacement) -> float:
@@ -78,33 +77,42 @@ class SkeletalSamples:
         self.rest_t = local[:, :3, 3] * scale
         self.rest_q = (anim.euler_to_quat(np.array([scene.joints[j].rotation for j in joints]))
                        if len(joints) else np.zeros((0, 4)))
-        self.samples: dict[float, tuple[np.ndarray, np.ndarray]] = {}
+        self.rest_s = (np.array([scene.joints[j].scale for j in joints], np.float64)
+                       .reshape(-1, 3))
+        self.scaled = bool((self.rest_s != 1.0).any())
+        self.samples: dict[float, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
 
     def add_rest(self, code: float) -> None:
-        self.samples.setdefault(code, (self.rest_t, self.rest_q))
+        self.samples.setdefault(code, (self.rest_t, self.rest_q, self.rest_s))
 
     def add_bake(self, bake: anim.SkeletalBake, codes: np.ndarray, keep: np.ndarray) -> None:
         column = {int(j): c for c, j in enumerate(np.asarray(bake.joints).tolist())}
         pick = np.array([column.get(int(j), -1) for j in self.joints], np.int64)
+        self.scaled |= bake.scales is not None
         for i in np.nonzero(keep)[0]:
             t = np.array(self.rest_t, copy=True)
             q = np.array(self.rest_q, copy=True)
+            s = np.array(self.rest_s, copy=True)
             have = pick >= 0
             t[have] = bake.translations[i][pick[have]] * self.scale
             q[have] = bake.rotations[i][pick[have]]
-            self.samples[float(codes[i])] = (t, q)
+            if bake.scales is not None:
+                s[have] = bake.scales[i][pick[have]]
+            self.samples[float(codes[i])] = (t, q, s)
 
     def author(self, animation: UsdSkel.Animation) -> None:
         tr = animation.CreateTranslationsAttr()
         ro = animation.CreateRotationsAttr()
-        animation.CreateScalesAttr().Set(
-            Vt.Vec3hArray.FromNumpy(np.ones((len(self.joints), 3), np.float16)))
+        sc = animation.CreateScalesAttr()
+        sc.Set(Vt.Vec3hArray.FromNumpy(self.rest_s.astype(np.float16)))
         tr.Set(Vt.Vec3fArray.FromNumpy(self.rest_t.astype(np.float32)))
         ro.Set(Vt.QuatfArray.FromNumpy(self.rest_q.astype(np.float32)))
         for code in sorted(self.samples):
-            t, q = self.samples[code]
+            t, q, s = self.samples[code]
             tr.Set(Vt.Vec3fArray.FromNumpy(np.ascontiguousarray(t, np.float32)), code)
             ro.Set(Vt.QuatfArray.FromNumpy(np.ascontiguousarray(q, np.float32)), code)
+            if self.scaled:  # half floats: scale keys of joint scale are sampled as is
+                sc.Set(Vt.Vec3hArray.FromNumpy(np.ascontiguousarray(s, np.float16)), code)
 
 
 def rest_runs(placements: list[ClipPlacement], at_rest) -> list[tuple[float, float]]:  # type: ignore[no-untyped-def]
@@ -145,9 +153,8 @@ def author_clips(
     holds the rest pose. Returns the SkelAnimation defined, if any."""
     if rest_mesh_defaults and targets.mesh is not None:
         targets.mesh.GetPointsAttr().Set(Vt.Vec3fArray.FromNumpy(targets.rest_points.astype(np.float32)))
-        if targets.with_normals:
-            targets.mesh.GetNormalsAttr().Set(
-                Vt.Vec3fArray.FromNumpy(targets.rest_normals.astype(np.float32)))
+        if targets.normals is not None:
+            targets.normals.set_rest()
         targets.mesh.GetExtentAttr().Set(extent_of(targets.rest_points))
     if rest_point_defaults:
         for pi, op in enumerate(targets.point_ops):
@@ -170,7 +177,9 @@ def author_clips(
         bake = anim.bake_skeletal(scene, clip, legacy_loop=options.legacy_loop, report=report)
         times = np.asarray(bake.times, np.float64)
         codes = p.start + times * tcps
-        keep = np.ones(len(times), bool) if options.usd_step_hold else _on_frame(times, p.fps, bake.duration)
+        keep = (np.ones(len(times), bool)
+                if options.usd_step_hold or clip.playback is Playback.PER_KEY
+                else _on_frame(times, p.fps, bake.duration))
         if skel_samples is not None:
             skel_samples.add_bake(bake, codes, keep)
         if targets.point_ops:
@@ -195,7 +204,8 @@ def author_clips(
             mesh_samples[code] = (slot, int(shown[i]))
             if frame_mats is not None:
                 point_samples[code] = frame_mats[i]
-            if options.usd_step_hold and i + 1 < len(codes):
+            # Per-key clips blend from frame to frame (their bake makes the steps).
+            if options.usd_step_hold and not frame_bake.blend and i + 1 < len(codes):
                 mesh_samples[codes[i + 1] - hold] = (slot, int(shown[i]))
                 if frame_mats is not None:
                     point_samples[codes[i + 1] - hold] = frame_mats[i]
@@ -246,19 +256,17 @@ def _author_mesh_samples(
     mesh = targets.mesh
     assert mesh is not None
     points_attr = mesh.GetPointsAttr()
-    normals_attr = mesh.GetNormalsAttr() if targets.with_normals else None
+    normals = targets.normals
     extent_attr = mesh.GetExtentAttr()
     rest_points = Vt.Vec3fArray.FromNumpy(targets.rest_points.astype(np.float32))
-    rest_normals = Vt.Vec3fArray.FromNumpy(targets.rest_normals.astype(np.float32))
     rest_extent = extent_of(targets.rest_points)
-    cache: dict[tuple[int, int], tuple[Vt.Vec3fArray, Vt.Vec3fArray | None, Vt.Vec3fArray]] = {}
-    corners = scene.triangles.reshape(-1)
+    cache: dict[tuple[int, int], tuple[Vt.Vec3fArray, np.ndarray | None, Vt.Vec3fArray]] = {}
     for code in sorted(samples):
         key = samples[code]
         if key[0] < 0:
             points_attr.Set(rest_points, code)
-            if normals_attr is not None:
-                normals_attr.Set(rest_normals, code)
+            if normals is not None:
+                normals.set_rest(code)
             extent_attr.Set(rest_extent, code)
             continue
         if key not in cache:
@@ -266,16 +274,16 @@ def _author_mesh_samples(
             assert isinstance(clip, FrameClip)
             pos = np.asarray(clip.positions[key[1]], np.float64) * scale
             nrm_value = None
-            if normals_attr is not None:
-                vn = np.asarray(anim.frame_vertex_normals(scene, clip, key[1]), np.float64)
-                nrm_value = Vt.Vec3fArray.FromNumpy(vn[corners].astype(np.float32))
+            if normals is not None:
+                nrm_value = np.asarray(anim.frame_vertex_normals(scene, clip, key[1]),
+                                       np.float64)
             cache.clear()  # one frame at a time bounds memory; samples come in order
             cache[key] = (Vt.Vec3fArray.FromNumpy(pos.astype(np.float32)), nrm_value,
                           extent_of(pos))
         pts, nrm, ext = cache[key]
         points_attr.Set(pts, code)
-        if normals_attr is not None and nrm is not None:
-            normals_attr.Set(nrm, code)
+        if normals is not None and nrm is not None:
+            normals.set_frame(nrm, code)
         extent_attr.Set(ext, code)
 
 
@@ -291,8 +299,7 @@ def _author_per_prim(stage: Usd.Stage, scene: Scene, timeline: Timeline, targets
     if skeleton is None or rig is None or not skeletal:
         return
     names = prim_names([p.clip.name or p.clip_id for p in skeletal])
-    skeleton_only = Targets(None, [], targets.rest_points, targets.rest_normals,
-                            targets.rest_point_matrices, with_normals=False)
+    skeleton_only = Targets(None, [], targets.rest_points, targets.rest_point_matrices)
     first = None
     for p, name in zip(skeletal, names, strict=True):
         others = tuple(c for q in timeline.placements if q is not p for c in (q.start, q.end))
@@ -346,10 +353,10 @@ def author_timeline(
     moves_mesh = targets.mesh is not None and any(p.clip.kind == "frame" for p in timeline.placements)
     if moves_mesh:
         assert targets.mesh is not None
-        for attr in (targets.mesh.GetPointsAttr(), targets.mesh.GetNormalsAttr(),
-                     targets.mesh.GetExtentAttr()):
-            if attr:
-                attr.ClearDefault()
+        for attr in (targets.mesh.GetPointsAttr(), targets.mesh.GetExtentAttr()):
+            attr.ClearDefault()
+        if targets.normals is not None:
+            targets.normals.clear_default()
     for op in targets.point_ops:
         op.GetAttr().ClearDefault()
     vset = owner.GetVariantSets().AddVariantSet(VARIANT_SET)
