@@ -9,7 +9,7 @@ import sys
 from pathlib import Path
 
 import pytest
-from conftest import ROOT, TEST_DATA
+from conftest import ROOT
 
 import mm3d2x
 from mm3d2x.cli import main
@@ -33,7 +33,7 @@ def test_fixed_campaign_finds_nothing() -> None:
         assert counts["ok"] > 0 and counts["error"] > 0, (fmt, counts)  # the mutations bite
 
 
-REGRESSIONS = sorted((TEST_DATA / "fuzz").glob("*.bin"))
+REGRESSIONS = sorted((ROOT / "tests" / "data" / "fuzz").glob("*.bin"))
 
 
 @pytest.mark.parametrize("path", REGRESSIONS, ids=[p.name for p in REGRESSIONS])
