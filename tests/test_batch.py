@@ -24,6 +24,7 @@ from batch_models import (
 )
 
 import mm3d2x
+from mm3d2x.limits import Limits
 from mm3d2x.batch import BatchInterrupted, InlineExecutor, InputReport, convert_many
 from mm3d2x.batch.manifest import MANIFEST_NAME
 from mm3d2x.cli import main
@@ -57,7 +58,9 @@ def first_run(library: Path, tmp_path_factory: pytest.TempPathFactory) -> tuple[
     out = tmp_path_factory.mktemp("out") / "converted"
     report = out.parent / "batch.json"
     code = main(["batch", str(library), "-o", str(out), "--to", FORMATS, "-j", "2",
-                 "--timeout", "3", "--max-memory", "800M", "--report", str(report), "-q"])
+                 "--timeout", "3", "--max-memory", "800M", "--report", str(report), "-q",
+                 # past the default pixel limit, so that the bomb reaches the memory cap
+                 "--max-image-pixels", "400000000"])
     return code, out, json.loads(report.read_text())
 
 
@@ -175,7 +178,8 @@ def test_same_inputs_give_identical_bytes(first_run: tuple[int, Path, dict], lib
     _code, out, _doc = first_run
     good = [p for p in library.rglob("*.mm3d") if p.parent.name not in ("broken", "costly")]
     again = tmp_path / "again"
-    report = convert_many([library], again, FORMATS, jobs=1, timeout=3, max_memory=800 << 20)
+    report = convert_many([library], again, FORMATS, jobs=1, timeout=3, max_memory=800 << 20,
+                          limits=Limits(max_image_pixels=400_000_000))  # as the first run
     assert len(report.converted) == len(good)
     first, second = tree(out), tree(again)
     assert first.keys() == second.keys()
@@ -203,7 +207,6 @@ def two_models_sharing_a_texture_name(root: Path) -> tuple[Path, Path]:
         textured_file(root / "blue" / "b.mm3d", blue, "b")
 
 
-@pytest.mark.xfail(strict=True, reason="needs side files named from their output")
 @pytest.mark.slow
 def test_models_sharing_texture_names_keep_their_own_pixels(tmp_path: Path) -> None:
     from PIL import Image
