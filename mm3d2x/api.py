@@ -1,52 +1,21 @@
-"""The library entry points: read, write and convert, dispatching on file extensions.
-
-Each backend package (``mm3d2x.mm3d``, ``mm3d2x.gltf``, ``mm3d2x.usd``) provides
-``read_scene(source, *, options, report, base_dir)`` and
-``write_scene(scene, path, *, options, report)``; this module only picks one.
-"""
+"""The library entry points: read, write and convert, with the CLI's options as flat
+keywords (or one :class:`~mm3d2x.options.Options`). They are thin over the conversion
+layer (:mod:`mm3d2x.convert`), which picks the backend by file extension and applies
+every conversion policy once."""
 
 from __future__ import annotations
 
-import importlib
 import os
 from pathlib import Path
-from typing import Any, Protocol
+from typing import Any
 
+from .convert import BACKENDS, backend_for, pipeline, report_ineffective_options
+from .convert.pipeline import Source, format_extension
 from .options import Options
-from .report import MM3DError, Report, UsageError
+from .report import InputError, OutputError, Report, UsageError
 from .scene import Scene
 
-#: Extension → backend module (relative to this package).
-BACKENDS: dict[str, str] = {
-    ".mm3d": ".mm3d",
-    ".glb": ".gltf",
-    ".gltf": ".gltf",
-    ".usd": ".usd",
-    ".usda": ".usd",
-    ".usdc": ".usd",
-    ".usdz": ".usd",
-}
-
-Source = str | os.PathLike[str] | bytes
-
-
-class Backend(Protocol):
-    def read_scene(
-        self, source: Path | bytes, *, options: Options, report: Report, base_dir: Path | None
-    ) -> Scene: ...
-
-    def write_scene(self, scene: Scene, path: Path, *, options: Options, report: Report) -> None: ...
-
-
-def backend_for(path: str | os.PathLike[str], *, role: str = "input") -> Backend:
-    """The backend module handling a file name's extension."""
-    ext = Path(path).suffix.lower()
-    module = BACKENDS.get(ext)
-    if module is None:
-        known = ", ".join(sorted(BACKENDS))
-        raise UsageError(f"unsupported {role} extension {ext or '(none)'!r} (known: {known})",
-                         file=str(path))
-    return importlib.import_module(module, __package__)  # type: ignore[return-value]
+__all__ = ["BACKENDS", "backend_for", "convert", "read", "write"]
 
 
 def _options(options: Options | None, kwargs: dict[str, Any]) -> Options:
@@ -66,30 +35,22 @@ def read(
     options: Options | None = None,
     **kwargs: Any,
 ) -> tuple[Scene, Report]:
-    """Read a model into a :class:`~mm3d2x.scene.Scene`.
+    """Read a model into a :class:`~mm3d2x.scene.Scene`, as the file holds it.
 
     ``source`` is a path, or the file's bytes (then ``format`` names the format by
     extension, MM3D by default, and ``base_dir`` is where textures are looked up).
-    Returns the scene and the :class:`~mm3d2x.report.Report` of what was noticed.
-    Raises :class:`~mm3d2x.report.MM3DError` on bad input.
+    Only read options (``texture_dir``, ``fps``) apply; others given here are named in
+    a warning (they apply when writing). Returns the scene and the
+    :class:`~mm3d2x.report.Report` of what was noticed. Raises
+    :class:`~mm3d2x.report.MM3DError` on bad input.
     """
     opts = _options(options, kwargs)
-    if isinstance(source, (bytes, bytearray, memoryview)):
-        report = Report(file="<bytes>")
-        backend = backend_for("x" + format if format.startswith(".") else "x." + format)
-        data: Path | bytes = bytes(source)
-        base = Path(base_dir) if base_dir is not None else None
-    else:
-        path = Path(source)
-        report = Report(file=str(path))
-        backend = backend_for(path)
-        data = path
-        base = Path(base_dir) if base_dir is not None else path.parent
-    try:
-        scene = backend.read_scene(data, options=opts, report=report, base_dir=base)
-    except MM3DError as exc:
-        exc.with_file(report.file or "")
-        raise
+    is_bytes = isinstance(source, (bytes, bytearray, memoryview))
+    report = Report(file="<bytes>" if is_bytes else str(Path(source)))  # type: ignore[arg-type]
+    ext = format_extension(format) if is_bytes else Path(source).suffix  # type: ignore[arg-type]
+    report_ineffective_options(opts, report, inputs=[ext])
+    scene = pipeline.read_scene(source, options=opts.for_reading(), report=report,
+                                format=format, base_dir=base_dir)
     return scene, report
 
 
@@ -100,22 +61,15 @@ def write(
     options: Options | None = None,
     **kwargs: Any,
 ) -> Report:
-    """Write a scene; the format follows the extension of ``path``. The output appears
-    completely or not at all."""
+    """Write a scene; the format follows the extension of ``path``. Scene options
+    (``scale``, ``clips``) are applied to a copy first; the output appears completely
+    or not at all. An option with no effect on this output is named in a warning."""
     opts = _options(options, kwargs)
     target = Path(path)
+    backend_for(target, role="output")
     report = Report(file=str(target))
-    backend = backend_for(target, role="output")
-    if opts.clips is not None:
-        try:
-            scene.select_clips(opts.clips)
-        except KeyError as exc:
-            raise UsageError(f"{exc.args[0]} (see 'mm3d2x info' for the clip list)") from exc
-    from .anim import report_loop_mode
-
-    report_loop_mode(scene, report, legacy_loop=opts.legacy_loop,
-                     keeps_loop_bits=Path(target).suffix.lower() == ".mm3d")
-    backend.write_scene(scene, target, options=opts, report=report)
+    report_ineffective_options(opts, report, outputs=[target])
+    pipeline.write_scene(scene, target, options=opts, report=report)
     return report
 
 
@@ -130,7 +84,24 @@ def convert(
     case, e.g. ``convert("a.mm3d", "a.glb", scale=0.01, clips=["walk"])``."""
     opts = _options(options, kwargs)
     backend_for(dst, role="output")  # fail on a bad output name before reading
-    scene, report = read(src, options=opts)
-    out = write(scene, dst, options=opts)
-    report.extend(out)
+    report = Report(file=str(Path(src)))
+    convert_into(src, dst, options=opts, report=report)
     return report
+
+
+def convert_into(src: str | os.PathLike[str], dst: str | os.PathLike[str], *,
+                 options: Options, report: Report) -> None:
+    """:func:`convert`, filling ``report`` as it goes (so that what was noticed before
+    an error is still there when it is raised)."""
+    report_ineffective_options(options, report, inputs=[Path(src)], outputs=[Path(dst)])
+    try:
+        scene = pipeline.read_scene(src, options=options.for_reading(), report=report)
+    except OSError as exc:
+        raise InputError(f"cannot read: {exc.strerror or exc}", file=str(src)) from exc
+    out = Report(file=str(Path(dst)))
+    try:
+        pipeline.write_scene(scene, dst, options=options, report=out)
+    except OSError as exc:
+        raise OutputError(f"cannot write: {exc.strerror or exc}", file=str(dst)) from exc
+    finally:
+        report.extend(out)

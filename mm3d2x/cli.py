@@ -9,13 +9,14 @@ import argparse
 import json
 import sys
 from collections.abc import Sequence
+from dataclasses import fields
 from pathlib import Path
 
 from . import __version__
-from .api import BACKENDS, read, write
+from .api import BACKENDS, backend_for, convert_into, read
 from .atomic import staged_output
 from .options import Options
-from .report import MM3DError, OutputError, Report, UsageError
+from .report import MM3DError, Report, UsageError
 
 EXIT_OK, EXIT_INPUT, EXIT_USAGE, EXIT_OUTPUT = 0, 1, 2, 3
 
@@ -127,33 +128,12 @@ def _run_convert(argv: Sequence[str]) -> int:
     report = Report(file=args.input)
     error: MM3DError | None = None
     try:
-        options = Options.from_kwargs(
-            scale=args.scale,
-            normals=args.normals,
-            morph_normals=args.morph_normals,
-            vertex_anim=args.vertex_anim,
-            clips=args.clips,
-            texture_dir=args.texture_dir,
-            legacy_loop=args.legacy_loop,
-            fps=args.fps,
-            usd_clips=args.usd_clips,
-            meters_per_unit=args.meters_per_unit,
-            usd_step_hold=args.usd_step_hold,
-            arkit=args.arkit,
-        )
-        from .api import backend_for
-
+        options = Options.from_kwargs(**{f.name: getattr(args, f.name) for f in fields(Options)
+                                          if hasattr(args, f.name)})
         backend_for(args.output, role="output")
         if Path(args.input).resolve() == Path(args.output).resolve():
             raise UsageError("input and output are the same file", file=args.output)
-        try:
-            scene, report = read(args.input, options=options)
-        except OSError as exc:
-            raise MM3DError(f"cannot read: {exc.strerror or exc}", file=args.input) from exc
-        try:
-            report.extend(write(scene, args.output, options=options))
-        except OSError as exc:
-            raise OutputError(f"cannot write: {exc.strerror or exc}", file=args.output) from exc
+        convert_into(args.input, args.output, options=options, report=report)
     except MM3DError as exc:
         error = exc
     _print_report(report, quiet=args.quiet, verbose=args.verbose)

@@ -666,7 +666,7 @@ def test_non_finite_numbers_are_written_as_zero(box: Scene, tmp_path: Path) -> N
     box.skeletal_clips[0].keys[1].rotation.values[1, 2] = np.nan
     box.materials[0].diffuse = np.array([np.nan, 0.5, 2.0, 1.0])
     tree, report = _write(box, tmp_path / "nan.glb")
-    assert report.has("gltf.non_finite")
+    assert report.has("scene-non-finite")
     assert np.isnan(box.positions[0]).all()  # the caller's scene is left alone
     assert tree["materials"][0]["pbrMetallicRoughness"]["baseColorFactor"] == [0, 0.5, 1, 1]
     assert_valid(tmp_path / "nan.glb")

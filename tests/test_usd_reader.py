@@ -159,14 +159,19 @@ def test_zup_ngon_transform_and_drops(tmp_path: Path) -> None:
     assert not scene.joints and not scene.skeletal_clips
 
 
-def test_scale_option_applies_on_read() -> None:
+def test_reading_never_scales_and_converting_scales_once(tmp_path: Path) -> None:
     a, _ = read(foreign("handmade_skinned_quad.usda"))
-    b, _ = read(foreign("handmade_skinned_quad.usda"), scale=2.0)
-    assert np.allclose(b.positions, 2 * a.positions)
-    assert np.allclose(b.joints[1].translation, 2 * a.joints[1].translation)
-    posed_a = anim.vertex_positions(a, a.skeletal_clips[0], 0.5)
-    posed_b = anim.vertex_positions(b, b.skeletal_clips[0], 0.5)
-    assert np.allclose(posed_b, 2 * posed_a)
+    unscaled, report = mm3d2x.read(foreign("handmade_skinned_quad.usda"), scale=2.0)
+    assert np.array_equal(unscaled.positions, a.positions)
+    assert any(e.code == "option-no-effect" and "scale" in e.message for e in report)
+    for out in ("b.usda", "b.glb", "b.mm3d"):
+        mm3d2x.convert(foreign("handmade_skinned_quad.usda"), tmp_path / out, scale=2.0)
+        b, _ = mm3d2x.read(tmp_path / out)
+        assert np.allclose(b.positions, 2 * a.positions, atol=1e-6)
+        assert np.allclose(b.joints[1].translation, 2 * a.joints[1].translation, atol=1e-6)
+        posed_a = anim.vertex_positions(a, a.skeletal_clips[0], 0.5)
+        posed_b = anim.vertex_positions(b, b.skeletal_clips[0], 0.5)
+        assert np.allclose(posed_b, 2 * posed_a, atol=1e-6)
 
 
 def test_resample_rate_follows_fps_option() -> None:

@@ -13,7 +13,6 @@ from strategies import scenes
 
 import mm3d2x
 from mm3d2x import anim
-from mm3d2x.options import Options
 from mm3d2x.report import Report
 from mm3d2x.scene import (
     FrameClip,
@@ -31,7 +30,6 @@ from mm3d2x.scene import (
     SourceInfo,
     Texture,
 )
-from mm3d2x.usd import write_scene
 
 # -- synthetic scenes (shared with the other USD tests) --------------------------------
 
@@ -129,9 +127,9 @@ def static_scene() -> Scene:
 
 
 def write(scene: Scene, path: Path, **options: object) -> tuple[Usd.Stage, Report]:
-    """Write ``scene`` with the given options and open the result."""
-    report = Report()
-    write_scene(scene, path, options=Options.from_kwargs(**options), report=report)
+    """Write ``scene`` through the library (scene options applied by the conversion
+    layer) and open the result."""
+    report = mm3d2x.write(scene, path, **options)
     return Usd.Stage.Open(str(path)), report
 
 
@@ -248,8 +246,10 @@ def test_fractional_fps_uses_1000_time_codes(tmp_path: Path) -> None:
 def test_clip_selection_writes_only_chosen(tmp_path: Path) -> None:
     stage, _ = write(rigged_scene(tmp_path), tmp_path / "m.usda", clips=["wave", "frame:bounce"])
     table = stage.GetRootLayer().customLayerData["mm3d2x"]["clips"]
-    assert sorted(table) == ["frame_0", "skeletal_1"]
-    assert table["skeletal_1"]["startTimeCode"] == 0
+    # The written file holds only the chosen clips, numbered as it holds them.
+    assert sorted(table) == ["frame_0", "skeletal_0"]
+    assert [table[c]["name"] for c in ("skeletal_0", "frame_0")] == ["wave", "bounce"]
+    assert table["skeletal_0"]["startTimeCode"] == 0
 
 
 def test_skeleton_joints_bind_and_rest(tmp_path: Path) -> None:

@@ -4,13 +4,13 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from ..options import Options
+from ..options import ReadOptions, WriteOptions
 from ..report import Report
 from ..scene import Scene
 
 
 def read_scene(
-    source: Path | bytes, *, options: Options, report: Report, base_dir: Path | None
+    source: Path | bytes, *, options: ReadOptions, report: Report, base_dir: Path | None
 ) -> Scene:
     """Read a .glb/.gltf file (path) or GLB bytes into a scene; what MM3D cannot hold
     is listed in ``report``."""
@@ -19,7 +19,7 @@ def read_scene(
     return read_gltf(source, options=options, report=report, base_dir=base_dir)
 
 
-def write_scene(scene: Scene, path: Path, *, options: Options, report: Report) -> None:
+def write_scene(scene: Scene, path: Path, *, options: WriteOptions, report: Report) -> None:
     """Write a scene as .glb (everything embedded) or .gltf with its .bin and image
     files beside it; all files appear together or not at all."""
     from .write.writer import write_scene as _write

@@ -9,7 +9,7 @@ from typing import Any
 import numpy as np
 
 from ... import anim
-from ...options import Options
+from ...options import ReadOptions
 from ...report import Report
 from ..write.skin import ROLE
 from .document import GltfFile
@@ -19,7 +19,7 @@ from .nodes import node_order, node_parents, rest_trs, trs_matrices, world_matri
 class ReaderBase:
     """The parsed asset and its rest node transforms."""
 
-    def __init__(self, doc: GltfFile, options: Options, report: Report) -> None:
+    def __init__(self, doc: GltfFile, options: ReadOptions, report: Report) -> None:
         self.doc = doc
         self.options = options
         self.report = report

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from ...options import Options
+from ...options import ReadOptions
 from ...report import MM3DError, Report
 from ...scene import Scene, SourceInfo
 from .clips import ClipsPart
@@ -15,7 +15,7 @@ from .materials import MaterialsPart
 __all__ = ["read_gltf"]
 
 
-def read_gltf(source: Path | bytes, *, options: Options, report: Report,
+def read_gltf(source: Path | bytes, *, options: ReadOptions, report: Report,
               base_dir: Path | None) -> Scene:
     """Parse a glTF asset and translate it into a scene."""
     doc = parse_gltf(source, base_dir)

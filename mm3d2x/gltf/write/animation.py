@@ -9,11 +9,11 @@ from typing import Any
 import numpy as np
 
 from ... import anim
-from ...options import Options
+from ...options import WriteOptions
 from ...report import Report
 from ...scene import FrameClip, Scene, SkeletalClip
 from .buffer import GltfBuilder, sparse_is_smaller
-from .skin import NodeLayout, rigid_inverse, scaled, unit_quats
+from .skin import NodeLayout, rigid_inverse, unit_quats
 
 #: Animation extras key holding the clip kind ("skeletal" / "frame").
 CLIP_KIND = "mm3d_clip"
@@ -57,14 +57,13 @@ def strictly_increasing_times(times: np.ndarray, report: Report, name: str) -> n
 class AnimationWriter:
     """Adds one glTF animation per exported clip."""
 
-    def __init__(self, b: GltfBuilder, scene: Scene, layout: NodeLayout, options: Options,
+    def __init__(self, b: GltfBuilder, scene: Scene, layout: NodeLayout, options: WriteOptions,
                  report: Report) -> None:
         self.b = b
         self.scene = scene
         self.layout = layout
         self.options = options
         self.report = report
-        self.scale = float(options.scale)
         self._attach = layout.point_parent_joint
 
     # -- helpers ----------------------------------------------------------------------
@@ -80,7 +79,7 @@ class AnimationWriter:
                              "target": {"node": node, "path": path}})
 
     def _point_local(self, world: np.ndarray) -> np.ndarray:
-        """(n, P, 4, 4) scaled model-space point transforms → node-local ones
+        """(n, P, 4, 4) model-space point transforms → node-local ones
         (attached points are relative to their joint's rest transform)."""
         out = world.copy()
         attached = np.flatnonzero(self._attach >= 0)
@@ -114,10 +113,10 @@ class AnimationWriter:
         input_acc = self.b.add_accessor(times, min_max=True)
         for k, j in enumerate(np.asarray(bake.joints, np.int64)):
             self._channels(samplers, channels, input_acc, self.layout.joint_nodes[j],
-                           bake.translations[keep, k] * self.scale, bake.rotations[keep, k],
+                           bake.translations[keep, k], bake.rotations[keep, k],
                            "LINEAR")
         if animated_points.size:
-            world = scaled(np.asarray(bake.point_matrices)[keep], self.scale)
+            world = np.asarray(bake.point_matrices)[keep]
             self._point_channels(samplers, channels, input_acc, world, animated_points,
                                  "LINEAR")
         if not channels and self.layout.joint_nodes:
@@ -125,7 +124,7 @@ class AnimationWriter:
             # at rest, since a glTF animation needs a channel.
             joint = self.scene.joints[0]
             n = times.shape[0]
-            rest_t = np.repeat(np.asarray(joint.translation, np.float64)[None] * self.scale, n, 0)
+            rest_t = np.repeat(np.asarray(joint.translation, np.float64)[None], n, 0)
             rest_q = np.repeat(anim.euler_to_quat(np.asarray(joint.rotation, np.float64))[None],
                                n, 0)
             self._channels(samplers, channels, input_acc, self.layout.joint_nodes[0], rest_t,
@@ -173,7 +172,7 @@ class AnimationWriter:
             samplers.append({"input": input_acc, "output": out, "interpolation": interpolation})
             channels.append({"sampler": 0, "target": {"node": mesh_node, "path": "weights"}})
         if len(self.scene.points):
-            world = scaled(np.asarray(bake.point_matrices)[keep], self.scale)
+            world = np.asarray(bake.point_matrices)[keep]
             self._point_channels(samplers, channels, input_acc, world,
                                  np.arange(len(self.scene.points)), interpolation)
         if not channels:

@@ -28,7 +28,7 @@ class Primitive:
 class WeldedMesh:
     """glTF vertex arrays (float32) with the scene vertex each one came from."""
 
-    positions: np.ndarray  # (N, 3) float32, scaled
+    positions: np.ndarray  # (N, 3) float32
     uvs: np.ndarray  # (N, 2) float32, V flipped
     normals: np.ndarray  # (N, 3) float32, unit length
     source_vertex: np.ndarray  # (N,) int64
@@ -43,18 +43,14 @@ def corner_normals(scene: Scene, mode: str) -> np.ndarray:
     return np.asarray(result.vn if mode == "vn" else result.final, dtype=np.float64)
 
 
-def weld_mesh(scene: Scene, normals: np.ndarray, scale: float, report: Report) -> WeldedMesh:
-    """De-index corners and weld equal (primitive, vertex, UV, normal) tuples."""
+def weld_mesh(scene: Scene, normals: np.ndarray, report: Report) -> WeldedMesh:
+    """De-index corners and weld equal (primitive, vertex, UV, normal) tuples (the
+    scene is checked: every index is in range)."""
     tris = np.asarray(scene.triangles, dtype=np.int64).reshape(-1, 3)
-    valid = np.all((tris >= 0) & (tris < scene.vertex_count), axis=1)
-    if not valid.all():
-        report.warn("gltf.bad_triangle",
-                    f"{int((~valid).sum())} triangle(s) with vertex indices out of range skipped")
     groups = scene.triangle_groups()
     # Primitive order: groups in scene order, then the ungrouped triangles.
     prim_rank = np.where(groups >= 0, groups, len(scene.groups))
-    kept = np.flatnonzero(valid)
-    order = kept[np.argsort(prim_rank[kept], kind="stable")]
+    order = np.argsort(prim_rank, kind="stable")
     ranks = prim_rank[order]
 
     vertex = tris[order].reshape(-1)
@@ -73,7 +69,7 @@ def weld_mesh(scene: Scene, normals: np.ndarray, scale: float, report: Report) -
     inverse = inverse.reshape(-1)
 
     source_vertex = vertex[first]
-    positions = (np.asarray(scene.positions, np.float64)[source_vertex] * scale).astype(np.float32)
+    positions = (np.asarray(scene.positions, np.float64)[source_vertex]).astype(np.float32)
     uvs, nrm = uv[first], normal[first]
     vert_rank = rank_c[first]
 
@@ -88,10 +84,6 @@ def weld_mesh(scene: Scene, normals: np.ndarray, scale: float, report: Report) -
         v0, v1 = int(vert_bounds[r]), int(vert_bounds[r + 1])
         group = r if r < len(scene.groups) else -1
         material = scene.groups[group].material if group >= 0 else None
-        if material is not None and not (0 <= material < len(scene.materials)):
-            report.warn("gltf.bad_material",
-                        f"group {scene.groups[group].name!r} names missing material {material}")
-            material = None
         prims.append(Primitive(group, material, v0, v1,
                                corner_index[t0:t1] - v0, order[t0:t1]))
     return WeldedMesh(positions, uvs, nrm, source_vertex, prims)

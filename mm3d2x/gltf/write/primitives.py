@@ -8,7 +8,7 @@ import numpy as np
 
 from ... import anim
 from ...naming import gltf_safe_name
-from ...options import Options
+from ...options import WriteOptions
 from ...scene import Scene
 from .animation import MorphPlan
 from .buffer import ARRAY_BUFFER, ELEMENT_ARRAY_BUFFER, GltfBuilder, smallest_index_dtype
@@ -34,7 +34,7 @@ def decode_vertex_ids(pairs: np.ndarray) -> np.ndarray:
 
 
 def mesh_json(b: GltfBuilder, scene: Scene, welded: WeldedMesh, material_index: list[int],
-              default_index: int | None, plans: list[MorphPlan], options: Options,
+              default_index: int | None, plans: list[MorphPlan], options: WriteOptions,
               skin_slots: NodeLayout | None) -> dict[str, Any]:
     """The glTF mesh: one primitive per welded primitive (POSITION with exact bounds,
     NORMAL, TEXCOORD_0, skin attributes, the vertex-id attribute, smallest index
@@ -77,14 +77,13 @@ def mesh_json(b: GltfBuilder, scene: Scene, welded: WeldedMesh, material_index: 
 
 
 def _add_targets(b: GltfBuilder, scene: Scene, welded: WeldedMesh, plans: list[MorphPlan],
-                 options: Options, primitives: list[dict[str, Any]]) -> None:
+                 options: WriteOptions, primitives: list[dict[str, Any]]) -> None:
     """POSITION (and NORMAL) deltas from the base, one frame at a time."""
-    scale = float(options.scale)
     base = welded.positions.astype(np.float64)
     base_normals = welded.normals.astype(np.float64)
     for plan in plans:
         for f in range(plan.count):
-            frame = np.asarray(plan.clip.positions[f], np.float64)[welded.source_vertex] * scale
+            frame = np.asarray(plan.clip.positions[f], np.float64)[welded.source_vertex]
             delta = (frame - base).astype(np.float32)
             ndelta = None
             if options.morph_normals:

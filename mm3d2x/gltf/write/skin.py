@@ -44,13 +44,6 @@ def rigid_inverse(m: np.ndarray) -> np.ndarray:
     return out
 
 
-def scaled(m: np.ndarray, scale: float) -> np.ndarray:
-    """Matrices with their translation multiplied by ``scale``."""
-    out = np.array(m, dtype=np.float64, copy=True)
-    out[..., :3, 3] *= scale
-    return out
-
-
 def unit_quats(q: np.ndarray) -> np.ndarray:
     """Quaternions normalised in float64, then stored as float32."""
     q = np.asarray(q, np.float64)
@@ -119,7 +112,7 @@ def point_influence_extras(scene: Scene, index: int) -> list[list[Any]]:
 
 
 def add_skeleton_nodes(nodes: list[dict[str, Any]], scene: Scene, names: list[str],
-                       parents: np.ndarray, with_rest_root: bool, scale: float,
+                       parents: np.ndarray, with_rest_root: bool,
                        report: Report) -> NodeLayout:
     """Append joint nodes (rest TRS), the rest root when asked, and link children."""
     layout = NodeLayout()
@@ -132,7 +125,7 @@ def add_skeleton_nodes(nodes: list[dict[str, Any]], scene: Scene, names: list[st
     for j in order:
         joint = scene.joints[j]
         node = {"name": names[j]}
-        node.update(trs_json(np.asarray(joint.translation, np.float64) * scale, quats[j]))
+        node.update(trs_json(np.asarray(joint.translation, np.float64), quats[j]))
         node["extras"] = {ROLE: "joint", "name": joint.name, "index": int(j)}
         nodes.append(node)
     layout.joint_nodes = [int(n) for n in node_of]
@@ -151,7 +144,7 @@ def add_skeleton_nodes(nodes: list[dict[str, Any]], scene: Scene, names: list[st
     else:
         layout.root_nodes = roots
         layout.skin_joint_count = len(scene.joints)
-    layout.rest_world = scaled(anim.rest_world_matrices(scene), scale)
+    layout.rest_world = anim.rest_world_matrices(scene)
     return layout
 
 

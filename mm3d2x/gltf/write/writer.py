@@ -14,7 +14,7 @@ import numpy as np
 from ... import anim
 from ...atomic import staged_output
 from ...naming import file_safe_name, gltf_safe_name, unique_names
-from ...options import Options
+from ...options import WriteOptions
 from ...report import OutputError, Report
 from ...scene import FrameClip, Scene, SkeletalClip
 from .animation import AnimationWriter, MorphPlan
@@ -23,7 +23,6 @@ from .dropped import report_dropped
 from .materials import MaterialWriter
 from .mesh import corner_normals, weld_mesh
 from .primitives import group_extras, mesh_json
-from .sanitize import finite_scene
 from .skin import (
     ROLE,
     NodeLayout,
@@ -34,7 +33,6 @@ from .skin import (
     point_influence_extras,
     point_influenced,
     rigid_inverse,
-    scaled,
     trs_json,
 )
 
@@ -78,13 +76,11 @@ class Document:
         return buf.getvalue()
 
 
-def build_document(scene: Scene, options: Options, report: Report, *, embed: bool,
+def build_document(scene: Scene, options: WriteOptions, report: Report, *, embed: bool,
                    bin_name: str | None = None) -> Document:
     """Translate a scene into a glTF document (see the module docs of the backend)."""
     b = GltfBuilder()
-    scene = finite_scene(scene, report)
-    scale = float(options.scale)
-    welded = weld_mesh(scene, corner_normals(scene, options.normals), scale, report)
+    welded = weld_mesh(scene, corner_normals(scene, options.normals), report)
 
     need_default = any(p.material is None for p in welded.primitives)
     mats = MaterialWriter(b, scene, embed=embed, report=report)
@@ -115,11 +111,11 @@ def build_document(scene: Scene, options: Options, report: Report, *, embed: boo
         root_nodes.append(mesh_node)
     layout = NodeLayout()
     if scene.joints:
-        layout = add_skeleton_nodes(nodes, scene, joint_names, parents, with_rest, scale, report)
+        layout = add_skeleton_nodes(nodes, scene, joint_names, parents, with_rest, report)
         root_nodes += layout.root_nodes
-    root_nodes += _add_points(nodes, scene, layout, point_names, scale)
+    root_nodes += _add_points(nodes, scene, layout, point_names)
 
-    selected = scene.select_clips(options.clips)
+    selected = list(scene.clips())
     plans = _morph_plans(scene, selected, options, report)
     target_count = sum(p.count for p in plans)
     if target_count > MORPH_TARGET_COMFORT:
@@ -170,14 +166,14 @@ def _vertex_weights(scene: Scene) -> np.ndarray | None:
 
 
 def _add_points(nodes: list[dict[str, Any]], scene: Scene, layout: NodeLayout,
-                names: list[str], scale: float) -> list[int]:
+                names: list[str]) -> list[int]:
     """Point nodes: children of their joint when attached to exactly one, else roots."""
     if not scene.points:
         layout.point_parent_joint = np.zeros(0, np.int64)
         return []
     attach = point_attachment(scene) if scene.joints else np.full(len(scene.points), -1)
     layout.point_parent_joint = attach
-    world = scaled(anim.rest_point_matrices(scene), scale)
+    world = anim.rest_point_matrices(scene)
     local = world.copy()
     on_joint = np.flatnonzero(attach >= 0)
     if on_joint.size:
@@ -199,7 +195,7 @@ def _add_points(nodes: list[dict[str, Any]], scene: Scene, layout: NodeLayout,
     return roots
 
 
-def _morph_plans(scene: Scene, selected: list[tuple[str, Any]], options: Options,
+def _morph_plans(scene: Scene, selected: list[tuple[str, Any]], options: WriteOptions,
                  report: Report) -> list[MorphPlan]:
     plans: list[MorphPlan] = []
     offset = 0
@@ -213,10 +209,6 @@ def _morph_plans(scene: Scene, selected: list[tuple[str, Any]], options: Options
         frames = min(int(clip.frame_count), int(clip.positions.shape[0]))
         if frames <= 0:
             report.info("gltf.empty_clip", f"frame clip {clip.name!r} has no frames; not written")
-            continue
-        if clip.positions.shape[1:] != (scene.vertex_count, 3):
-            report.warn("gltf.bad_frame_clip",
-                        f"frame clip {clip.name!r} does not hold every vertex; not written")
             continue
         plans.append(MorphPlan(cid, clip, offset, frames))
         offset += frames
@@ -257,7 +249,7 @@ def _assemble(b: GltfBuilder, scene: Scene, root_nodes: list[int]) -> dict[str, 
     return tree
 
 
-def write_scene(scene: Scene, path: Path, *, options: Options, report: Report) -> None:
+def write_scene(scene: Scene, path: Path, *, options: WriteOptions, report: Report) -> None:
     """Write ``path`` (.glb, or .gltf with its .bin and images beside it) atomically."""
     path = Path(path)
     embed = path.suffix.lower() == ".glb"

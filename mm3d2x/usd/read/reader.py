@@ -28,7 +28,7 @@ import numpy as np
 from pxr import Tf, Usd, UsdGeom, UsdShade, UsdSkel
 
 from ... import anim
-from ...options import Options
+from ...options import ReadOptions
 from ...report import FormatError, Report
 from ...scene import (
     FrameClip,
@@ -67,7 +67,7 @@ def _sniff_suffix(data: bytes) -> str:
     raise FormatError("not a USD file (no usda, usdc or usdz signature)", offset=0)
 
 
-def read_scene(source: Path | bytes, *, options: Options, report: Report,
+def read_scene(source: Path | bytes, *, options: ReadOptions, report: Report,
                base_dir: Path | None = None) -> Scene:
     """Read a USD file (path, or its bytes) into a scene."""
     if isinstance(source, (bytes, bytearray, memoryview)):
@@ -112,24 +112,23 @@ class _MeshRead:
     group_table: dict | None
 
 
-def _points_of(part: _MeshPart, time: Usd.TimeCode, scale: float) -> np.ndarray:
+def _points_of(part: _MeshPart, time: Usd.TimeCode) -> np.ndarray:
     attr = part.mesh.GetPointsAttr()
     value = attr.Get(time)
     if value is None and attr.GetNumTimeSamples():
         value = attr.Get(Usd.TimeCode.EarliestTime())
     pts = np.asarray(value if value is not None else [], np.float64).reshape(-1, 3)
     out = pts @ part.to_model[:3, :3].T + part.to_model[:3, 3]
-    return out * scale
+    return out
 
 
 class _StageReader:
-    def __init__(self, stage: Usd.Stage, path: Path, options: Options, report: Report,
+    def __init__(self, stage: Usd.Stage, path: Path, options: ReadOptions, report: Report,
                  base_dir: Path | None) -> None:
         self.stage = stage
         self.path = path
         self.options = options
         self.report = report
-        self.scale = float(options.scale)
         self.up_fix = _Z_UP_TO_Y_UP if UsdGeom.GetStageUpAxis(stage) == UsdGeom.Tokens.z else np.eye(4)
         if UsdGeom.GetStageUpAxis(stage) == UsdGeom.Tokens.z:
             report.info("usd-z-up", "stage is Z-up; turned to Y-up")
@@ -173,7 +172,7 @@ class _StageReader:
         """The whole scene (geometry, rig, materials, points, clips, metadata)."""
         cache, skeleton, skinned, _ = self._choose_skeleton()
         xcache = UsdGeom.XformCache(Usd.TimeCode.Default())
-        skel = (read_skeleton(cache, skeleton, self.up_fix, xcache, self.scale, self.report)
+        skel = (read_skeleton(cache, skeleton, self.up_fix, xcache, self.report)
                 if skeleton is not None else None)
         self._own_material_order()
         meshes = [m for m in (self._read_mesh(UsdGeom.Mesh(prim), skinned.get(str(prim.GetPath())),
@@ -226,7 +225,7 @@ class _StageReader:
             self.report.warn("usd-point-animation-dropped",
                              f"{prim.GetPath()}: time-sampled points dropped (first sample kept)")
         part = _MeshPart(mesh, to_model, 0, 0)
-        pts = _points_of(part, Usd.TimeCode.Default(), self.scale)
+        pts = _points_of(part, Usd.TimeCode.Default())
         part.count = len(pts)
         counts = np.asarray(mesh.GetFaceVertexCountsAttr().Get() or [], np.int64)
         indices = np.asarray(mesh.GetFaceVertexIndicesAttr().Get() or [], np.int64)
@@ -345,7 +344,6 @@ class _StageReader:
 
     def _prim_world(self, prim: Usd.Prim, xcache: UsdGeom.XformCache) -> np.ndarray:
         world, _ = rigid_part(self.up_fix @ gf_matrix(xcache.GetLocalToWorldTransform(prim)))
-        world[:3, 3] *= self.scale
         return world
 
     def _model_name(self) -> str:
@@ -396,7 +394,7 @@ class _StageReader:
                                                 model_joint_transforms(skel, codes))
                 scene.skeletal_clips.append(SkeletalClip(name, fps, count, loop, keys))
             else:
-                positions = np.stack([np.concatenate([_points_of(p, Usd.TimeCode(c), self.scale) for p in parts])
+                positions = np.stack([np.concatenate([_points_of(p, Usd.TimeCode(c)) for p in parts])
                                       if parts else np.zeros((0, 3)) for c in codes.tolist()]) \
                     if count else np.zeros((0, scene.vertex_count, 3))
                 rot = np.zeros((count, len(point_prims), 3))
@@ -454,7 +452,7 @@ def _usd_version(stage: Usd.Stage) -> str:
     return f"{fmt.formatId}" if fmt else ""
 
 
-def _read_path(path: Path, *, options: Options, report: Report, base_dir: Path | None) -> Scene:
+def _read_path(path: Path, *, options: ReadOptions, report: Report, base_dir: Path | None) -> Scene:
     stage = _open(path)
     try:
         return _StageReader(stage, path, options, report, base_dir).read()

@@ -64,13 +64,12 @@ class SkeletonData:
     #: (J_usd,) scene joint index per USD slot, -1 for dropped slots (our rest root).
     scene_index: np.ndarray
     joints: list[Joint]
-    #: (J_scene, 4, 4) rest local matrices (rigid, scaled).
+    #: (J_scene, 4, 4) rest local matrices (rigid).
     rest_local: np.ndarray
-    scale: float
 
 
 def read_skeleton(cache: UsdSkel.Cache, skeleton: UsdSkel.Skeleton, up_fix: np.ndarray,
-                  xform_cache: UsdGeom.XformCache, scale: float, report: Report) -> SkeletonData:
+                  xform_cache: UsdGeom.XformCache, report: Report) -> SkeletonData:
     """Joints of ``skeleton`` with rest = bind pose in model space."""
     query = cache.GetSkelQuery(skeleton)
     prim = skeleton.GetPrim()
@@ -96,7 +95,6 @@ def read_skeleton(cache: UsdSkel.Cache, skeleton: UsdSkel.Skeleton, up_fix: np.n
     world, scales = rigid_part(to_model @ bind_skel)
     if np.abs(np.abs(scales) - 1.0).max(initial=0.0) > 1e-4:
         report.warn("usd-joint-scale", f"{prim.GetPath()}: joint bind transforms carry scale; dropped")
-    world[:, :3, 3] *= scale
 
     names_attr = skeleton.GetJointNamesAttr().Get()
     names = list(custom.get("jointNames", [])) if own else (
@@ -107,7 +105,6 @@ def read_skeleton(cache: UsdSkel.Cache, skeleton: UsdSkel.Skeleton, up_fix: np.n
     rest_usd = skeleton.GetRestTransformsAttr().Get()
     if own and rest_usd is not None and len(rest_usd) == count:
         local_slot, _ = rigid_part(usd_to_numpy_matrices(rest_usd))
-        local_slot[:, :3, 3] *= scale
     else:
         parent_world = np.where((parents_usd >= 0)[:, None, None],
                                 world[np.clip(parents_usd, 0, None)], np.eye(4))
@@ -123,7 +120,7 @@ def read_skeleton(cache: UsdSkel.Cache, skeleton: UsdSkel.Skeleton, up_fix: np.n
     if stored_parents is not None and len(stored_parents) == scene_count:
         for j, p in enumerate(stored_parents):
             joints[j].parent = int(p)
-    return SkeletonData(query, prim, to_model, scene_index, joints, rest_local, scale)
+    return SkeletonData(query, prim, to_model, scene_index, joints, rest_local)
 
 
 def model_joint_transforms(skel: SkeletonData, codes: np.ndarray) -> np.ndarray:
@@ -136,7 +133,6 @@ def model_joint_transforms(skel: SkeletonData, codes: np.ndarray) -> np.ndarray:
         skel_space = usd_to_numpy_matrices(skel.query.ComputeJointSkelTransforms(Usd.TimeCode(code)))
         out[i] = (skel.to_model @ skel_space)[slot_of_scene]
     world, _ = rigid_part(out)
-    world[..., :3, 3] *= skel.scale
     return world
 
 

@@ -31,11 +31,11 @@ import numpy as np
 from pxr import Sdf, Usd, UsdGeom, UsdSkel, Vt
 
 from ... import anim
-from ...options import Options
+from ...options import WriteOptions
 from ...report import Report
 from ...scene import FrameClip, Scene, SkeletalClip
 from .mesh import extent_of
-from .points import scaled_translations, to_gf_matrix
+from .points import to_gf_matrix
 from .skel import Rig
 from .timeline import ClipPlacement, Timeline
 
@@ -51,9 +51,9 @@ class Targets:
 
     mesh: UsdGeom.Mesh | None
     point_ops: list[UsdGeom.XformOp]
-    rest_points: np.ndarray  # (V, 3) scaled
+    rest_points: np.ndarray  # (V, 3)
     rest_normals: np.ndarray  # (T·3, 3)
-    rest_point_matrices: np.ndarray  # (P, 4, 4) column-vector, scaled
+    rest_point_matrices: np.ndarray  # (P, 4, 4) column-vector
 
 
 def _hold_offset(timeline: Timeline, p: ClipPlacement) -> float:
@@ -68,11 +68,10 @@ def _on_frame(times: np.ndarray, fps: float, duration: float) -> np.ndarray:
 class SkeletalSamples:
     """Collects SkelAnimation samples (time code → local TRS of the animated joints)."""
 
-    def __init__(self, scene: Scene, joints: np.ndarray, scale: float) -> None:
+    def __init__(self, scene: Scene, joints: np.ndarray) -> None:
         self.joints = joints
-        self.scale = scale
         local = anim.rest_local_matrices(scene)[joints] if len(joints) else np.zeros((0, 4, 4))
-        self.rest_t = local[:, :3, 3] * scale
+        self.rest_t = local[:, :3, 3]
         self.rest_q = (anim.euler_to_quat(np.array([scene.joints[j].rotation for j in joints]))
                        if len(joints) else np.zeros((0, 4)))
         self.samples: dict[float, tuple[np.ndarray, np.ndarray]] = {}
@@ -87,7 +86,7 @@ class SkeletalSamples:
             t = np.array(self.rest_t, copy=True)
             q = np.array(self.rest_q, copy=True)
             have = pick >= 0
-            t[have] = bake.translations[i][pick[have]] * self.scale
+            t[have] = bake.translations[i][pick[have]]
             q[have] = bake.rotations[i][pick[have]]
             self.samples[float(codes[i])] = (t, q)
 
@@ -129,7 +128,7 @@ def author_clips(
     *,
     rig: Rig | None,
     animation_path: Sdf.Path | None,
-    options: Options,
+    options: WriteOptions,
     report: Report,
     rest_mesh_defaults: bool = False,
     rest_point_defaults: bool = False,
@@ -146,11 +145,10 @@ def author_clips(
         for pi, op in enumerate(targets.point_ops):
             op.Set(to_gf_matrix(targets.rest_point_matrices[pi]))
     tcps = timeline.time_codes_per_second
-    scale = options.scale
     skeletal = [p for p in placements if isinstance(p.clip, SkeletalClip)]
     frames = [p for p in placements if isinstance(p.clip, FrameClip)]
     animated = np.asarray(anim.animated_joints(scene), np.int64) if scene.joints else np.zeros(0, np.int64)
-    skel_samples = SkeletalSamples(scene, animated, scale) if (
+    skel_samples = SkeletalSamples(scene, animated) if (
         rig is not None and skeletal and len(animated)) else None
     point_samples: dict[float, np.ndarray] = {}
     mesh_samples: dict[float, tuple[int, int]] = {}  # code → (frame clip slot, frame) or (-1, -1)
@@ -167,7 +165,7 @@ def author_clips(
         if skel_samples is not None:
             skel_samples.add_bake(bake, codes, keep)
         if targets.point_ops:
-            mats = scaled_translations(np.asarray(bake.point_matrices), scale)
+            mats = np.asarray(bake.point_matrices)
             for kept in np.nonzero(keep)[0]:
                 point_samples[float(codes[kept])] = mats[kept]
 
@@ -182,8 +180,7 @@ def author_clips(
         codes = p.start + np.asarray(frame_bake.times, np.float64) * tcps
         shown = np.asarray(frame_bake.frames, np.int64)
         hold = _hold_offset(timeline, p)
-        frame_mats = scaled_translations(np.asarray(frame_bake.point_matrices), scale) \
-            if targets.point_ops else None
+        frame_mats = np.asarray(frame_bake.point_matrices) if targets.point_ops else None
         for i, code in enumerate(codes.tolist()):
             mesh_samples[code] = (slot, int(shown[i]))
             if frame_mats is not None:
@@ -218,7 +215,7 @@ def author_clips(
                                                           for j in animated.tolist()]))
         skel_samples.author(animation)
     if frames and targets.mesh is not None:
-        _author_mesh_samples(scene, frames, mesh_samples, targets, scale)
+        _author_mesh_samples(scene, frames, mesh_samples, targets)
     if targets.point_ops and point_samples:
         point_codes = sorted(point_samples)
         for pi, op in enumerate(targets.point_ops):
@@ -232,7 +229,6 @@ def _author_mesh_samples(
     frames: list[ClipPlacement],
     samples: dict[float, tuple[int, int]],
     targets: Targets,
-    scale: float,
 ) -> None:
     mesh = targets.mesh
     assert mesh is not None
@@ -254,7 +250,7 @@ def _author_mesh_samples(
         if key not in cache:
             clip = frames[key[0]].clip
             assert isinstance(clip, FrameClip)
-            pos = np.asarray(clip.positions[key[1]], np.float64) * scale
+            pos = np.asarray(clip.positions[key[1]], np.float64)
             vn = np.asarray(anim.frame_vertex_normals(scene, clip, key[1]), np.float64)
             cache.clear()  # one frame at a time bounds memory; samples come in order
             cache[key] = (Vt.Vec3fArray.FromNumpy(pos.astype(np.float32)),
@@ -282,7 +278,7 @@ def author_timeline(
     skeleton: UsdSkel.Skeleton | None,
     owner: Usd.Prim,
     animation_path: Sdf.Path,
-    options: Options,
+    options: WriteOptions,
     report: Report,
 ) -> None:
     """Author every placed clip: all on the stage timeline with one bound SkelAnimation,

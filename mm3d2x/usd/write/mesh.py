@@ -37,7 +37,7 @@ def author_mesh(
     group_materials: list[UsdShade.Material],
     default_material: UsdShade.Material,
 ) -> UsdGeom.Mesh:
-    """Define the mesh: points (already scaled), topology, st, normals, subsets."""
+    """Define the mesh: points, topology, st, normals, subsets."""
     mesh = UsdGeom.Mesh.Define(stage, path)
     tri_count = scene.triangle_count
     mesh.CreatePointsAttr().Set(Vt.Vec3fArray.FromNumpy(points.astype(np.float32)))

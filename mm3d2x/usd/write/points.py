@@ -20,21 +20,14 @@ def to_gf_matrix(m: np.ndarray) -> Gf.Matrix4d:
     return Gf.Matrix4d(np.ascontiguousarray(m.T).tolist())
 
 
-def scaled_translations(matrices: np.ndarray, scale: float) -> np.ndarray:
-    """Copy of (..., 4, 4) matrices with translations multiplied by ``scale``."""
-    out = np.array(matrices, dtype=np.float64, copy=True)
-    out[..., :3, 3] *= scale
-    return out
-
-
 def author_points(
-    stage: Usd.Stage, parent: Sdf.Path, scene: Scene, *, scale: float, reserved: list[str]
+    stage: Usd.Stage, parent: Sdf.Path, scene: Scene, *, reserved: list[str]
 ) -> tuple[list[UsdGeom.XformOp], np.ndarray]:
     """Define one Xform per point under ``parent``; returns their transform ops and the
-    (P, 4, 4) scaled rest matrices."""
+    (P, 4, 4) rest matrices."""
     if not scene.points:
         return [], np.zeros((0, 4, 4))
-    rest = scaled_translations(anim.rest_point_matrices(scene), scale)
+    rest = anim.rest_point_matrices(scene)
     names = prim_names([p.name or "point" for p in scene.points], reserved=reserved)
     infl = scene.point_influences
     ops = []

@@ -35,17 +35,10 @@ class Rig:
     slot_of_joint: np.ndarray
     paths: list[str]
     rest_root: bool
-    #: (J, 4, 4) column-vector local rest per USD slot (scaled).
+    #: (J, 4, 4) column-vector local rest per USD slot.
     rest_local: np.ndarray
-    #: (J, 4, 4) column-vector world rest per USD slot (scaled).
+    #: (J, 4, 4) column-vector world rest per USD slot.
     rest_world: np.ndarray
-
-
-def scaled(matrices: np.ndarray, scale: float) -> np.ndarray:
-    """Copy of column-vector matrices with their translation multiplied by ``scale``."""
-    out = np.array(matrices, dtype=np.float64, copy=True)
-    out[..., :3, 3] *= scale
-    return out
 
 
 def to_usd_matrices(matrices: np.ndarray) -> Vt.Matrix4dArray:
@@ -53,12 +46,12 @@ def to_usd_matrices(matrices: np.ndarray) -> Vt.Matrix4dArray:
     return Vt.Matrix4dArray.FromNumpy(np.ascontiguousarray(np.swapaxes(matrices, -1, -2)))
 
 
-def build_rig(scene: Scene, *, needs_rest_root: bool, scale: float, report: Report) -> Rig:
+def build_rig(scene: Scene, *, needs_rest_root: bool, report: Report) -> Rig:
     """Order joints parents first and give each a unique path."""
     parents = anim.joint_parents(scene, report)
     order = anim.joint_order(scene, report)
-    local = scaled(anim.rest_local_matrices(scene), scale)
-    world = scaled(anim.rest_world_matrices(scene, report), scale)
+    local = anim.rest_local_matrices(scene)
+    world = anim.rest_world_matrices(scene, report)
     names = prim_names([j.name or "joint" for j in scene.joints],
                        reserved=[REST_ROOT_NAME] if needs_rest_root else [])
     path_of: dict[int, str] = {}

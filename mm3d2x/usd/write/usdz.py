@@ -11,13 +11,13 @@ from pathlib import Path
 from pxr import Sdf, Tf, UsdUtils
 
 from ...atomic import staged_output
-from ...options import Options
+from ...options import WriteOptions
 from ...report import OutputError, Report
 from ...scene import Scene
 from .names import prim_name
 
 
-def write_usdz(scene: Scene, path: Path, *, options: Options, report: Report) -> None:
+def write_usdz(scene: Scene, path: Path, *, options: WriteOptions, report: Report) -> None:
     """Write ``scene`` as a usdz package at ``path`` (all or nothing)."""
     from .writer import write_layer
 

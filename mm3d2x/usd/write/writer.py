@@ -30,8 +30,8 @@ import numpy as np
 from pxr import Sdf, Tf, Usd, UsdGeom, UsdSkel, Vt
 
 from ... import __version__
-from ...options import Options
-from ...report import OutputError, Report, UsageError
+from ...options import WriteOptions
+from ...report import OutputError, Report
 from ...scene import Scene
 from . import clips as _clips
 from . import materials as _materials
@@ -48,7 +48,7 @@ MATERIALS_NAME = "Materials"
 RESERVED_CHILDREN = [SKELETON_NAME, ANIMATION_NAME, _mesh.MESH_NAME, MATERIALS_NAME, SKELROOT_NAME]
 
 
-def _corner_normals(scene: Scene, options: Options) -> np.ndarray:
+def _corner_normals(scene: Scene, options: WriteOptions) -> np.ndarray:
     from ...normals import corner_normals
 
     normals = corner_normals(scene)
@@ -56,20 +56,7 @@ def _corner_normals(scene: Scene, options: Options) -> np.ndarray:
     return np.asarray(chosen, np.float64).reshape(scene.triangle_count, 3, 3)
 
 
-def _check_scene(scene: Scene) -> None:
-    tris = scene.triangles
-    if tris.size and (tris.min() < 0 or tris.max() >= scene.vertex_count):
-        raise OutputError("triangle references a vertex that does not exist", section="triangles")
-
-
-def _selected_clips(scene: Scene, options: Options) -> list:
-    try:
-        return scene.select_clips(options.clips)
-    except KeyError as exc:
-        raise UsageError(f"unknown clip selector: {exc.args[0]}") from exc
-
-
-def _report_not_written(scene: Scene, options: Options, report: Report) -> None:
+def _report_not_written(scene: Scene, options: WriteOptions, report: Report) -> None:
     editor = scene.editor
     dropped = [what for what, present in (
         ("texture projections", bool(editor.projections)),
@@ -88,11 +75,10 @@ def metadata_dictionary(scene: Scene) -> dict[str, Vt.StringArray]:
 
 
 def write_layer(
-    scene: Scene, folder: Path, layer_name: str, *, options: Options, report: Report
+    scene: Scene, folder: Path, layer_name: str, *, options: WriteOptions, report: Report
 ) -> Path:
     """Write the layer ``folder/layer_name`` and its textures into ``folder``."""
-    _check_scene(scene)
-    clips = _selected_clips(scene, options)
+    clips = list(scene.clips())
     layer_path = folder / layer_name
     stage = Usd.Stage.CreateNew(str(layer_path))
     if stage is None:
@@ -128,12 +114,12 @@ def write_layer(
         skel_root = UsdSkel.Root.Define(stage, parent_path)
         UsdSkel.BindingAPI.Apply(skel_root.GetPrim())
         rig = _skel.build_rig(scene, needs_rest_root=_skel.needs_rest_root(scene),
-                              scale=options.scale, report=report)
+                              report=report)
         skel = _skel.author_skeleton(stage, parent_path.AppendChild(SKELETON_NAME), scene, rig)
 
     # Mesh.
     mesh = None
-    rest_points = scene.positions * options.scale
+    rest_points = np.asarray(scene.positions, np.float64)
     normals = np.zeros((scene.triangle_count, 3, 3))
     if has_mesh:
         assert default_material is not None
@@ -146,7 +132,7 @@ def write_layer(
             _skel.bind_mesh(mesh, skel, scene, rig)
 
     point_ops, rest_point_matrices = _points.author_points(
-        stage, parent_path, scene, scale=options.scale, reserved=RESERVED_CHILDREN)
+        stage, parent_path, scene, reserved=RESERVED_CHILDREN)
     targets = _clips.Targets(mesh, point_ops, rest_points, normals.reshape(-1, 3),
                              rest_point_matrices)
 
@@ -176,7 +162,6 @@ def write_layer(
         "sourceFormat": scene.source.format,
         "sourceVersion": scene.source.version,
         "converterVersion": __version__,
-        "scale": float(options.scale),
     }}
     layer.comment = f"written by mm3d2x {__version__}"
     if not layer.Save():
@@ -184,7 +169,7 @@ def write_layer(
     return layer_path
 
 
-def write_scene(scene: Scene, path: Path, *, options: Options, report: Report) -> None:
+def write_scene(scene: Scene, path: Path, *, options: WriteOptions, report: Report) -> None:
     """Write ``scene`` as .usda / .usdc / .usd (with textures beside it) or .usdz."""
     from ...atomic import staged_output
     from .usdz import write_usdz

@@ -1,0 +1,49 @@
+"""Which option can affect which format, and the warning for an option given where it
+has no effect. The table itself is declared with each option (``formats`` in
+:mod:`mm3d2x.options`); this module only reads it."""
+
+from __future__ import annotations
+
+from collections.abc import Iterable
+from pathlib import Path
+
+from ..options import Options, affected_formats, stage_of
+from ..report import Report
+
+#: Report code of an option that cannot affect the chosen input or output(s).
+NO_EFFECT = "option-no-effect"
+
+
+def _extensions(names: Iterable[str | Path]) -> set[str]:
+    out = set()
+    for name in names:
+        text = str(name)
+        out.add(text.lower() if text.startswith(".") else Path(text).suffix.lower())
+    return out
+
+
+def ineffective_options(options: Options, *, inputs: Iterable[str | Path] = (),
+                        outputs: Iterable[str | Path] = ()) -> list[str]:
+    """Options given (not at their default) that affect none of ``inputs`` (read
+    options) or none of ``outputs`` (scene and write options). A batch over several
+    output formats passes them all: only an option that affects none is listed."""
+    ins, outs = _extensions(inputs), _extensions(outputs)
+    found = []
+    for name in options.given():
+        reach = ins if stage_of(name) == "read" else outs
+        if not (affected_formats(name) & reach):
+            found.append(name)
+    return found
+
+
+def report_ineffective_options(options: Options, report: Report, *,
+                               inputs: Iterable[str | Path] = (),
+                               outputs: Iterable[str | Path] = ()) -> None:
+    """A warning naming each option that has no effect here (never an error)."""
+    ins, outs = sorted(_extensions(inputs)), sorted(_extensions(outputs))
+    for name in ineffective_options(options, inputs=ins, outputs=outs):
+        if stage_of(name) == "read":
+            where = f"reading {', '.join(ins)}" if ins else "writing"
+        else:
+            where = f"{', '.join(outs)} output" if outs else "reading"
+        report.warn(NO_EFFECT, f"option {name!r} has no effect on {where}; ignored")
