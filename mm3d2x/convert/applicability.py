@@ -10,9 +10,6 @@ from pathlib import Path
 from ..options import Options, affected_formats, stage_of
 from ..report import Report
 
-#: Report code of an option that cannot affect the chosen input or output(s).
-NO_EFFECT = "option-no-effect"
-
 
 def _extensions(names: Iterable[str | Path]) -> set[str]:
     out = set()
@@ -46,4 +43,4 @@ def report_ineffective_options(options: Options, report: Report, *,
             where = f"reading {', '.join(ins)}" if ins else "writing"
         else:
             where = f"{', '.join(outs)} output" if outs else "reading"
-        report.warn(NO_EFFECT, f"option {name!r} has no effect on {where}; ignored")
+        report.warn("option-no-effect", f"option {name!r} has no effect on {where}; ignored")

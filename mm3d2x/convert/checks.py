@@ -63,7 +63,7 @@ def _missing_references(out: Scene, report: Report) -> None:
     groups = []
     for group in out.groups:
         if group.material is not None and not 0 <= group.material < len(out.materials):
-            report.warn("scene-missing-material", f"group {group.name!r} names missing "
+            report.warn("group-material-missing", f"group {group.name!r} names missing "
                         f"material {group.material}; drawn without material")
             group = dataclasses.replace(group, material=None)
         groups.append(group)
@@ -71,7 +71,7 @@ def _missing_references(out: Scene, report: Report) -> None:
     materials = []
     for material in out.materials:
         if material.texture is not None and not 0 <= material.texture < len(out.textures):
-            report.warn("scene-missing-texture", f"material {material.name!r} names missing "
+            report.warn("texture-index-out-of-range", f"material {material.name!r} names missing "
                         f"texture {material.texture}; written without texture")
             material = dataclasses.replace(material, texture=None)
         materials.append(material)
@@ -97,13 +97,13 @@ def _missing_joints(out: Scene, report: Report) -> None:
         out.point_influences, n = _drop_missing(out.point_influences, count)
         dropped += n
     if dropped:
-        report.warn("scene-missing-joint", f"{dropped} influence(s) on joints that do not "
+        report.warn("influence-out-of-range", f"{dropped} influence(s) on joints that do not "
                     f"exist ({count} joints) dropped")
     clips = []
     for clip in out.skeletal_clips:
         missing = sorted(j for j in clip.keys if not 0 <= j < count)
         if missing:
-            report.warn("scene-missing-joint", f"skeletal clip {clip.name!r}: keys for joint(s) "
+            report.warn("keyframe-joint-out-of-range", f"skeletal clip {clip.name!r}: keys for joint(s) "
                         f"{missing} that do not exist dropped")
             clip = dataclasses.replace(clip, keys={j: k for j, k in clip.keys.items()
                                                    if 0 <= j < count})
@@ -117,7 +117,7 @@ def _frame_clip_shapes(out: Scene, report: Report) -> None:
         shape = np.asarray(clip.positions).shape
         empty = len(shape) >= 1 and shape[0] == 0
         if not empty and (len(shape) != 3 or shape[1:] != (out.vertex_count, 3)):
-            report.warn("scene-bad-frame-clip", f"frame clip {clip.name!r} does not hold "
+            report.warn("frame-clip-incomplete", f"frame clip {clip.name!r} does not hold "
                         "every vertex; not written")
             continue
         kept.append(clip)
@@ -162,6 +162,6 @@ def _finite(scene: Scene, report: Report) -> Scene:
             setattr(out, name, dataclasses.replace(infl, weights=_clean(infl.weights, counter)))
     if counter[0] == 0:
         return scene
-    report.warn("scene-non-finite",
+    report.warn("non-finite-zeroed",
                 f"{counter[0]} non-finite number(s) (NaN/inf) in the scene written as 0")
     return out

@@ -116,7 +116,7 @@ def _clean_normals(scene: Scene, normals: np.ndarray, order: np.ndarray,
         still = ~np.isfinite(length) | (length < 1e-30)
         n[still] = (0.0, 1.0, 0.0)
         length[still] = 1.0
-        report.info("gltf.normal_fallback",
+        report.info("normal-fallback",
                     f"{int(bad.sum())} corner normal(s) undefined (degenerate triangles); "
                     "face normal or +Y used")
     return (n / length[:, None]).astype(np.float32)
