@@ -22,6 +22,7 @@ from .report import UsageError
 NormalsMode = Literal["final", "vn"]
 VertexAnimMode = Literal["step", "linear", "none"]
 UsdClipLayout = Literal["timeline", "variants"]
+MeshCompression = Literal["none", "draco"]
 
 #: Extensions of each output format family, for the applicability of options.
 MM3D = frozenset({".mm3d"})
@@ -92,6 +93,10 @@ class WriteOptions:
     #: Loop pre-1.7 clips, as the program that wrote them did (baked outputs; an MM3D
     #: output keeps the stored loop bits).
     legacy_loop: bool = option(True, formats=GLTF | USD)
+    #: glTF: store vertex data as KHR_mesh_quantization integers.
+    quantize: bool = option(False, formats=GLTF)
+    #: glTF: compress mesh geometry (``draco``: KHR_draco_mesh_compression).
+    compress: MeshCompression = option("none", formats=GLTF, check=_one_of("none", "draco"))
     #: USD: all clips on one timeline, or one variant per clip.
     usd_clips: UsdClipLayout = option("timeline", formats=USD,
                                       check=_one_of("timeline", "variants"))
@@ -134,6 +139,9 @@ class Options(WriteOptions, SceneOptions, ReadOptions):
             problem = check(getattr(self, f.name)) if check else None
             if problem:
                 raise UsageError(f"{f.name} {problem}")
+        if self.quantize and self.compress == "draco":
+            raise UsageError("--quantize and --compress draco exclude each other: Draco "
+                             "quantises the geometry it compresses")
 
     def given(self) -> list[str]:
         """Names of the options whose value differs from the default."""
