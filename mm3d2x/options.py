@@ -21,7 +21,7 @@ from .report import UsageError
 
 NormalsMode = Literal["final", "vn"]
 VertexAnimMode = Literal["step", "linear", "none"]
-UsdClipLayout = Literal["timeline", "variants"]
+UsdClipLayout = Literal["timeline", "variants", "per-prim"]
 MeshCompression = Literal["none", "draco"]
 
 #: Extensions of each output format family, for the applicability of options.
@@ -97,9 +97,13 @@ class WriteOptions:
     quantize: bool = option(False, formats=GLTF)
     #: glTF: compress mesh geometry (``draco``: KHR_draco_mesh_compression).
     compress: MeshCompression = option("none", formats=GLTF, check=_one_of("none", "draco"))
-    #: USD: all clips on one timeline, or one variant per clip.
+    #: USD: all clips on one timeline, one variant per clip, or the timeline with one
+    #: SkelAnimation prim per skeletal clip (``per-prim``).
     usd_clips: UsdClipLayout = option("timeline", formats=USD,
-                                      check=_one_of("timeline", "variants"))
+                                      check=_one_of("timeline", "variants", "per-prim"))
+    #: USD: sample the mesh normals during frame clips (off: the mesh holds no
+    #: normals when frame clips are written; consumers compute them).
+    usd_frame_normals: bool = option(True, formats=USD)
     #: USD stage metersPerUnit.
     meters_per_unit: float = option(1.0, formats=USD, check=_positive)
     #: USD: hold stepped values with a duplicate sample just before the next frame.
