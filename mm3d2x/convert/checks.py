@@ -27,7 +27,7 @@ import dataclasses
 import numpy as np
 
 from ..report import OutputError, Report
-from ..scene import Influences, JointKeys, KeyTrack, Scene
+from ..scene import Influences, KeyTrack, Scene
 
 
 def check_scene(scene: Scene, report: Report) -> Scene:
@@ -148,8 +148,9 @@ def _finite(scene: Scene, report: Report) -> Scene:
                   for p in scene.points]
     out.skeletal_clips = [
         dataclasses.replace(c, keys={
-            j: JointKeys(KeyTrack(k.rotation.frames, _clean(k.rotation.values, counter)),
-                         KeyTrack(k.translation.frames, _clean(k.translation.values, counter)))
+            j: dataclasses.replace(k, **{
+                name: dataclasses.replace(track, values=_clean(track.values, counter))
+                for name, track in vars(k).items() if isinstance(track, KeyTrack)})
             for j, k in c.keys.items()})
         for c in scene.skeletal_clips]
     out.frame_clips = [dataclasses.replace(
