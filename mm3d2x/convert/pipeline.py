@@ -11,8 +11,9 @@ from pathlib import Path
 from typing import Protocol
 
 from ..anim import report_loop_mode
+from ..detect import HEAD_SIZE, USD_FORMATS, sniff, sniff_file
 from ..options import Options, ReadOptions, WriteOptions
-from ..report import MM3DError, Report, UsageError
+from ..report import FormatError, InputError, MM3DError, Report, UsageError
 from ..scene import Scene
 from .checks import check_scene
 from .transforms import apply_transforms
@@ -59,21 +60,47 @@ def format_extension(format: str) -> str:
 
 def read_scene(source: Source, *, options: ReadOptions, report: Report,
                format: str = ".mm3d", base_dir: str | os.PathLike[str] | None = None) -> Scene:
-    """Read a file (or its bytes, in ``format``) into a scene, as the file holds it."""
+    """Read a file (or its bytes, in ``format``) into a scene, as the file holds it. The
+    backend follows the content (its first bytes) when it disagrees with the name."""
+    data: Path | bytes
     if isinstance(source, (bytes, bytearray, memoryview)):
-        backend = backend_for("x" + format_extension(format))
-        data: Path | bytes = bytes(source)
+        raw = bytes(source)
+        backend, data = _backend_by_content(format_extension(format), raw, raw[:HEAD_SIZE],
+                                            report)
         base = Path(base_dir) if base_dir is not None else None
     else:
         path = Path(source)
-        backend = backend_for(path)
-        data = path
+        backend, data = _backend_by_content(path.suffix.lower(), path, None, report)
         base = Path(base_dir) if base_dir is not None else path.parent
     try:
         return backend.read_scene(data, options=options, report=report, base_dir=base)
     except MM3DError as exc:
         exc.with_file(report.file or "")
         raise
+
+
+def _backend_by_content(
+    extension: str, data: Path | bytes, head: bytes | None, report: Report
+) -> tuple[Backend, Path | bytes]:
+    """The backend for what the file holds (its first bytes), whatever its name says;
+    a disagreement with the extension is reported. USD content needs its own
+    extension (the USD library picks its parser by it), so there it is an error."""
+    content = sniff(head) if head is not None else sniff_file(Path(str(data)))
+    if content is None or extension in content.extensions:
+        return backend_for(data if isinstance(data, Path) else "x" + extension), data
+    named = f"named {extension!r}" if extension else "without extension"
+    if content in USD_FORMATS:
+        raise FormatError(f"the file is {named} but holds {content.name} data; "
+                          f"rename it to {content.extension} to read it", file=report.file,
+                          section="header")
+    report.warn("format-mismatch",
+                f"the file is {named} but holds {content.name} data; read as {content.name}")
+    if isinstance(data, Path):
+        try:
+            data = data.read_bytes()
+        except OSError as exc:
+            raise InputError(f"cannot read: {exc.strerror or exc}", file=str(data)) from exc
+    return backend_for("x" + content.extension), data
 
 
 def prepare_scene(scene: Scene, options: Options, report: Report) -> Scene:

@@ -29,7 +29,7 @@ def select_clips(scene: Scene, options: SceneOptions, report: Report) -> Scene:
     try:
         chosen = {id(clip) for _, clip in scene.select_clips(options.clips)}
     except KeyError as exc:
-        raise UsageError(f"{exc.args[0]} (see 'mm3d2x info' for the clip list)") from exc
+        raise UsageError(str(exc.args[0])) from exc
     return dataclasses.replace(
         scene,
         skeletal_clips=[c for c in scene.skeletal_clips if id(c) in chosen],
