@@ -18,7 +18,7 @@ $(RUNTIME): pyproject.toml
 
 # ... plus the development tools and the optional extras the tests exercise.
 $(STAMP): $(RUNTIME)
-	$(BIN)/pip install --quiet -e '.[dev,preview,draco]'
+	$(BIN)/pip install --quiet -e '.[dev,preview,draco,meshopt,dask]'
 	touch $(STAMP)
 
 install: $(STAMP)

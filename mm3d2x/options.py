@@ -22,7 +22,7 @@ from .report import UsageError
 NormalsMode = Literal["final", "vn"]
 VertexAnimMode = Literal["step", "linear", "none"]
 UsdClipLayout = Literal["timeline", "variants", "per-prim"]
-MeshCompression = Literal["none", "draco"]
+MeshCompression = Literal["none", "draco", "meshopt"]
 
 #: Extensions of each output format family, for the applicability of options.
 MM3D = frozenset({".mm3d"})
@@ -96,7 +96,7 @@ class WriteOptions:
     #: glTF: store vertex data as KHR_mesh_quantization integers.
     quantize: bool = option(False, formats=GLTF)
     #: glTF: compress mesh geometry (``draco``: KHR_draco_mesh_compression).
-    compress: MeshCompression = option("none", formats=GLTF, check=_one_of("none", "draco"))
+    compress: MeshCompression = option("none", formats=GLTF, check=_one_of("none", "draco", "meshopt"))
     #: USD: all clips on one timeline, one variant per clip, or the timeline with one
     #: SkelAnimation prim per skeletal clip (``per-prim``).
     usd_clips: UsdClipLayout = option("timeline", formats=USD,

@@ -3,7 +3,8 @@
 // Usage: node three_pose.mjs NODE_MODULES IN.glb OUT.bin SPEC.json
 // SPEC.json: {"poses": [{"animation": INDEX, "time": SECONDS}, ...]} (INDEX = the glTF
 // animation's index; the loader keeps the file's order in gltf.animations).
-// OUT.bin: uint32 header length, a JSON header {vertex_count, pose_count, meshes}, then
+// OUT.bin: uint32 header length, a JSON header {vertex_count, pose_count, animations
+// (the loaded clips' names), meshes}, then
 // float64 positions (1 + pose_count, vertex_count, 3): the rest pose (no action) first.
 // Meshes are taken in scene traversal order; each one's vertices in attribute order.
 // Images are not decodable here (no DOM), so images, textures and samplers are removed
@@ -16,6 +17,10 @@ const [modulesDir, input, output, specPath] = process.argv.slice(2);
 const three = await import(pathToFileURL(path.join(modulesDir, "three/build/three.module.js")).href);
 const { GLTFLoader } = await import(
   pathToFileURL(path.join(modulesDir, "three/examples/jsm/loaders/GLTFLoader.js")).href);
+// three.js's own meshoptimizer decoder (WebAssembly, no workers), for EXT_meshopt_compression.
+const { MeshoptDecoder } = await import(
+  pathToFileURL(path.join(modulesDir, "three/examples/jsm/libs/meshopt_decoder.module.js")).href);
+await MeshoptDecoder.ready;
 
 function withoutImages(bytes) {
   // Rebuild the GLB with a JSON chunk that no longer references images.
@@ -53,7 +58,7 @@ function withoutImages(bytes) {
 
 const spec = JSON.parse(fs.readFileSync(specPath, "utf8"));
 const glb = withoutImages(new Uint8Array(fs.readFileSync(input)));
-const gltf = await new Promise((resolve, reject) => new GLTFLoader().parse(glb, "", resolve, reject));
+const gltf = await new Promise((resolve, reject) => new GLTFLoader().setMeshoptDecoder(MeshoptDecoder).parse(glb, "", resolve, reject));
 const root = gltf.scene;
 
 const meshes = [];
@@ -109,6 +114,7 @@ spec.poses.forEach((request, n) => {
 
 const header = new TextEncoder().encode(JSON.stringify({
   vertex_count: vertexCount, pose_count: poseCount, revision: three.REVISION,
+  animations: gltf.animations.map((a) => a.name),
   meshes: meshes.map((m) => ({ name: m.name, count: m.geometry.attributes.position.count })),
 }));
 const head = new Uint8Array(4);
