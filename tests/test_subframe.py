@@ -104,6 +104,7 @@ def check_promise(scene: Scene, clip: SkeletalClip, tolerance: float) -> tuple[i
     return bake.times.size - frames, before.size - frames
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("tolerance", [1e-3, 1e-4])
 def test_random_rigs_stay_within_tolerance_between_frames(tolerance: float) -> None:
     counts = np.array([check_promise(scene, scene.skeletal_clips[0], tolerance)
@@ -138,5 +139,12 @@ def test_the_bound_alone_settles_gentle_clips() -> None:
                                np.arange(bake.times.size - 1)),
         subframe.chain_levers(anim.joint_parents(scene), radii, reach))
     assert np.isfinite(bounds).all() and (bounds < limit).all()
+    # the same bound from where the samples themselves sit between keys
+    segments: dict = {}
+    pose = skeletal_local_pose(scene, clip, bake.times, segments=segments)
+    from_samples = subframe.interval_bounds(
+        subframe.sample_gaps(scene, segments, pose, np.arange(bake.times.size - 1)),
+        subframe.chain_levers(anim.joint_parents(scene), radii, reach))
+    np.testing.assert_allclose(from_samples, bounds, rtol=1e-9, atol=1e-15)
     # and the bound does bound what is measured between frames
     assert worst_between_frames(scene, clip, anim.bake_skeletal(scene, clip)) <= bounds.max()
