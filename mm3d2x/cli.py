@@ -244,7 +244,7 @@ def _run_convert(argv: Sequence[str]) -> int:
         with recording_writes() as written:
             convert_into(args.input, args.output, options=options, report=report)
         # An option without effect is a warning that never fails a strict run.
-        counted = [e for e in report.warnings if e.code != "option-no-effect"]
+        counted = [e for e in report.warnings if e.code != "option-not-applicable"]
         if args.strict and counted:
             raise StrictError(f"{len(counted)} warning(s) under --strict", file=args.input)
     except MM3DError as exc:

@@ -176,6 +176,15 @@ def affected_formats(name: str) -> frozenset[str]:
     raise KeyError(name)
 
 
+def flag_of(name: str) -> str:
+    """The command-line flag of an option (``--no-…`` for one that is on by default)."""
+    for f in fields(Options):
+        if f.name == name:
+            negated = f.default is True
+            return ("--no-" if negated else "--") + name.replace("_", "-")
+    raise KeyError(name)
+
+
 def stage_of(name: str) -> Literal["read", "scene", "write"]:
     """Which stage takes an option."""
     for cls, stage in ((ReadOptions, "read"), (SceneOptions, "scene"), (WriteOptions, "write")):

@@ -25,7 +25,11 @@ def _bbox(scene: Scene) -> np.ndarray:
 
 
 def _no_effect(report: mm3d2x.Report) -> list[str]:
-    return [e.message for e in report if e.code == "option-no-effect"]
+    return [e.message for e in report if e.code == "option-not-applicable"]
+
+
+def _flag(option: str) -> str:
+    return "--" + option.replace("_", "-")
 
 
 @pytest.mark.parametrize("via", [".usda", ".glb", ".mm3d"])
@@ -64,7 +68,7 @@ def test_api_write_still_scales_and_selects(tmp_path: Path) -> None:
 def test_option_without_effect_is_named_in_a_warning(ext: str, option: str, value: object,
                                                      tmp_path: Path) -> None:
     report = mm3d2x.write(rigged_box(), tmp_path / f"b{ext}", **{option: value})
-    assert [m for m in _no_effect(report) if repr(option) in m]
+    assert [m for m in _no_effect(report) if _flag(option) in m]
     assert all(e.severity != "error" for e in report)
 
 
@@ -77,18 +81,20 @@ def test_option_with_effect_gives_no_warning(tmp_path: Path) -> None:
 def test_read_options_given_to_write_are_named(tmp_path: Path) -> None:
     report = mm3d2x.write(rigged_box(), tmp_path / "b.glb", texture_dir=[tmp_path], fps=24.0)
     named = _no_effect(report)
-    assert any("'texture_dir'" in m for m in named) and any("'fps'" in m for m in named)
+    assert named == ["--texture-dir, --fps do not apply to writing; ignored"]
 
 
 def test_fps_has_no_effect_on_an_mm3d_input(tmp_path: Path) -> None:
     report = mm3d2x.convert(shared_sample("ms3d_bird"), tmp_path / "b.glb", fps=24.0)
-    assert any("'fps'" in m for m in _no_effect(report))
+    assert _no_effect(report) == ["--fps does not apply to .mm3d inputs; ignored"]
 
 
 def test_cli_warns_and_exits_0(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     code = main([str(shared_sample("ms3d_bird")), str(tmp_path / "b.glb"), "--arkit"])
     err = capsys.readouterr().err
-    assert code == 0 and "'arkit'" in err and "option-no-effect" in err
+    assert code == 0 and "--arkit does not apply to .glb outputs" in err
+    code = main([str(shared_sample("ms3d_bird")), str(tmp_path / "c.glb"), "--arkit", "--strict"])
+    assert code == 0  # never a failure under --strict
 
 
 def test_several_outputs_warn_only_for_options_affecting_none() -> None:

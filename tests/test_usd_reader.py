@@ -157,7 +157,7 @@ def test_reading_never_scales_and_converting_scales_once(tmp_path: Path) -> None
     a, _ = read(foreign("handmade_skinned_quad.usda"))
     unscaled, report = mm3d2x.read(foreign("handmade_skinned_quad.usda"), scale=2.0)
     assert np.array_equal(unscaled.positions, a.positions)
-    assert any(e.code == "option-no-effect" and "scale" in e.message for e in report)
+    assert any(e.code == "option-not-applicable" and "--scale" in e.message for e in report)
     for out in ("b.usda", "b.glb", "b.mm3d"):
         mm3d2x.convert(foreign("handmade_skinned_quad.usda"), tmp_path / out, scale=2.0)
         b, _ = mm3d2x.read(tmp_path / out)

@@ -7,7 +7,7 @@ from __future__ import annotations
 from collections.abc import Iterable
 from pathlib import Path
 
-from ..options import Options, affected_formats, stage_of
+from ..options import Options, affected_formats, flag_of, stage_of
 from ..report import Report
 
 
@@ -36,11 +36,17 @@ def ineffective_options(options: Options, *, inputs: Iterable[str | Path] = (),
 def report_ineffective_options(options: Options, report: Report, *,
                                inputs: Iterable[str | Path] = (),
                                outputs: Iterable[str | Path] = ()) -> None:
-    """A warning naming each option that has no effect here (never an error)."""
+    """One warning naming the options that have no effect here (never an error): read
+    options that affect none of ``inputs``, the others none of ``outputs``."""
     ins, outs = sorted(_extensions(inputs)), sorted(_extensions(outputs))
-    for name in ineffective_options(options, inputs=ins, outputs=outs):
-        if stage_of(name) == "read":
-            where = f"reading {', '.join(ins)}" if ins else "writing"
-        else:
-            where = f"{', '.join(outs)} output" if outs else "reading"
-        report.warn("option-no-effect", f"option {name!r} has no effect on {where}; ignored")
+    names = ineffective_options(options, inputs=ins, outputs=outs)
+    for stage_names, where in (
+        ([n for n in names if stage_of(n) == "read"],
+         f"{', '.join(ins)} inputs" if ins else "writing"),
+        ([n for n in names if stage_of(n) != "read"],
+         f"{', '.join(outs)} outputs" if outs else "reading"),
+    ):
+        if stage_names:
+            verb = "does" if len(stage_names) == 1 else "do"
+            report.warn("option-not-applicable", f"{', '.join(flag_of(n) for n in stage_names)} "
+                        f"{verb} not apply to {where}; ignored")
