@@ -515,3 +515,26 @@ def test_1_7_output_splits_complex_clips_and_drops_uv_animations(tmp_path) -> No
                                                             ("frame", "both")]
     _, back, codes = _write_back(_uv_file(loop=True), tmp_path)
     assert "uv-animation-dropped" in codes and not back.uv_animations
+
+
+# -- fuzzing the fork's own file -----------------------------------------------------------
+
+_EQUAL_2020 = SHARED / "samples-mm3d2020" / "mm3d_model_equal_test" / \
+    "model_equal_test.mm3d2020.mm3d"
+
+
+def test_every_truncation_of_a_fork_file_is_clean() -> None:
+    data = _EQUAL_2020.read_bytes()
+    for cut in range(0, len(data), 7):
+        outcome(data[:cut])  # a deliberate error (or a readable file), never a crash
+
+
+@settings(max_examples=200, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(st.lists(st.tuples(st.integers(5092, 15749), st.integers(0, 255)), min_size=1,
+                max_size=8))
+def test_corrupted_animations_fail_cleanly(edits: list[tuple[int, int]]) -> None:
+    # Bytes of the Animations section (offset 5092 to the end) overwritten at random.
+    data = bytearray(_EQUAL_2020.read_bytes())
+    for at_, value in edits:
+        data[at_] = value
+    outcome(bytes(data))
