@@ -11,8 +11,11 @@ import tracemalloc
 
 import numpy as np
 import pytest
+from conftest import SHARED
 from conftest import read_mm3d_bytes as read
-from test_mm3d_bad_input import ONE_TRI, TRI_VERTS, build, influence, type_a, type_b
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+from test_mm3d_bad_input import ONE_TRI, TRI_VERTS, build, influence, outcome, type_a, type_b
 
 from mm3d2x import anim
 from mm3d2x.report import CorruptDataError, MM3DError, Report, TruncatedError
