@@ -5,6 +5,8 @@ from __future__ import annotations
 import json
 import struct
 import urllib.parse
+from collections.abc import Iterator
+from itertools import chain
 from pathlib import Path
 from typing import Any, BinaryIO
 
@@ -119,7 +121,8 @@ def build_document(scene: Scene, options: WriteOptions, report: Report, *, embed
                     "leave frame clips out with --vertex-anim none")
 
     storage = vertex_storage(options.quantize, options.compress,
-                             [welded.positions] + _frame_positions(plans, welded))
+                             lambda: chain([welded.positions],
+                                           _frame_positions(plans, welded)))
     if mesh_node is not None:
         mesh = mesh_json(b, scene, welded, material_index, default_index, plans, options,
                          skin_slots=layout if skinned else None, storage=storage)
@@ -166,10 +169,11 @@ def build_document(scene: Scene, options: WriteOptions, report: Report, *, embed
     return Document(tree, b.chunks(), b.length, mats.files.files)
 
 
-def _frame_positions(plans: list[MorphPlan], welded: Any) -> list[np.ndarray]:
-    """Every exported frame's positions of the glTF vertices."""
-    return [np.asarray(p.clip.positions[:p.count], np.float64)[:, welded.source_vertex]
-            for p in plans]
+def _frame_positions(plans: list[MorphPlan], welded: Any) -> Iterator[np.ndarray]:
+    """Every exported frame's positions of the glTF vertices, one at a time."""
+    for p in plans:
+        for f in range(p.count):
+            yield np.asarray(p.clip.positions[f], np.float64)[welded.source_vertex]
 
 
 def _vertex_weights(scene: Scene) -> np.ndarray | None:
