@@ -23,6 +23,19 @@ SAMPLES = ("ms3d_bird", "md2_faerie", "md3_teleporter", "cal3d_cally")
 FORMATS = "glb,gltf,usdz"
 
 
+#: No test here may run longer than this: a hung cluster ends the run with tracebacks.
+TEST_BOUND_SECONDS = 300
+
+
+@pytest.fixture(autouse=True)
+def bounded_in_time():  # type: ignore[no-untyped-def]
+    import faulthandler
+
+    faulthandler.dump_traceback_later(TEST_BOUND_SECONDS, exit=True)
+    yield
+    faulthandler.cancel_dump_traceback_later()
+
+
 @pytest.fixture(scope="module")
 def cluster():  # type: ignore[no-untyped-def]
     with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
