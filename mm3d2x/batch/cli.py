@@ -45,8 +45,10 @@ def batch_parser() -> argparse.ArgumentParser:
         ".mm3d, .glb, .gltf and .usd[acz]) or glob patterns; outputs mirror the source "
         "tree under OUTDIR, once per format. Inputs whose outputs are up to date are "
         "skipped; one bad file never stops the batch."))
-    p.add_argument("sources", nargs="+", metavar="SRC")
-    p.add_argument("-o", "--out-dir", required=True, type=Path, metavar="OUTDIR")
+    p.add_argument("sources", nargs="+", metavar="SRC",
+                   help="model files, folders (recursive) or glob patterns ('**' works)")
+    p.add_argument("-o", "--out-dir", required=True, type=Path, metavar="OUTDIR",
+                   help="where outputs go (created; holds the manifest of what is up to date)")
     p.add_argument("--to", required=True, metavar="FMT,...",
                    help="output formats: glb, gltf, usda, usdc, usdz, mm3d (comma-separated)")
     r = p.add_argument_group("running")
