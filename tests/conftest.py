@@ -12,12 +12,14 @@ required, and the markers that keep the inner loop fast.
 
 from __future__ import annotations
 
+import importlib
 import json
 import os
 import shutil
 import struct
 import subprocess
 from pathlib import Path
+from types import ModuleType
 from typing import Any
 
 import numpy as np
@@ -34,6 +36,17 @@ BUNDLED_SAMPLES = ROOT / "samples"
 NODE_MODULES = ROOT / ".cache" / "node" / "node_modules"
 BLENDER_NUMPY = ROOT / ".cache" / "blender-numpy"
 IN_CI = os.environ.get("CI", "").lower() in ("1", "true", "yes")
+
+# Property tests draw fresh examples locally but replay a fixed sequence in CI, so a
+# submission never fails by chance (a failure found locally becomes an explicit case).
+try:
+    from hypothesis import settings as _hypothesis_settings
+
+    _hypothesis_settings.register_profile("ci", derandomize=True, print_blob=True)
+    if IN_CI:
+        _hypothesis_settings.load_profile("ci")
+except ImportError:  # hypothesis is in the dev extra
+    pass
 
 #: Every primary sample: folder name → .mm3d file name.
 SAMPLE_FILES = {
@@ -53,7 +66,16 @@ def require(condition: bool, what: str) -> None:
         return
     if IN_CI:
         pytest.fail(f"required in CI but missing: {what}")
-    pytest.skip(f"missing: {what}")
+    pytest.skip(f"missing: {what}", allow_module_level=True)
+
+
+def require_module(name: str, what: str) -> ModuleType:
+    """Import an optional extra, or :func:`require` it (skip locally, fail in CI)."""
+    try:
+        return importlib.import_module(name)
+    except ImportError:
+        require(False, what)
+        raise
 
 
 def shared_file(path: Path) -> Path:
