@@ -18,6 +18,7 @@ from typing import Any
 from . import __version__
 from .api import BACKENDS, read, write
 from .atomic import recording_writes, staged_output
+from .codes import NOT_STRICT
 from .options import Options
 from .report import InputError, MM3DError, OutputError, Report, UsageError
 
@@ -253,9 +254,9 @@ def _run_convert(argv: Sequence[str]) -> int:
                 report.extend(write(scene, args.output, options=options))
         except OSError as exc:
             raise OutputError(f"cannot write: {exc.strerror or exc}", file=args.output) from exc
-        if args.strict and report.warnings:
-            raise StrictError(f"{len(report.warnings)} warning(s) under --strict",
-                              file=args.input)
+        counted = [e for e in report.warnings if e.code not in NOT_STRICT]
+        if args.strict and counted:
+            raise StrictError(f"{len(counted)} warning(s) under --strict", file=args.input)
     except MM3DError as exc:
         error = exc
     _print_report(report, quiet=args.quiet, verbose=args.verbose)

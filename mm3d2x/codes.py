@@ -386,6 +386,11 @@ _declare(
 )
 
 
+#: Warnings that never fail a ``--strict`` run: they say an option does nothing for an
+#: output, which is no defect of the model.
+NOT_STRICT: frozenset[str] = frozenset({"option-not-applicable"})
+
+
 def renamed() -> dict[str, str]:
     """Earlier spelling → the code that replaced it."""
     return {old: code.name for code in REGISTRY.values() for old in code.replaces}

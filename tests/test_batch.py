@@ -430,3 +430,18 @@ def test_summary_table_names_each_failure() -> None:
     text = stream.getvalue()
     for cell in ("converted", "up to date", "failed", "ends early [truncated]"):
         assert cell in text
+
+
+def test_an_option_for_some_formats_only_is_no_warning(tmp_path: Path) -> None:
+    """``--quantize`` in a glb + usdc batch applies to the glb: nothing to say. For a
+    usdc-only batch it applies nowhere: one warning, which ``strict`` does not count."""
+    bird = copy_sample("ms3d_bird", tmp_path / "src")
+    both = convert_many([bird], tmp_path / "both", "glb,usdc", executor="inline",
+                        quantize=True, strict=True)
+    assert both.exit_code == 0
+    assert [w for w in both.inputs[0].warnings if w["code"] == "option-not-applicable"] == []
+    usd = convert_many([bird], tmp_path / "usd", "usdc", executor="inline", quantize=True,
+                       strict=True)
+    assert usd.exit_code == 0
+    notes = [w for w in usd.inputs[0].warnings if w["code"] == "option-not-applicable"]
+    assert len(notes) == 1 and "--quantize" in notes[0]["message"]

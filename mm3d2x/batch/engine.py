@@ -14,6 +14,7 @@ from typing import Any
 
 from .. import __version__
 from ..api import BACKENDS
+from ..codes import NOT_STRICT
 from ..options import Options
 from ..report import OutputError, UsageError
 from ..textures import resolve_texture
@@ -26,8 +27,6 @@ from .task import Task, TaskResult, error_record
 
 STAGING_NAME = ".mm3d2x-staging"
 
-#: Codes that never fail a batch under ``strict`` (they say an option does nothing here).
-NOT_STRICT_CODES: frozenset[str] = frozenset()
 
 
 class Progress:
@@ -281,7 +280,7 @@ def _skipped(job: Job, manifest: Manifest) -> InputReport:
 
 def _strict(run: _Run, item: InputReport) -> InputReport:
     """Under ``strict``, an input with warnings fails (its outputs stay written)."""
-    failing = [w for w in item.warnings if w["code"] not in NOT_STRICT_CODES]
+    failing = [w for w in item.warnings if w["code"] not in NOT_STRICT]
     if run.strict and failing:
         item.status = "failed"
         item.error = failure("strict", f"{len(failing)} warning(s) under strict: "
@@ -294,11 +293,12 @@ def _task(run: _Run, job: Job, todo: dict[str, str], kwargs: dict[str, Any],
           runner: Executor, staging_root: Path) -> Task:
     if runner.shared_filesystem:
         return Task(job.name, todo, kwargs, source=os.fspath(job.source.resolve()),
-                    staging=os.fspath(staging_root.resolve()))
+                    staging=os.fspath(staging_root.resolve()),
+                    batch_formats=tuple(run.report.formats))
     from .ship import bundle_for
 
     bundle, run.shipped[job.name] = bundle_for(job.source, kwargs)
-    return Task(job.name, todo, kwargs, bundle=bundle)
+    return Task(job.name, todo, kwargs, bundle=bundle, batch_formats=tuple(run.report.formats))
 
 
 def _discard(result: TaskResult) -> None:

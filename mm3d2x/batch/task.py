@@ -52,6 +52,9 @@ class Task:
     bundle: Bundle | None = None
     #: Folder (seen by worker and client) to stage outputs in; ``None``: return bytes.
     staging: str | None = None
+    #: Every output format of the batch (an option is reported as not applying only
+    #: when it applies to none of them).
+    batch_formats: tuple[str, ...] = ()
 
 
 @dataclass
@@ -125,7 +128,8 @@ def _stage_outputs(task: Task, scene: Any, options: Any, folder: Path, report: A
         own = folder / f"f{index}"
         target = own / PurePosixPath(rel)
         target.parent.mkdir(parents=True, exist_ok=True)
-        report.extend(write(scene, target, options=options))
+        written = write(scene, target, options=options)
+        report.entries.extend(e for e in written if e.code != "option-not-applicable")
         by_format[fmt] = []
         for path in sorted(p for p in own.rglob("*") if p.is_file()):
             name = path.relative_to(own).as_posix()
@@ -134,7 +138,23 @@ def _stage_outputs(task: Task, scene: Any, options: Any, folder: Path, report: A
                 raise OutputError(f"the {fmt} output and another format both write {name!r} "
                                   "with different contents", file=rel)
             merged.setdefault(name, path)
+    _report_options_applying_nowhere(task, options, report)
     return merged, by_format
+
+
+def _report_options_applying_nowhere(task: Task, options: Any, report: Any) -> None:
+    """One warning for the options no output format of the batch uses (an option for
+    some of them only is no mistake in a batch over several)."""
+    from ..api import BACKENDS
+
+    backends = {BACKENDS["." + f].lstrip(".") for f in task.batch_formats or task.outputs}
+    unused = [set(options.not_applicable(b)) for b in sorted(backends)]
+    ignored = sorted(set.intersection(*unused)) if unused else []
+    if ignored:
+        verb = "does" if len(ignored) == 1 else "do"
+        formats = ", ".join("." + f for f in (task.batch_formats or tuple(task.outputs)))
+        report.warn("option-not-applicable",
+                    f"{', '.join(ignored)} {verb} not apply to {formats} outputs; ignored")
 
 
 def run_task(task: Task) -> TaskResult:
