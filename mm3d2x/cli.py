@@ -18,6 +18,7 @@ from typing import Any
 from . import __version__
 from .api import BACKENDS, backend_for, convert_into, read
 from .atomic import recording_writes, staged_output
+from .codes import NOT_STRICT
 from .options import Options
 from .report import InputError, MM3DError, OutputError, Report, UsageError
 
@@ -243,8 +244,7 @@ def _run_convert(argv: Sequence[str]) -> int:
             raise UsageError("input and output are the same file", file=args.output)
         with recording_writes() as written:
             convert_into(args.input, args.output, options=options, report=report)
-        # An option without effect is a warning that never fails a strict run.
-        counted = [e for e in report.warnings if e.code != "option-not-applicable"]
+        counted = [e for e in report.warnings if e.code not in NOT_STRICT]
         if args.strict and counted:
             raise StrictError(f"{len(counted)} warning(s) under --strict", file=args.input)
     except MM3DError as exc:
