@@ -257,3 +257,24 @@ def test_uv_animation_is_reported_dropped_in_gltf(tmp_path: Path) -> None:
     src.write_bytes(_uv_file(loop=True))
     report = mm3d2x.convert(src, tmp_path / "uv.glb")
     assert [e.severity for e in report if e.code == "uv-animation-dropped"] == ["warning"]
+
+
+@pytest.mark.parametrize("layout", ["timeline", "variants"])
+def test_complex_clip_morphs_then_skins_in_usdskel(layout: str, tmp_path: Path) -> None:
+    src = tmp_path / "both.mm3d"
+    src.write_bytes(_complex_file())
+    scene, _ = mm3d2x.read(src)
+    out = tmp_path / "both.usdc"
+    report = mm3d2x.write(scene, out, usd_clips=layout)
+    assert not [e for e in report if e.code == "vertex-frames-dropped"]
+    stage = Usd.Stage.Open(str(out))
+    errors, warnings = validate_usd(stage)
+    assert not errors and not warnings, (errors, warnings)
+    poser = UsdSkelPoser(stage)
+    tcps = stage.GetTimeCodesPerSecond()
+    entry = stage.GetRootLayer().customLayerData["mm3d2x"]["clips"]["skeletal_0"]
+    (clip,) = scene.skeletal_clips
+    for t in np.linspace(0.0, 0.2, 9):
+        got = poser.points(entry["startTimeCode"] + t * tcps)
+        want = anim.vertex_positions(scene, clip, t)
+        assert np.abs(got - want).max() < 1e-5, (t, got, want)

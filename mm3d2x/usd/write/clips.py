@@ -169,6 +169,10 @@ def author_clips(
     point_samples: dict[float, np.ndarray] = {}
     mesh_samples: dict[float, tuple[int, int]] = {}  # code → (frame clip slot, frame) or (-1, -1)
 
+    # Vertex frames of clips that also skin: mesh points sampled on their placement
+    # (UsdSkel skins the time-sampled points, so they morph first, then skin).
+    sources: list[FrameClip] = [p.clip for p in frames]  # type: ignore[misc]
+    morphing = [p for p in skeletal if getattr(p.clip, "morph", None) is not None]
     for p in skeletal:
         clip = p.clip
         assert isinstance(clip, SkeletalClip)
@@ -210,10 +214,25 @@ def author_clips(
                 if frame_mats is not None:
                     point_samples[codes[i + 1] - hold] = frame_mats[i]
 
+    for p in morphing:
+        morph = p.clip.morph  # type: ignore[union-attr]
+        assert morph is not None
+        if targets.mesh is None or morph.positions.shape[0] == 0:
+            continue
+        slot = len(sources)
+        sources.append(morph)
+        morph_bake = anim.bake_frame_clip(scene, morph, legacy_loop=options.legacy_loop,
+                                          report=report)
+        codes = p.start + np.asarray(morph_bake.times, np.float64) * tcps
+        for code, shown in zip(codes.tolist(), np.asarray(morph_bake.frames).tolist(),
+                               strict=True):
+            mesh_samples[code] = (slot, int(shown))
+
     # Rest samples bracket every run of consecutive clips that leave an attribute at
     # rest (linear interpolation between two equal samples is that value).
     moves_mesh = {id(p) for p in frames if p.frame_count and isinstance(p.clip, FrameClip)
                   and p.clip.positions.shape[0]}
+    moves_mesh |= {id(p) for p in morphing if targets.mesh is not None}
     for start, end in rest_runs(placements, lambda p: id(p) not in moves_mesh):
         mesh_samples.setdefault(start, (-1, -1))
         mesh_samples.setdefault(end, (-1, -1))
@@ -236,8 +255,8 @@ def author_clips(
         animation.CreateJointsAttr().Set(Vt.TokenArray([rig.paths[int(rig.slot_of_joint[j])]
                                                           for j in animated.tolist()]))
         skel_samples.author(animation)
-    if frames and targets.mesh is not None:
-        _author_mesh_samples(scene, frames, mesh_samples, targets, scale)
+    if sources and targets.mesh is not None:
+        _author_mesh_samples(scene, sources, mesh_samples, targets, scale)
     if targets.point_ops and point_samples:
         point_codes = sorted(point_samples)
         for pi, op in enumerate(targets.point_ops):
@@ -248,7 +267,7 @@ def author_clips(
 
 def _author_mesh_samples(
     scene: Scene,
-    frames: list[ClipPlacement],
+    frames: list[FrameClip],
     samples: dict[float, tuple[int, int]],
     targets: Targets,
     scale: float,
@@ -270,8 +289,7 @@ def _author_mesh_samples(
             extent_attr.Set(rest_extent, code)
             continue
         if key not in cache:
-            clip = frames[key[0]].clip
-            assert isinstance(clip, FrameClip)
+            clip = frames[key[0]]
             pos = np.asarray(clip.positions[key[1]], np.float64) * scale
             nrm_value = None
             if normals is not None:
@@ -350,7 +368,9 @@ def author_timeline(
         return
     # Defaults authored on the prims themselves would override the variants' samples
     # (local opinions are stronger): the animated ones move into every variant.
-    moves_mesh = targets.mesh is not None and any(p.clip.kind == "frame" for p in timeline.placements)
+    moves_mesh = targets.mesh is not None and any(
+        p.clip.kind == "frame" or getattr(p.clip, "morph", None) is not None
+        for p in timeline.placements)
     if moves_mesh:
         assert targets.mesh is not None
         for attr in (targets.mesh.GetPointsAttr(), targets.mesh.GetExtentAttr()):

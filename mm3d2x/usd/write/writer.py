@@ -79,10 +79,12 @@ def _report_not_written(scene: Scene, options: Options, report: Report) -> None:
     ) if present]
     if dropped:
         report.info("editor-data-dropped", "editor-only data not written: " + ", ".join(dropped))
-    for _cid, clip in scene.clips():
-        if isinstance(clip, SkeletalClip) and clip.morph is not None:
-            report.warn("vertex-frames-dropped", f"clip {clip.name!r}: its vertex frames are "
-                        "not written in USD (its joint motion is)")
+    if options.usd_clips == "per-prim":
+        for _cid, clip in scene.clips():
+            if isinstance(clip, SkeletalClip) and clip.morph is not None:
+                report.warn("vertex-frames-dropped", f"clip {clip.name!r}: its vertex "
+                            "frames are not written with per-prim clips (its joint motion "
+                            "is)")
     if scene.corner_colors is not None:
         report.warn("corner-colors-dropped", "triangle corner colours dropped")
     if any(m.additive for m in scene.materials):
@@ -157,7 +159,8 @@ def write_layer(
                                  group_materials=materials, default_material=default_material)
         # Rest normals alone would be wrong during frame clips: without frame-clip
         # normals the mesh holds none, and consumers compute them from the points.
-        with_frames = any(c.kind == "frame" for _cid, c in clips)
+        with_frames = any(c.kind == "frame" or getattr(c, "morph", None) is not None
+                          for _cid, c in clips)
         if options.usd_frame_normals or not with_frames:
             # Indexed when frames sample them (ARKit's Quick Look: the plain attribute).
             mesh_normals = _mesh.MeshNormals(mesh, _corner_normals(scene, options),
