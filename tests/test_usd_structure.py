@@ -253,6 +253,18 @@ def test_frame_clip_normals_are_indexed_per_vertex(tmp_path: Path) -> None:
             checked += 1
     assert checked > 10
     assert validate(stage) == ([], [])
+    # A skinned mesh keeps the plain attribute, which UsdSkel's own baking skins.
+    skinned = tmp_path / "equal.usda"
+    mm3d2x.convert(shared_sample("mm3d_model_equal_test"), skinned)
+    skinned_stage = Usd.Stage.Open(str(skinned))
+    mesh = next(UsdGeom.Mesh(p) for p in skinned_stage.Traverse() if p.IsA(UsdGeom.Mesh))
+    assert not UsdGeom.PrimvarsAPI(mesh).GetPrimvar("normals")
+    table = skinned_stage.GetRootLayer().customLayerData["mm3d2x"]["clips"]
+    entry = next(e for e in table.values() if e["kind"] == "skeletal")
+    code = (entry["startTimeCode"] + entry["endTimeCode"]) / 2
+    unskinned = np.asarray(mesh.GetNormalsAttr().Get(code))
+    assert UsdSkel.BakeSkinning(skinned_stage.Traverse())
+    assert np.abs(np.asarray(mesh.GetNormalsAttr().Get(code)) - unskinned).max() > 1e-3
     # ARKit's Quick Look gets the plain attribute.
     arkit = tmp_path / "faerie.usdz"
     mm3d2x.convert(src, arkit, arkit=True)

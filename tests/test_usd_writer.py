@@ -314,12 +314,9 @@ def test_mesh_topology_uvs_normals_subsets(tmp_path: Path) -> None:
         st = UsdGeom.PrimvarsAPI(mesh).GetPrimvar("st")
         assert st.GetInterpolation() == "faceVarying"
         assert np.allclose(np.array(st.Get()), scene.uvs.reshape(-1, 2), atol=1e-7)  # no flip
-        # The scene has a frame clip, so the normals are the indexed primvar.
-        normals = UsdGeom.PrimvarsAPI(mesh).GetPrimvar("normals")
-        assert normals.GetInterpolation() == "faceVarying" and normals.IsIndexed()
-        assert not mesh.GetNormalsAttr().HasAuthoredValue()
+        assert mesh.GetNormalsInterpolation() == "faceVarying"
         expected = getattr(corner_normals(scene), mode).reshape(-1, 3)
-        assert np.allclose(np.array(normals.ComputeFlattened()), expected, atol=1e-6)
+        assert np.allclose(np.array(mesh.GetNormalsAttr().Get()), expected, atol=1e-6)
         extent = np.array(mesh.GetExtentAttr().Get())
         assert np.allclose(extent, [scene.positions.min(0), scene.positions.max(0)])
     # "body" is half smoothed, so the two normal modes differ there.

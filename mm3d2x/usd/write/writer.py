@@ -159,10 +159,11 @@ def write_layer(
         # normals the mesh holds none, and consumers compute them from the points.
         with_frames = any(c.kind == "frame" for _cid, c in clips)
         if options.usd_frame_normals or not with_frames:
-            # Indexed when frames sample them (ARKit's Quick Look: the plain attribute).
+            # Indexed when frames sample them, except where only the plain attribute
+            # is honoured: UsdSkel skins `normals`, not `primvars:normals`; ARKit.
+            indexed = with_frames and skel is None and not options.arkit
             mesh_normals = _mesh.MeshNormals(mesh, _corner_normals(scene, options),
-                                             scene.triangles.reshape(-1),
-                                             indexed=with_frames and not options.arkit)
+                                             scene.triangles.reshape(-1), indexed=indexed)
         mesh.GetPrim().SetCustomDataByKey("mm3d2x", {"groups": _mesh.group_table(scene)})
         if skel is not None and rig is not None:
             _skel.bind_mesh(mesh, skel, scene, rig)
