@@ -445,3 +445,13 @@ def test_an_option_for_some_formats_only_is_no_warning(tmp_path: Path) -> None:
     assert usd.exit_code == 0
     notes = [w for w in usd.inputs[0].warnings if w["code"] == "option-not-applicable"]
     assert len(notes) == 1 and "--quantize" in notes[0]["message"]
+
+
+@pytest.mark.slow
+def test_a_worker_over_its_time_limit_is_replaced(tmp_path: Path) -> None:
+    slow_file(tmp_path / "src" / "a_slow.mm3d")
+    copy_sample("ms3d_bird", tmp_path / "src" / "b")
+    report = convert_many([tmp_path / "src"], tmp_path / "out", "glb", jobs=1, timeout=1)
+    assert [(r.status, r.error and r.error["code"]) for r in report.inputs] == [
+        ("failed", "time-limit"), ("converted", None)]
+    assert (tmp_path / "out" / "b" / "Bird.glb").is_file()
