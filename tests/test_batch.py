@@ -455,3 +455,17 @@ def test_a_worker_over_its_time_limit_is_replaced(tmp_path: Path) -> None:
     assert [(r.status, r.error and r.error["code"]) for r in report.inputs] == [
         ("failed", "time-limit"), ("converted", None)]
     assert (tmp_path / "out" / "b" / "Bird.glb").is_file()
+
+
+@pytest.mark.slow
+def test_every_format_is_byte_identical_run_to_run(tmp_path: Path) -> None:
+    src = tmp_path / "src"
+    copy_sample("md3_teleporter", src / "t")
+    copy_sample("mm3d_model_equal_test", src / "e")
+    formats = "mm3d,glb,gltf,usda,usdc,usd,usdz"
+    first = convert_many([src], tmp_path / "one", formats, executor="inline")
+    second = convert_many([src], tmp_path / "two", formats, jobs=1)
+    assert first.exit_code == second.exit_code == 0
+    one, two = tree(tmp_path / "one"), tree(tmp_path / "two")
+    assert one.keys() == two.keys() and len(one) >= 14
+    assert [n for n in one if one[n] != two[n]] == []
