@@ -445,3 +445,27 @@ def test_an_option_for_some_formats_only_is_no_warning(tmp_path: Path) -> None:
     assert usd.exit_code == 0
     notes = [w for w in usd.inputs[0].warnings if w["code"] == "option-not-applicable"]
     assert len(notes) == 1 and "--quantize" in notes[0]["message"]
+
+
+@pytest.mark.slow
+def test_a_worker_over_its_time_limit_is_replaced(tmp_path: Path) -> None:
+    slow_file(tmp_path / "src" / "a_slow.mm3d")
+    copy_sample("ms3d_bird", tmp_path / "src" / "b")
+    report = convert_many([tmp_path / "src"], tmp_path / "out", "glb", jobs=1, timeout=1)
+    assert [(r.status, r.error and r.error["code"]) for r in report.inputs] == [
+        ("failed", "time-limit"), ("converted", None)]
+    assert (tmp_path / "out" / "b" / "Bird.glb").is_file()
+
+
+@pytest.mark.slow
+def test_every_format_is_byte_identical_run_to_run(tmp_path: Path) -> None:
+    src = tmp_path / "src"
+    copy_sample("md3_teleporter", src / "t")
+    copy_sample("mm3d_model_equal_test", src / "e")
+    formats = "mm3d,glb,gltf,usda,usdc,usd,usdz"
+    first = convert_many([src], tmp_path / "one", formats, executor="inline")
+    second = convert_many([src], tmp_path / "two", formats, jobs=1)
+    assert first.exit_code == second.exit_code == 0
+    one, two = tree(tmp_path / "one"), tree(tmp_path / "two")
+    assert one.keys() == two.keys() and len(one) >= 14
+    assert [n for n in one if one[n] != two[n]] == []
