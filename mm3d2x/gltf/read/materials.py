@@ -6,10 +6,11 @@ import urllib.parse
 
 import numpy as np
 
+from ...materials import shininess_from_roughness
 from ...naming import file_safe_name
 from ...scene import Material, MaterialShading, Texture
 from ...textures import missing_texture_message, resolve_texture
-from ..write.materials import CLAMP_TO_EDGE, DEFAULT_MATERIAL_EXTRA, shininess_from_roughness
+from ..write.materials import CLAMP_TO_EDGE, DEFAULT_MATERIAL_EXTRA
 from .base import ReaderBase
 from .document import GltfFormatError
 

@@ -12,6 +12,7 @@ from typing import Any
 import numpy as np
 
 from ...images import ExportImage, ImageError, texture_image
+from ...materials import to_metallic_roughness
 from ...naming import gltf_safe_name, unique_file_names, unique_names
 from ...report import Report
 from ...scene import Material, MaterialShading, Scene, default_material
@@ -31,26 +32,9 @@ class ImageFiles:
     files: dict[str, bytes] = field(default_factory=dict)
 
 
-def roughness_from_shininess(shininess: float) -> float:
-    """Blinn-Phong exponent n → roughness ``sqrt(2 / (n + 2))`` (a convention)."""
-    n = max(float(shininess), 0.0) if math.isfinite(shininess) else 0.0
-    return math.sqrt(2.0 / (n + 2.0))
-
-
-def shininess_from_roughness(roughness: float) -> float:
-    """Inverse of :func:`roughness_from_shininess` (clamped to the OpenGL range 0–128)."""
-    r = min(max(float(roughness), 1e-4), 1.0)
-    return float(min(max(2.0 / (r * r) - 2.0, 0.0), 128.0))
-
-
 def finite_list(values: np.ndarray | list[float]) -> list[float | None]:
     """JSON-safe numbers: non-finite values become ``None``."""
     return [float(v) if math.isfinite(float(v)) else None for v in np.asarray(values).ravel()]
-
-
-def _unit(values: np.ndarray, n: int) -> list[float]:
-    v = np.nan_to_num(np.asarray(values, np.float64)[:n], nan=0.0, posinf=1.0, neginf=0.0)
-    return [float(x) for x in np.clip(v, 0.0, 1.0)]
 
 
 def material_extras(mat: Material) -> dict[str, Any]:
@@ -103,16 +87,15 @@ class MaterialWriter:
         return indices, default
 
     def _material(self, mat: Material, name: str, *, is_default: bool = False) -> int:
-        rough = roughness_from_shininess(mat.shininess)
+        values = to_metallic_roughness(mat)
         pbr: dict[str, Any] = {
-            "baseColorFactor": _unit(mat.diffuse, 3) + [1.0],
-            "metallicFactor": 0.0,
-            "roughnessFactor": rough,
+            "baseColorFactor": [*values.base_color, 1.0],
+            "metallicFactor": values.metallic,
+            "roughnessFactor": values.roughness,
         }
         out: dict[str, Any] = {"name": name, "pbrMetallicRoughness": pbr}
-        emissive = _unit(mat.emissive, 3)
-        if any(emissive):
-            out["emissiveFactor"] = emissive
+        if any(values.emissive):
+            out["emissiveFactor"] = list(values.emissive)
         extras = material_extras(mat)
         extras["clamp_s"] = bool(mat.clamp_s)
         extras["clamp_t"] = bool(mat.clamp_t)

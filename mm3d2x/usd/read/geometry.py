@@ -9,10 +9,10 @@ from pathlib import Path
 import numpy as np
 from pxr import Ar, Gf, Sdf, Usd, UsdGeom, UsdShade
 
+from ...materials import shininess_from_roughness
 from ...report import Report
 from ...scene import Material, MaterialShading, Texture
 from ...textures import missing_texture_message, resolve_texture
-from ..write.materials import roughness_to_shininess
 
 
 def triangulate(counts: np.ndarray, indices: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -195,7 +195,7 @@ class MaterialReader:
             mat.diffuse = np.array([*Gf.Vec3d(diffuse), alpha])
         if emissive is not None:
             mat.emissive = np.array([*Gf.Vec3d(emissive), 1.0])
-        mat.shininess = roughness_to_shininess(float(roughness) if roughness is not None else 0.5)
+        mat.shininess = shininess_from_roughness(float(roughness) if roughness is not None else 0.5)
         mat.shading = MaterialShading.TEXTURED if tex_index is not None else MaterialShading.BLANK
         mat.texture = tex_index
         mat.clamp_s, mat.clamp_t = clamp_s, clamp_t

@@ -1,8 +1,8 @@
 """Materials → UsdPreviewSurface networks, and their textures beside the layer.
 
-Mapping (one Material prim per scene material, plus the shared default material):
-diffuse RGB → ``diffuseColor``, emissive RGB → ``emissiveColor``, shininess n →
-``roughness = sqrt(2 / (n + 2))``, ``metallic`` 0, ``useSpecularWorkflow`` 0 and
+Mapping (one Material prim per scene material, plus the shared default material), the
+values from :mod:`mm3d2x.materials`: diffuse RGB → ``diffuseColor``, emissive RGB →
+``emissiveColor``, shininess → ``roughness``, ``metallic`` 0, ``useSpecularWorkflow`` 0 and
 ``opacity`` 1: the program never blends with the material's alpha, only with an image's
 alpha channel, so a texture's ``a`` output drives ``opacity`` only when the image has
 transparent pixels. A texture is a ``UsdUVTexture`` (file ``./textures/NAME``, wrap
@@ -16,10 +16,10 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
-import numpy as np
 from pxr import Gf, Sdf, Usd, UsdShade
 
 from ...images import ExportImage, texture_image
+from ...materials import to_metallic_roughness
 from ...report import MM3DError, Report
 from ...scene import Material, MaterialShading, Scene, default_material
 from ...textures import quoted
@@ -34,20 +34,6 @@ class TextureFile:
 
     relative_path: str  # "textures/NAME.png"
     image: ExportImage
-
-
-def shininess_to_roughness(shininess: float) -> float:
-    """The Blinn-Phong exponent → roughness convention ``sqrt(2/(n+2))``, clamped."""
-    n = max(float(shininess), 0.0)
-    return float(min(1.0, np.sqrt(2.0 / (n + 2.0))))
-
-
-def roughness_to_shininess(roughness: float) -> float:
-    """Inverse of :func:`shininess_to_roughness` (0 for rough surfaces)."""
-    r = float(roughness)
-    if r <= 0:
-        return 128.0
-    return float(max(0.0, 2.0 / (r * r) - 2.0))
 
 
 def collect_textures(scene: Scene, report: Report) -> dict[int, TextureFile]:
@@ -116,13 +102,12 @@ def author_material(
     mat.GetPrim().SetCustomDataByKey("mm3d2x", _material_custom_data(material, index, texture_path))
     surface = UsdShade.Shader.Define(stage, path.AppendChild("PreviewSurface"))
     surface.CreateIdAttr("UsdPreviewSurface")
-    diffuse = Gf.Vec3f(*map(float, material.diffuse[:3]))
+    values = to_metallic_roughness(material)
+    diffuse = Gf.Vec3f(*values.base_color)
     surface.CreateInput("diffuseColor", Sdf.ValueTypeNames.Color3f).Set(diffuse)
-    surface.CreateInput("emissiveColor", Sdf.ValueTypeNames.Color3f).Set(
-        Gf.Vec3f(*map(float, material.emissive[:3])))
-    surface.CreateInput("roughness", Sdf.ValueTypeNames.Float).Set(
-        shininess_to_roughness(material.shininess))
-    surface.CreateInput("metallic", Sdf.ValueTypeNames.Float).Set(0.0)
+    surface.CreateInput("emissiveColor", Sdf.ValueTypeNames.Color3f).Set(Gf.Vec3f(*values.emissive))
+    surface.CreateInput("roughness", Sdf.ValueTypeNames.Float).Set(values.roughness)
+    surface.CreateInput("metallic", Sdf.ValueTypeNames.Float).Set(values.metallic)
     surface.CreateInput("useSpecularWorkflow", Sdf.ValueTypeNames.Int).Set(0)
     opacity = surface.CreateInput("opacity", Sdf.ValueTypeNames.Float)
     opacity.Set(1.0)
