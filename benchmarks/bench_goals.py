@@ -236,12 +236,16 @@ def as_input(value):
     # arrays as numpy, the form a writer holds them in; the rest as they are
     return (type(value), np.asarray(value)) if hasattr(type(value), "FromNumpy") else (None, value)
 
+SKIPPED = {"specifier", "typeName", "default", "variability", "timeSamples",
+           "connectionPaths", "targetPaths"}
+
 def visit(path):
+    if path.ContainsPrimVariantSelection():
+        raise SystemExit("variant content is not copied by this reference")
     if path.IsPrimPath():
         spec = layer.GetPrimAtPath(path)
         prims.append((path, spec.specifier, spec.typeName,
-                       {k: spec.GetInfo(k) for k in spec.ListInfoKeys()
-                        if k not in ("specifier", "typeName")}))
+                       {k: spec.GetInfo(k) for k in spec.ListInfoKeys() if k not in SKIPPED}))
     elif path.IsPropertyPath():
         spec = layer.GetPropertyAtPath(path)
         if isinstance(spec, Sdf.AttributeSpec):
@@ -249,8 +253,8 @@ def visit(path):
                        for t in layer.ListTimeSamplesForPath(path)]
             default = as_input(spec.default) if spec.HasDefaultValue() else None
             attrs.append((path, spec.typeName, spec.variability, default, samples,
-                          {k: spec.GetInfo(k) for k in spec.ListInfoKeys()
-                           if k not in ("typeName", "default", "variability", "timeSamples")}))
+                          list(spec.connectionPathList.explicitItems),
+                          {k: spec.GetInfo(k) for k in spec.ListInfoKeys() if k not in SKIPPED}))
         else:
             rels.append((path, list(spec.targetPathList.explicitItems)))
 
@@ -263,7 +267,6 @@ def value(pair):
 
 t0 = time.perf_counter()
 out = Sdf.Layer.CreateNew(dst)
-out.pseudoRoot.customData = layer.pseudoRoot.customData
 for key in layer.pseudoRoot.ListInfoKeys():
     out.pseudoRoot.SetInfo(key, layer.pseudoRoot.GetInfo(key))
 for path, specifier, type_name, info in prims:
@@ -271,7 +274,7 @@ for path, specifier, type_name, info in prims:
     spec.specifier, spec.typeName = specifier, type_name
     for k, v in info.items():
         spec.SetInfo(k, v)
-for path, type_name, variability, default, samples, info in attrs:
+for path, type_name, variability, default, samples, connections, info in attrs:
     prim = out.GetPrimAtPath(path.GetPrimPath())
     spec = Sdf.AttributeSpec(prim, path.name, type_name, variability)
     if default is not None:
@@ -280,6 +283,8 @@ for path, type_name, variability, default, samples, info in attrs:
         out.SetTimeSample(path, t, value(v))
     for k, v in info.items():
         spec.SetInfo(k, v)
+    if connections:
+        spec.connectionPathList.explicitItems = connections
 for path, targets in rels:
     spec = Sdf.RelationshipSpec(out.GetPrimAtPath(path.GetPrimPath()), path.name)
     spec.targetPathList.explicitItems = targets
@@ -454,23 +459,27 @@ def collect(parts: Sequence[str] = ALL_PARTS) -> list[Row]:
             rigs[label] = work / label.replace(" ", "") / (label.replace(" ", "") + ".mm3d")
             rigs[label].parent.mkdir()
             mm3d2x.write(_rig(triangles), rigs[label])
-        if "check" in parts:
-            subframe_cost(rows)
-        if "1" in parts or "3" in parts:
-            versus_assimp(models + [("rig 32k", rigs["rig 32k"])], work, rows)
-        if "2" in parts:
-            cli_versus_numpy(models, work, rows)
+        steps: list[tuple[str, Callable[[], object]]] = [
+            ("check", lambda: subframe_cost(rows)),
+            ("1", lambda: versus_assimp(models + [("rig 32k", rigs["rig 32k"])], work, rows)),
+            ("2", lambda: cli_versus_numpy(models, work, rows)),
+            ("3", lambda: large_rig(rig200, rigs["rig 60k"], work, rows, tris200)),
+            ("4", lambda: decode_throughput(rig200, rows)),
+            ("5", lambda: scaling(work, rows)),
+        ]
         rig200 = work / "rig200k.mm3d"
         scene200 = _rig(200_000)
         tris200 = scene200.triangle_count
         mm3d2x.write(scene200, rig200)
         del scene200
-        if "3" in parts:
-            large_rig(rig200, rigs["rig 60k"], work, rows, tris200)
-        if "4" in parts:
-            decode_throughput(rig200, rows)
-        if "5" in parts:
-            scaling(work, rows)
+        for part, step in steps:
+            if part not in parts:
+                continue
+            try:
+                step()
+            except Exception as exc:  # one failed figure must not hide the others
+                rows.append(Row(part, "failed", f"{type(exc).__name__}: "
+                                f"{str(exc).strip().splitlines()[-1][:120]}", "—", False))
     finally:
         shutil.rmtree(work, ignore_errors=True)
     return rows
