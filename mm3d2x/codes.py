@@ -279,14 +279,14 @@ _declare(
 
 _declare(
     "writing glTF and USD",
+    ("option-not-applicable", "warning",
+     "an option that cannot affect this input or output (e.g. --quantize for USD) is "
+     "ignored; never a failure under --strict"),
     ("editor-data-dropped", "info",
      "editor-only data (projections, backgrounds, metadata...) is not written",
      ("gltf.editor_data_dropped", "usd-editor-data-dropped")),
-    ("triangle-index-out-of-range", "warning",
-     "triangles with vertex indices out of range are skipped",
-     ("gltf.bad_triangle",)),
     ("group-material-missing", "warning",
-     "a group names a material that does not exist",
+     "a group names a material that does not exist; it is drawn without material",
      ("gltf.bad_material",)),
     ("group-overlap-written-once", "info",
      "triangles in several groups are written once, in the last group (as drawn)",
@@ -345,6 +345,17 @@ _declare(
      "triangle corner colours are dropped: the output has none"),
     ("additive-blend-dropped", "warning",
      "additive blending of materials is dropped: the output has none"),
+    ("uv-animation-shared-material", "info",
+     "a UV animation moves a material other groups share; they move with it"),
+    ("uv-animation-approximated", "info",
+     "a UV animation scales and rotates: the output's 2-D transform composes them "
+     "slightly differently from the source's matrix"),
+    ("vertex-frames-dropped", "warning",
+     "the vertex frames of a clip that also has joint keys are not written in this "
+     "output; its joint motion is"),
+    ("rest-scale-approximated", "warning",
+     "a joint with a non-uniform rest scale turns: node TRS cannot hold rest · key "
+     "exactly"),
 )
 
 _declare(
@@ -371,6 +382,11 @@ _declare(
      "frame data is for a different number of objects than the model has; resized",
      ("mm3d-frame-data-resized",)),
 )
+
+
+#: Warnings that never fail a ``--strict`` run: they say an option does nothing for an
+#: output, which is no defect of the model.
+NOT_STRICT: frozenset[str] = frozenset({"option-not-applicable"})
 
 
 def renamed() -> dict[str, str]:

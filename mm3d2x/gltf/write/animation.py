@@ -9,11 +9,11 @@ from typing import Any
 import numpy as np
 
 from ... import anim
-from ...options import Options
+from ...options import WriteOptions
 from ...report import Report
 from ...scene import Clip, FrameClip, Scene, SkeletalClip
 from .buffer import GltfBuilder, sparse_is_smaller
-from .skin import NodeLayout, rigid_inverse, scaled, unit_quats
+from .skin import NodeLayout, rigid_inverse, unit_quats
 
 #: Animation extras key holding the clip kind ("skeletal" / "frame").
 CLIP_KIND = "mm3d_clip"
@@ -57,14 +57,13 @@ def strictly_increasing_times(times: np.ndarray, report: Report, name: str) -> n
 class AnimationWriter:
     """Adds one glTF animation per exported clip."""
 
-    def __init__(self, b: GltfBuilder, scene: Scene, layout: NodeLayout, options: Options,
+    def __init__(self, b: GltfBuilder, scene: Scene, layout: NodeLayout, options: WriteOptions,
                  report: Report) -> None:
         self.b = b
         self.scene = scene
         self.layout = layout
         self.options = options
         self.report = report
-        self.scale = float(options.scale)
         self._attach = layout.point_parent_joint
         #: Clip id → animation name, unique within the file (see :func:`animation_names`).
         self.names: dict[str, str] = {}
@@ -86,7 +85,7 @@ class AnimationWriter:
                              "target": {"node": node, "path": path}})
 
     def _point_local(self, world: np.ndarray) -> np.ndarray:
-        """(n, P, 4, 4) scaled model-space point transforms → node-local ones
+        """(n, P, 4, 4) model-space point transforms → node-local ones
         (attached points are relative to their joint's rest transform)."""
         out = world.copy()
         attached = np.flatnonzero(self._attach >= 0)
@@ -104,9 +103,12 @@ class AnimationWriter:
 
     # -- skeletal ---------------------------------------------------------------------
 
-    def skeletal(self, clip_id: str, clip: SkeletalClip, animated_points: np.ndarray) -> None:
+    def skeletal(self, clip_id: str, clip: SkeletalClip, animated_points: np.ndarray,
+                 morph: MorphPlan | None = None, mesh_node: int | None = None,
+                 target_count: int = 0) -> None:
         """One animation from the clip's dense bake: every baked joint, plus the
-        points that follow several joints."""
+        points that follow several joints, plus the morph weights of a clip that also
+        plays vertex frames (``morph``: glTF morphs before it skins, as the source)."""
         if clip.frame_count <= 0:
             self.report.info("clip-empty",
                              f"skeletal clip {clip.name!r} has no frames; not written")
@@ -121,18 +123,24 @@ class AnimationWriter:
         scales = None if bake.scales is None else np.asarray(bake.scales)[keep]
         for k, j in enumerate(np.asarray(bake.joints, np.int64)):
             self._channels(samplers, channels, input_acc, self.layout.joint_nodes[j],
-                           bake.translations[keep, k] * self.scale, bake.rotations[keep, k],
+                           bake.translations[keep, k], bake.rotations[keep, k],
                            "LINEAR", None if scales is None else scales[:, k])
         if animated_points.size:
-            world = scaled(np.asarray(bake.point_matrices)[keep], self.scale)
+            world = np.asarray(bake.point_matrices)[keep]
             self._point_channels(samplers, channels, input_acc, world, animated_points,
                                  "LINEAR")
+        if morph is not None and mesh_node is not None and target_count:
+            frame_bake = anim.bake_frame_clip(self.scene, morph.clip,
+                                              legacy_loop=self.options.legacy_loop,
+                                              report=self.report)
+            self._weights_channel(samplers, channels, morph, frame_bake, mesh_node,
+                                  target_count, "LINEAR" if frame_bake.blend else "STEP")
         if not channels and self.layout.joint_nodes:
             # A clip keying nothing still exists (and lasts T): hold the first joint
             # at rest, since a glTF animation needs a channel.
             joint = self.scene.joints[0]
             n = times.shape[0]
-            rest_t = np.repeat(np.asarray(joint.translation, np.float64)[None] * self.scale, n, 0)
+            rest_t = np.repeat(np.asarray(joint.translation, np.float64)[None], n, 0)
             rest_q = np.repeat(anim.euler_to_quat(np.asarray(joint.rotation, np.float64))[None],
                                n, 0)
             self._channels(samplers, channels, input_acc, self.layout.joint_nodes[0], rest_t,
@@ -142,9 +150,13 @@ class AnimationWriter:
                              f"skeletal clip {clip.name!r} animates nothing (no joints); "
                              "not written")
             return
+        extras = self._extras(clip_id, clip, bake.fps, bake.frame_count, bake.loop)
+        if morph is not None:
+            extras["target_offset"] = morph.offset
+            extras["target_count"] = morph.count
         self.b.add("animations", {
             "name": self.names.get(clip_id, clip.name), "samplers": samplers, "channels": channels,
-            "extras": self._extras(clip_id, clip, bake.fps, bake.frame_count, bake.loop)})
+            "extras": extras})
 
     def _point_channels(self, samplers: list[dict[str, Any]], channels: list[dict[str, Any]],
                         input_acc: int, world: np.ndarray, points: np.ndarray,
@@ -165,7 +177,6 @@ class AnimationWriter:
                                     report=self.report)
         keep = strictly_increasing_times(bake.times, self.report, clip.name)
         times = float32_times(np.asarray(bake.times, np.float64)[keep])
-        frames = np.asarray(bake.frames, np.int64)[keep]
         # Per-key clips blend from frame to frame (their bake has δ-jumps for steps).
         interpolation = ("LINEAR" if self.options.vertex_anim == "linear" or bake.blend
                          else "STEP")
@@ -173,16 +184,10 @@ class AnimationWriter:
         channels: list[dict[str, Any]] = []
         input_acc = self.b.add_accessor(times, min_max=True)
         if mesh_node is not None and target_count:
-            weights = np.zeros((times.shape[0], target_count), np.float32)
-            weights[np.arange(times.shape[0]), plan.offset + np.clip(frames, 0, plan.count - 1)] = 1
-            if sparse_is_smaller(weights):
-                out = self.b.add_sparse_accessor(weights.reshape(-1))
-            else:
-                out = self.b.add_accessor(weights.reshape(-1))
-            samplers.append({"input": input_acc, "output": out, "interpolation": interpolation})
-            channels.append({"sampler": 0, "target": {"node": mesh_node, "path": "weights"}})
+            self._weights_channel(samplers, channels, plan, bake, mesh_node, target_count,
+                                  interpolation, input_acc=input_acc, keep=keep)
         if len(self.scene.points):
-            world = scaled(np.asarray(bake.point_matrices)[keep], self.scale)
+            world = np.asarray(bake.point_matrices)[keep]
             self._point_channels(samplers, channels, input_acc, world,
                                  np.arange(len(self.scene.points)), interpolation)
         if not channels:
@@ -196,6 +201,29 @@ class AnimationWriter:
         self.b.add("animations", {"name": self.names.get(plan.clip_id, clip.name),
                                   "samplers": samplers,
                                   "channels": channels, "extras": extras})
+
+
+    def _weights_channel(self, samplers: list[dict[str, Any]], channels: list[dict[str, Any]],
+                         plan: MorphPlan, bake: anim.FrameBake, mesh_node: int,
+                         target_count: int, interpolation: str, *,
+                         input_acc: int | None = None, keep: np.ndarray | None = None) -> None:
+        """One-hot weights over all targets: the plan's target of the frame shown at
+        each of the bake's times."""
+        if keep is None:
+            keep = strictly_increasing_times(bake.times, self.report, plan.clip.name)
+        if input_acc is None:
+            times = float32_times(np.asarray(bake.times, np.float64)[keep])
+            input_acc = self.b.add_accessor(times, min_max=True)
+        frames = np.asarray(bake.frames, np.int64)[keep]
+        weights = np.zeros((frames.shape[0], target_count), np.float32)
+        weights[np.arange(frames.shape[0]), plan.offset + np.clip(frames, 0, plan.count - 1)] = 1
+        if sparse_is_smaller(weights):
+            out = self.b.add_sparse_accessor(weights.reshape(-1))
+        else:
+            out = self.b.add_accessor(weights.reshape(-1))
+        samplers.append({"input": input_acc, "output": out, "interpolation": interpolation})
+        channels.append({"sampler": len(samplers) - 1,
+                         "target": {"node": mesh_node, "path": "weights"}})
 
 
 def animation_names(clips: list[tuple[str, Clip]]) -> dict[str, str]:

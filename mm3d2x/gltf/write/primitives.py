@@ -8,7 +8,7 @@ import numpy as np
 
 from ... import anim
 from ...naming import gltf_safe_name
-from ...options import Options
+from ...options import WriteOptions
 from ...scene import Scene
 from .animation import MorphPlan
 from .buffer import ARRAY_BUFFER, GltfBuilder
@@ -35,7 +35,7 @@ def decode_vertex_ids(pairs: np.ndarray) -> np.ndarray:
 
 
 def mesh_json(b: GltfBuilder, scene: Scene, welded: WeldedMesh, material_index: list[int],
-              default_index: int | None, plans: list[MorphPlan], options: Options,
+              default_index: int | None, plans: list[MorphPlan], options: WriteOptions,
               skin_slots: NodeLayout | None, storage: PlainStorage) -> dict[str, Any]:
     """The glTF mesh: one primitive per welded primitive (POSITION with exact bounds,
     NORMAL, TEXCOORD_0, skin attributes, the vertex-id attribute, smallest index
@@ -79,14 +79,13 @@ def mesh_json(b: GltfBuilder, scene: Scene, welded: WeldedMesh, material_index: 
 
 
 def _add_targets(b: GltfBuilder, scene: Scene, welded: WeldedMesh, plans: list[MorphPlan],
-                 options: Options, primitives: list[dict[str, Any]], storage: PlainStorage,
+                 options: WriteOptions, primitives: list[dict[str, Any]], storage: PlainStorage,
                  bases: list[np.ndarray]) -> None:
     """POSITION (and NORMAL) deltas from the stored base, one frame at a time."""
-    scale = float(options.scale)
     base_normals = welded.normals.astype(np.float64)
     for plan in plans:
         for f in range(plan.count):
-            frame = np.asarray(plan.clip.positions[f], np.float64)[welded.source_vertex] * scale
+            frame = np.asarray(plan.clip.positions[f], np.float64)[welded.source_vertex]
             ndelta = None
             if options.morph_normals:
                 n = anim.frame_vertex_normals(scene, plan.clip, f)[welded.source_vertex]
