@@ -320,7 +320,7 @@ def large_rig(src: Path, rig60: Path, work: Path, rows: list[Row], triangles: in
     for suffix in (".usdc", ".usda"):
         ours, theirs = [], []
         peak = size = 0.0
-        for _ in range(repeat):
+        for _ in range(max(1, repeat // 2)):  # seconds each: noise matters less
             dst = _fresh_name(out, "rig200k", suffix)
             got = _child(_CHILD, str(src), str(dst))
             ours.append(got["seconds"])
