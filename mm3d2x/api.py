@@ -1,58 +1,22 @@
-"""The library entry points: read, write and convert, dispatching on file extensions.
-
-Each backend package (``mm3d2x.mm3d``, ``mm3d2x.gltf``, ``mm3d2x.usd``) provides
-``read_scene(source, *, options, report, base_dir)`` and
-``write_scene(scene, path, *, options, report)``; this module only picks one.
-"""
+"""The library entry points: read, write and convert, with the CLI's options as flat
+keywords (or one :class:`~mm3d2x.options.Options`). They are thin over the conversion
+layer (:mod:`mm3d2x.convert`), which picks the backend by file extension and applies
+every conversion policy once."""
 
 from __future__ import annotations
 
-import importlib
 import os
-import warnings
-from collections.abc import Iterator
-from contextlib import contextmanager
 from pathlib import Path
-from typing import Any, Protocol
+from typing import Any
 
-from . import limits
-from .detect import HEAD_SIZE, USD_FORMATS, sniff, sniff_file
+from .convert import BACKENDS, backend_for, pipeline, report_ineffective_options
+from .convert.pipeline import Source, format_extension
 from .options import Options
 from .outputs import check_outputs, scene_inputs
-from .report import FormatError, InputError, MM3DError, Report, UsageError
+from .report import InputError, OutputError, Report, UsageError
 from .scene import Scene
 
-#: Extension → backend module (relative to this package).
-BACKENDS: dict[str, str] = {
-    ".mm3d": ".mm3d",
-    ".glb": ".gltf",
-    ".gltf": ".gltf",
-    ".usd": ".usd",
-    ".usda": ".usd",
-    ".usdc": ".usd",
-    ".usdz": ".usd",
-}
-
-Source = str | os.PathLike[str] | bytes
-
-
-class Backend(Protocol):
-    def read_scene(
-        self, source: Path | bytes, *, options: Options, report: Report, base_dir: Path | None
-    ) -> Scene: ...
-
-    def write_scene(self, scene: Scene, path: Path, *, options: Options, report: Report) -> None: ...
-
-
-def backend_for(path: str | os.PathLike[str], *, role: str = "input") -> Backend:
-    """The backend module handling a file name's extension."""
-    ext = Path(path).suffix.lower()
-    module = BACKENDS.get(ext)
-    if module is None:
-        known = ", ".join(sorted(BACKENDS))
-        raise UsageError(f"unsupported {role} extension {ext or '(none)'!r} (known: {known})",
-                         file=str(path))
-    return importlib.import_module(module, __package__)  # type: ignore[return-value]
+__all__ = ["BACKENDS", "backend_for", "convert", "read", "write"]
 
 
 def _options(options: Options | None, kwargs: dict[str, Any]) -> Options:
@@ -72,75 +36,23 @@ def read(
     options: Options | None = None,
     **kwargs: Any,
 ) -> tuple[Scene, Report]:
-    """Read a model into a :class:`~mm3d2x.scene.Scene`.
+    """Read a model into a :class:`~mm3d2x.scene.Scene`, as the file holds it.
 
     ``source`` is a path, or the file's bytes (then ``format`` names the format by
     extension, MM3D by default, and ``base_dir`` is where textures are looked up).
-    Returns the scene and the :class:`~mm3d2x.report.Report` of what was noticed.
-    Raises :class:`~mm3d2x.report.MM3DError` on bad input.
+    Only read options (``texture_dir``, ``fps``) apply; others given here are named in
+    a warning (they apply when writing). Returns the scene and the
+    :class:`~mm3d2x.report.Report` of what was noticed. Raises
+    :class:`~mm3d2x.report.MM3DError` on bad input.
     """
     opts = _options(options, kwargs)
-    data: Path | bytes
-    if isinstance(source, (bytes, bytearray, memoryview)):
-        report = Report(file="<bytes>")
-        raw = bytes(source)
-        named = format if format.startswith(".") else "." + format
-        backend, data = _backend_by_content(named, raw, raw[:HEAD_SIZE], report)
-        base = Path(base_dir) if base_dir is not None else None
-    else:
-        path = Path(source)
-        report = Report(file=str(path))
-        backend, data = _backend_by_content(path.suffix.lower(), path, None, report)
-        base = Path(base_dir) if base_dir is not None else path.parent
-    try:
-        with limits.applied(opts.limits), library_warnings(report):
-            scene = backend.read_scene(data, options=opts, report=report, base_dir=base)
-            limits.check_scene(scene, opts.limits)
-    except MM3DError as exc:
-        exc.with_file(report.file or "")
-        raise
+    is_bytes = isinstance(source, (bytes, bytearray, memoryview))
+    report = Report(file="<bytes>" if is_bytes else str(Path(source)))  # type: ignore[arg-type]
+    ext = format_extension(format) if is_bytes else Path(source).suffix  # type: ignore[arg-type]
+    report_ineffective_options(opts, report, inputs=[ext])
+    scene = pipeline.read_scene(source, options=opts.for_reading(), report=report,
+                                format=format, base_dir=base_dir)
     return scene, report
-
-
-@contextmanager
-def library_warnings(report: Report) -> Iterator[None]:
-    """Warnings the libraries raise (Pillow, numpy…) become report entries instead of
-    text on stderr."""
-    with warnings.catch_warnings(record=True) as caught:
-        warnings.simplefilter("always")
-        try:
-            yield
-        finally:
-            seen: set[str] = set()
-            for w in caught:
-                text = f"{w.category.__name__}: {w.message}"
-                if text not in seen:
-                    seen.add(text)
-                    report.warn("library-warning", text)
-
-
-def _backend_by_content(
-    extension: str, data: Path | bytes, head: bytes | None, report: Report
-) -> tuple[Backend, Path | bytes]:
-    """The backend for what the file holds (its first bytes), whatever its name says;
-    a disagreement with the extension is reported. USD content needs its own
-    extension (the USD library picks its parser by it), so there it is an error."""
-    content = sniff(head) if head is not None else sniff_file(Path(str(data)))
-    if content is None or extension in content.extensions:
-        return backend_for(data if isinstance(data, Path) else "x" + extension), data
-    named = f"named {extension!r}" if extension else "without extension"
-    if content in USD_FORMATS:
-        raise FormatError(f"the file is {named} but holds {content.name} data; "
-                          f"rename it to {content.extension} to read it", file=report.file,
-                          section="header")
-    report.warn("format-mismatch",
-                f"the file is {named} but holds {content.name} data; read as {content.name}")
-    if isinstance(data, Path):
-        try:
-            data = data.read_bytes()
-        except OSError as exc:
-            raise InputError(f"cannot read: {exc.strerror or exc}", file=str(data)) from exc
-    return backend_for("x" + content.extension), data
 
 
 def write(
@@ -150,30 +62,15 @@ def write(
     options: Options | None = None,
     **kwargs: Any,
 ) -> Report:
-    """Write a scene; the format follows the extension of ``path``. The output appears
-    completely or not at all."""
+    """Write a scene; the format follows the extension of ``path``. Scene options
+    (``scale``, ``clips``) are applied to a copy first; the output appears completely
+    or not at all. An option with no effect on this output is named in a warning."""
     opts = _options(options, kwargs)
     target = Path(path)
+    backend_for(target, role="output")
     report = Report(file=str(target))
-    backend = backend_for(target, role="output")
-    ignored = opts.not_applicable(BACKENDS[target.suffix.lower()].lstrip("."))
-    if ignored:
-        verb = "does" if len(ignored) == 1 else "do"
-        report.warn("option-not-applicable", f"{', '.join(ignored)} {verb} not apply to "
-                    f"{target.suffix.lower()} outputs; ignored")
-    if opts.clips is not None:
-        try:
-            scene.select_clips(opts.clips)
-        except KeyError as exc:
-            raise UsageError(str(exc.args[0])) from exc
-    from .anim import report_loop_mode
-
-    report_loop_mode(scene, report, legacy_loop=opts.legacy_loop,
-                     keeps_loop_bits=Path(target).suffix.lower() == ".mm3d")
-    check_outputs([target], scene_inputs(scene))
-    with limits.applied(opts.limits), library_warnings(report):
-        limits.check_scene(scene, opts.limits, file=str(target))
-        backend.write_scene(scene, target, options=opts, report=report)
+    report_ineffective_options(opts, report, outputs=[target])
+    pipeline.write_scene(scene, target, options=opts, report=report)
     return report
 
 
@@ -188,7 +85,28 @@ def convert(
     case, e.g. ``convert("a.mm3d", "a.glb", scale=0.01, clips=["walk"])``."""
     opts = _options(options, kwargs)
     backend_for(dst, role="output")  # fail on a bad output name before reading
-    scene, report = read(src, options=opts)
-    out = write(scene, dst, options=opts)
-    report.extend(out)
+    report = Report(file=str(Path(src)))
+    convert_into(src, dst, options=opts, report=report)
     return report
+
+
+def convert_into(src: str | os.PathLike[str], dst: str | os.PathLike[str], *,
+                 options: Options, report: Report,
+                 report_path: str | os.PathLike[str] | None = None) -> None:
+    """:func:`convert`, filling ``report`` as it goes (so that what was noticed before
+    an error is still there when it is raised). ``report_path``, where the caller will
+    write the report, must not be a file the input references (a usage error)."""
+    report_ineffective_options(options, report, inputs=[Path(src)], outputs=[Path(dst)])
+    try:
+        scene = pipeline.read_scene(src, options=options.for_reading(), report=report)
+    except OSError as exc:
+        raise InputError(f"cannot read: {exc.strerror or exc}", file=str(src)) from exc
+    if report_path is not None:
+        check_outputs([], scene_inputs(scene), report=Path(report_path))
+    out = Report(file=str(Path(dst)))
+    try:
+        pipeline.write_scene(scene, dst, options=options, report=out)
+    except OSError as exc:
+        raise OutputError(f"cannot write: {exc.strerror or exc}", file=str(dst)) from exc
+    finally:
+        report.extend(out)

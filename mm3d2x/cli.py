@@ -17,12 +17,13 @@ from pathlib import Path
 from typing import Any
 
 from . import __version__
-from .api import BACKENDS, read, write
+from .api import BACKENDS, backend_for, convert_into, read
 from .atomic import recording_writes, staged_output
+from .codes import NOT_STRICT
 from .confine import DEFAULT_MAX_FILE_SIZE
 from .limits import Limits
 from .options import Options
-from .outputs import check_outputs, scene_inputs
+from .outputs import ClobberError, check_outputs
 from .report import InputError, MM3DError, OutputError, Report, UsageError
 from .terminal import json_printable, printable
 
@@ -190,8 +191,7 @@ def _run_preview(argv: Sequence[str]) -> int:
 
         size = parse_size(args.size)
         try:
-            scene, report = read(args.model, texture_dir=args.texture_dir,
-                                 legacy_loop=args.legacy_loop)
+            scene, report = read(args.model, texture_dir=args.texture_dir)
         except OSError as exc:
             raise MM3DError(f"cannot read: {exc.strerror or exc}", file=args.model) from exc
         clips = [c for c in args.clips.split(",") if c] if args.clips else None
@@ -273,33 +273,23 @@ def _run_convert(argv: Sequence[str]) -> int:
     written: list[Path] = []
     try:
         options = Options.from_kwargs(**conversion_kwargs(args))
-        from .api import backend_for
-
         backend_for(args.output, role="output")
         try:
             check_outputs([Path(args.output)], [Path(args.input)], report=args.report)
         except UsageError:
             report_allowed = False
             raise
-        try:
-            scene, report = read(args.input, options=options)
-        except OSError as exc:
-            raise MM3DError(f"cannot read: {exc.strerror or exc}", file=args.input) from exc
-        try:
-            check_outputs([], scene_inputs(scene), report=args.report)
-        except UsageError:
-            report_allowed = False
-            raise
-        try:
-            with recording_writes() as written:
-                report.extend(write(scene, args.output, options=options))
-        except OSError as exc:
-            raise OutputError(f"cannot write: {exc.strerror or exc}", file=args.output) from exc
-        if args.strict and report.warnings:
-            raise StrictError(f"{len(report.warnings)} warning(s) under --strict",
-                              file=args.input)
+        with recording_writes() as written:
+            convert_into(args.input, args.output, options=options, report=report,
+                         report_path=args.report)
+        counted = [e for e in report.warnings if e.code not in NOT_STRICT]
+        if args.strict and counted:
+            raise StrictError(f"{len(counted)} warning(s) under --strict", file=args.input)
     except MM3DError as exc:
         error = exc
+        if isinstance(exc, ClobberError) and args.report is not None and \
+                exc.output == Path(args.report):
+            report_allowed = False  # writing it would replace an input
     _print_report(report, quiet=args.quiet, verbose=args.verbose)
     if args.report is not None and report_allowed:
         try:

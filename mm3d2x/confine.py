@@ -24,7 +24,7 @@ from typing import TYPE_CHECKING
 from .report import InputError, MM3DError
 
 if TYPE_CHECKING:
-    from .options import Options
+    from .options import ReadOptions
 
 #: Largest file a model may make us read (bytes); ``--max-file-size`` overrides it.
 DEFAULT_MAX_FILE_SIZE = 1 << 30
@@ -240,7 +240,7 @@ def read_input_file(path: Path, max_size: int = DEFAULT_MAX_FILE_SIZE) -> bytes:
         raise InputError(exc.reason, file=str(path)) from None
 
 
-def policy_for(base_dir: Path | None, options: Options) -> Confinement:
+def policy_for(base_dir: Path | None, options: ReadOptions) -> Confinement:
     """The confinement of a read: ``options.asset_root`` (default ``base_dir``, the
     model's folder), ``options.texture_dir``, ``--allow-outside`` and the size cap."""
     root = options.asset_root if options.asset_root is not None else base_dir

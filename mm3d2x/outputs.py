@@ -24,6 +24,15 @@ from .scene import Scene
 _TEXTURES_BESIDE = {".gltf", ".usda", ".usdc", ".usd", ".mm3d"}
 
 
+class ClobberError(UsageError):
+    """An output, side file or report would replace an input; ``output`` is the output
+    (or report) at fault."""
+
+    def __init__(self, message: str, *, output: Path, file: str | None = None) -> None:
+        super().__init__(message, file=file)
+        self.output = output
+
+
 def bin_name(output: Path) -> str:
     """File name of a ``.gltf`` output's buffer: ``OUT.bin``."""
     return file_safe_name(Path(output).stem, "model") + ".bin"
@@ -76,8 +85,9 @@ def check_outputs(outputs: Iterable[Path], inputs: Sequence[Path], *,
                 continue
             if path == output:
                 what = "the report" if report is not None and path == Path(report) else "the output"
-                raise UsageError(f"{what} {str(path)!r} would replace the input file "
-                                 f"{str(input_path)!r}; choose another name", file=str(path))
-            raise UsageError(f"the output {str(output)!r} would write {str(path)!r}, which "
-                             f"would replace the input file {str(input_path)!r}; choose another "
-                             "output name", file=str(output))
+                raise ClobberError(f"{what} {str(path)!r} would replace the input file "
+                                   f"{str(input_path)!r}; choose another name",
+                                   output=output, file=str(path))
+            raise ClobberError(f"the output {str(output)!r} would write {str(path)!r}, which "
+                               f"would replace the input file {str(input_path)!r}; choose "
+                               "another output name", output=output, file=str(output))

@@ -13,8 +13,8 @@ import pytest
 from hostile import deep_chain_mm3d, glb, minimal_gltf, triangle_scene
 
 import mm3d2x
-from mm3d2x.api import library_warnings
 from mm3d2x.cli import main
+from mm3d2x.convert.pipeline import library_warnings
 from mm3d2x.mm3d.write.writer import encode_mm3d
 from mm3d2x.report import Report
 from mm3d2x.terminal import json_printable, printable

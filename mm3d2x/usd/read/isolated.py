@@ -35,7 +35,7 @@ def read_in_child(source: Path | bytes, options: Options, base_dir: Path | None,
                   file: str | None) -> tuple[Scene, Report]:
     """The child's side: read with the caller's limits in force."""
     from ... import limits
-    from ...api import library_warnings
+    from ...convert.pipeline import library_warnings
     from .reader import read_scene as read_here
 
     report = Report(file=file)

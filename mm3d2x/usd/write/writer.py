@@ -30,8 +30,8 @@ import numpy as np
 from pxr import Sdf, Tf, Usd, UsdGeom, UsdSkel, Vt
 
 from ... import __version__, anim
-from ...options import Options
-from ...report import OutputError, Report, UsageError
+from ...options import WriteOptions
+from ...report import OutputError, Report
 from ...scene import Scene, SkeletalClip
 from . import clips as _clips
 from . import materials as _materials
@@ -49,7 +49,7 @@ MATERIALS_NAME = "Materials"
 RESERVED_CHILDREN = [SKELETON_NAME, ANIMATION_NAME, _mesh.MESH_NAME, MATERIALS_NAME, SKELROOT_NAME]
 
 
-def _corner_normals(scene: Scene, options: Options) -> np.ndarray:
+def _corner_normals(scene: Scene, options: WriteOptions) -> np.ndarray:
     from ...normals import corner_normals
 
     normals = corner_normals(scene)
@@ -57,20 +57,7 @@ def _corner_normals(scene: Scene, options: Options) -> np.ndarray:
     return np.asarray(chosen, np.float64).reshape(scene.triangle_count, 3, 3)
 
 
-def _check_scene(scene: Scene) -> None:
-    tris = scene.triangles
-    if tris.size and (tris.min() < 0 or tris.max() >= scene.vertex_count):
-        raise OutputError("triangle references a vertex that does not exist", section="triangles")
-
-
-def _selected_clips(scene: Scene, options: Options) -> list:
-    try:
-        return scene.select_clips(options.clips)
-    except KeyError as exc:
-        raise UsageError(f"unknown clip selector: {exc.args[0]}") from exc
-
-
-def _report_not_written(scene: Scene, options: Options, report: Report) -> None:
+def _report_not_written(scene: Scene, options: WriteOptions, report: Report) -> None:
     editor = scene.editor
     dropped = [what for what, present in (
         ("texture projections", bool(editor.projections)),
@@ -79,10 +66,12 @@ def _report_not_written(scene: Scene, options: Options, report: Report) -> None:
     ) if present]
     if dropped:
         report.info("editor-data-dropped", "editor-only data not written: " + ", ".join(dropped))
-    for _cid, clip in scene.clips():
-        if isinstance(clip, SkeletalClip) and clip.morph is not None:
-            report.warn("vertex-frames-dropped", f"clip {clip.name!r}: its vertex frames are "
-                        "not written in USD (its joint motion is)")
+    if options.usd_clips == "per-prim":
+        for _cid, clip in scene.clips():
+            if isinstance(clip, SkeletalClip) and clip.morph is not None:
+                report.warn("vertex-frames-dropped", f"clip {clip.name!r}: its vertex "
+                            "frames are not written with per-prim clips (its joint motion "
+                            "is)")
     if scene.corner_colors is not None:
         report.warn("corner-colors-dropped", "triangle corner colours dropped")
     if any(m.additive for m in scene.materials):
@@ -98,14 +87,13 @@ def metadata_dictionary(scene: Scene) -> dict[str, Vt.StringArray]:
 
 
 def write_layer(
-    scene: Scene, folder: Path, layer_name: str, *, options: Options, report: Report,
+    scene: Scene, folder: Path, layer_name: str, *, options: WriteOptions, report: Report,
     texture_folder: str = _materials.TEXTURE_FOLDER, asset_identifier: str | None = None,
 ) -> Path:
     """Write the layer ``folder/layer_name`` and its textures into
     ``folder/texture_folder``; the model's ``assetInfo`` identifier is
     ``asset_identifier`` (default: the layer's name)."""
-    _check_scene(scene)
-    clips = _selected_clips(scene, options)
+    clips = list(scene.clips())
     layer_path = folder / layer_name
     stage = Usd.Stage.CreateNew(str(layer_path))
     if stage is None:
@@ -144,13 +132,13 @@ def write_layer(
         skel_root = UsdSkel.Root.Define(stage, parent_path)
         UsdSkel.BindingAPI.Apply(skel_root.GetPrim())
         rig = _skel.build_rig(scene, needs_rest_root=_skel.needs_rest_root(scene),
-                              scale=options.scale, report=report)
+                              report=report)
         skel = _skel.author_skeleton(stage, parent_path.AppendChild(SKELETON_NAME), scene, rig)
 
     # Mesh.
     mesh = None
     mesh_normals = None
-    rest_points = scene.positions * options.scale
+    rest_points = np.asarray(scene.positions, np.float64)
     if has_mesh:
         assert default_material is not None
         mesh = _mesh.author_mesh(stage, parent_path.AppendChild(_mesh.MESH_NAME), scene,
@@ -158,18 +146,20 @@ def write_layer(
                                  group_materials=materials, default_material=default_material)
         # Rest normals alone would be wrong during frame clips: without frame-clip
         # normals the mesh holds none, and consumers compute them from the points.
-        with_frames = any(c.kind == "frame" for _cid, c in clips)
+        with_frames = any(c.kind == "frame" or getattr(c, "morph", None) is not None
+                          for _cid, c in clips)
         if options.usd_frame_normals or not with_frames:
-            # Indexed when frames sample them (ARKit's Quick Look: the plain attribute).
+            # Indexed when frames sample them, except where only the plain attribute
+            # is honoured: UsdSkel skins `normals`, not `primvars:normals`; ARKit.
+            indexed = with_frames and skel is None and not options.arkit
             mesh_normals = _mesh.MeshNormals(mesh, _corner_normals(scene, options),
-                                             scene.triangles.reshape(-1),
-                                             indexed=with_frames and not options.arkit)
+                                             scene.triangles.reshape(-1), indexed=indexed)
         mesh.GetPrim().SetCustomDataByKey("mm3d2x", {"groups": _mesh.group_table(scene)})
         if skel is not None and rig is not None:
             _skel.bind_mesh(mesh, skel, scene, rig)
 
     point_ops, rest_point_matrices = _points.author_points(
-        stage, parent_path, scene, scale=options.scale, reserved=RESERVED_CHILDREN)
+        stage, parent_path, scene, reserved=RESERVED_CHILDREN)
     targets = _clips.Targets(mesh, point_ops, rest_points, rest_point_matrices,
                              normals=mesh_normals)
 
@@ -191,7 +181,7 @@ def write_layer(
                            animation_path=parent_path.AppendChild(ANIMATION_NAME),
                            options=options, report=report)
     if has_mesh:
-        lo, hi = anim.posed_bounds(scene, [cid for cid, _c in clips], options.scale,
+        lo, hi = anim.posed_bounds(scene, [cid for cid, _c in clips],
                                     legacy_loop=options.legacy_loop)
         model_geom = UsdGeom.ModelAPI(root.GetPrim())
         model_geom.SetExtentsHint(Vt.Vec3fArray.FromNumpy(
@@ -207,7 +197,6 @@ def write_layer(
         "sourceFormat": scene.source.format,
         "sourceVersion": scene.source.version,
         "converterVersion": __version__,
-        "scale": float(options.scale),
     }}
     layer.comment = f"written by mm3d2x {__version__}"
     if not layer.Save():
@@ -215,7 +204,7 @@ def write_layer(
     return layer_path
 
 
-def write_scene(scene: Scene, path: Path, *, options: Options, report: Report) -> None:
+def write_scene(scene: Scene, path: Path, *, options: WriteOptions, report: Report) -> None:
     """Write ``scene`` as .usda / .usdc / .usd (with textures beside it) or .usdz."""
     from ...atomic import staged_output
     from ...outputs import texture_folder_name
