@@ -145,11 +145,12 @@ def _stage_outputs(task: Task, scene: Any, options: Any, folder: Path, report: A
 def _report_options_applying_nowhere(task: Task, options: Any, report: Any) -> None:
     """One warning for the options no output format of the batch uses (an option for
     some of them only is no mistake in a batch over several)."""
-    from ..api import BACKENDS
+    from ..convert.applicability import ineffective_options
+    from ..options import flag_of, stage_of
 
-    backends = {BACKENDS["." + f].lstrip(".") for f in task.batch_formats or task.outputs}
-    unused = [set(options.not_applicable(b)) for b in sorted(backends)]
-    ignored = sorted(set.intersection(*unused)) if unused else []
+    outputs = ["." + f for f in (task.batch_formats or tuple(task.outputs))]
+    ignored = sorted(flag_of(n) for n in ineffective_options(options, outputs=outputs)
+                     if stage_of(n) != "read")
     if ignored:
         verb = "does" if len(ignored) == 1 else "do"
         formats = ", ".join("." + f for f in (task.batch_formats or tuple(task.outputs)))
