@@ -39,18 +39,23 @@ REGRESSIONS = sorted((ROOT / "tests" / "data" / "fuzz").glob("*.bin"))
 @pytest.mark.parametrize("path", REGRESSIONS, ids=[p.name for p in REGRESSIONS])
 def test_fuzz_findings_are_clean_errors(path: Path, tmp_path: Path,
                                         capsys: pytest.CaptureFixture[str]) -> None:
-    """Inputs that crashed OpenUSD's native reader (SIGSEGV in a primvar's value):
-    read in the child process they cost exit 1 and a message, never the converter."""
+    """Each input a campaign found: ``*-signal`` ones crashed OpenUSD's native reader
+    (SIGSEGV reading a primvar's value) and, read in the child process, cost exit 1 and
+    a message, never the converter; ``*-traceback`` ones raised an uncaught exception
+    and are now a clean format error."""
     fmt = "." + path.name.split("-")[0]
     with pytest.raises(mm3d2x.MM3DError) as info:
         mm3d2x.read(path.read_bytes(), format=fmt)
-    assert isinstance(info.value, ChildFailedError) and "SIGSEGV" in str(info.value)
+    if path.stem.endswith("-signal"):
+        assert isinstance(info.value, ChildFailedError) and "SIGSEGV" in str(info.value)
+    else:
+        assert not isinstance(info.value, ChildFailedError)
     model = tmp_path / ("m" + fmt)
     model.write_bytes(path.read_bytes())
     assert main([str(model), str(tmp_path / "o.glb")]) == 1
-    assert "crashed" in capsys.readouterr().err
+    assert "Traceback" not in capsys.readouterr().err
     assert not (tmp_path / "o.glb").exists()
 
 
 def test_regression_inputs_exist() -> None:
-    assert len(REGRESSIONS) >= 3
+    assert len(REGRESSIONS) >= 4

@@ -522,6 +522,7 @@ def _read_path(path: Path, *, options: ReadOptions, report: Report, base_dir: Pa
     except UnicodeError as exc:  # text the USD library hands back undecoded
         raise FormatError(f"text that is not UTF-8 ({exc})", file=str(path)) from exc
     except (KeyError, TypeError, ValueError, IndexError, AttributeError, OverflowError,
-            ZeroDivisionError, RecursionError) as exc:
-        # Malformed data in a place the reader relies on (e.g. a damaged clip table).
+            ZeroDivisionError, RecursionError, RuntimeError) as exc:
+        # Malformed data in a place the reader relies on (e.g. a damaged clip table, a
+        # material bound through an invalid prim: pxr raises RuntimeError for those).
         raise FormatError(f"unexpected content ({type(exc).__name__}: {exc})", file=str(path)) from exc
