@@ -269,10 +269,13 @@ def resolve_vertex_frames(frames: VertexFrames, base: np.ndarray, times: np.ndar
         values = np.where(copy[..., None], resolved, values)
         modes = np.where(copy, np.int8(_STEP), modes)
     base = np.asarray(base, np.float64).reshape(verts, 3)
-    positions = np.empty((count, verts, 3), np.float32)
+    positions = values.astype(np.float32)
+    # Only vertices with a frame that holds no key need filling; columns are
+    # independent, so they are filled in blocks that bound the temporaries.
+    gaps = np.flatnonzero((modes == 0).any(axis=0))
     block = max(1, _FILL_BLOCK // max(count, 1))
-    for lo in range(0, verts, block):  # columns are independent: bound the temporaries
-        part = slice(lo, min(lo + block, verts))
+    for lo in range(0, gaps.size, block):
+        part = gaps[lo : lo + block]
         dense = DenseTracks(times, values[:, part], modes[:, part], base[part])
         filled = evaluate_dense(dense, times, length, wrap)
         positions[:, part] = np.where((modes[:, part] != 0)[..., None], values[:, part],
