@@ -16,7 +16,7 @@ from pathlib import Path
 from typing import Any
 
 from . import __version__
-from .api import BACKENDS, read, write
+from .api import BACKENDS, backend_for, convert_into, read
 from .atomic import recording_writes, staged_output
 from .codes import NOT_STRICT
 from .options import Options
@@ -159,8 +159,7 @@ def _run_preview(argv: Sequence[str]) -> int:
 
         size = parse_size(args.size)
         try:
-            scene, report = read(args.model, texture_dir=args.texture_dir,
-                                 legacy_loop=args.legacy_loop)
+            scene, report = read(args.model, texture_dir=args.texture_dir)
         except OSError as exc:
             raise MM3DError(f"cannot read: {exc.strerror or exc}", file=args.model) from exc
         clips = [c for c in args.clips.split(",") if c] if args.clips else None
@@ -240,20 +239,11 @@ def _run_convert(argv: Sequence[str]) -> int:
     written: list[Path] = []
     try:
         options = Options.from_kwargs(**conversion_kwargs(args))
-        from .api import backend_for
-
         backend_for(args.output, role="output")
         if Path(args.input).resolve() == Path(args.output).resolve():
             raise UsageError("input and output are the same file", file=args.output)
-        try:
-            scene, report = read(args.input, options=options)
-        except OSError as exc:
-            raise MM3DError(f"cannot read: {exc.strerror or exc}", file=args.input) from exc
-        try:
-            with recording_writes() as written:
-                report.extend(write(scene, args.output, options=options))
-        except OSError as exc:
-            raise OutputError(f"cannot write: {exc.strerror or exc}", file=args.output) from exc
+        with recording_writes() as written:
+            convert_into(args.input, args.output, options=options, report=report)
         counted = [e for e in report.warnings if e.code not in NOT_STRICT]
         if args.strict and counted:
             raise StrictError(f"{len(counted)} warning(s) under --strict", file=args.input)
