@@ -185,6 +185,35 @@ def versus_assimp(models: list[tuple[str, Path]], work: Path, rows: list[Row]) -
                         f"{_ms(ours)} vs {_ms(theirs)} = ×{ratio:.2f}", "≤ 2×", ratio <= 2.0))
 
 
+def runner_versus_assimp(models: list[tuple[str, Path]], work: Path, rows: list[Row]) -> None:
+    """convert() through the child-process runner (time limit, memory cap; the child
+    kept between calls, as a batch does) against Assimp's process."""
+    from mm3d2x.isolation import ChildRunner
+
+    exe, _note = ensure_assimp()
+    out = work / "runner"
+    out.mkdir(exist_ok=True)
+    for label, mm3d in models:
+        ms3d = make_ms3d(mm3d, work / "ms3d")
+        if exe is None or ms3d is None:
+            continue
+
+        def isolated(mm3d: Path = mm3d) -> None:
+            dst = _fresh_name(out, mm3d.stem, ".glb")
+            runner.call("mm3d2x.api:convert", str(mm3d), str(dst), time_limit=120)
+            dst.unlink()
+
+        with ChildRunner() as runner:
+            ours, theirs = interleaved_medians([
+                isolated,
+                _process_fn(lambda ms3d=ms3d: assimp_export_command(
+                    exe, ms3d, _fresh_name(out, "assimp", ".glb"))),
+            ])
+        rows.append(Row("1", f"{label}: convert() in the child-process runner vs assimp",
+                        f"{_ms(ours)} vs {_ms(theirs)} = ×{ours / theirs:.2f}", "≤ 2×",
+                        ours / theirs <= 2.0))
+
+
 # -- goal 2 -----------------------------------------------------------------------------
 
 def _cli() -> list[str]:
@@ -462,6 +491,8 @@ def collect(parts: Sequence[str] = ALL_PARTS) -> list[Row]:
         steps: list[tuple[str, Callable[[], object]]] = [
             ("check", lambda: subframe_cost(rows)),
             ("1", lambda: versus_assimp(models + [("rig 32k", rigs["rig 32k"])], work, rows)),
+            ("1", lambda: runner_versus_assimp(
+                [m for m in models if m[0] in ("cal3d_cally", "ms3d_bird")], work, rows)),
             ("2", lambda: cli_versus_numpy(models, work, rows)),
             ("3", lambda: large_rig(rig200, rigs["rig 60k"], work, rows, tris200)),
             ("4", lambda: decode_throughput(rig200, rows)),

@@ -10,7 +10,8 @@ from pathlib import Path
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
 
-SCRIPTS = ["bench_mm3d", "bench_anim", "bench_gltf", "bench_usd", "bench_goals", "bench_batch"]
+SCRIPTS = ["bench_mm3d", "bench_anim", "bench_gltf", "bench_usd", "bench_web", "bench_batch",
+           "bench_goals"]
 
 
 def main() -> int:
