@@ -278,3 +278,20 @@ def test_complex_clip_morphs_then_skins_in_usdskel(layout: str, tmp_path: Path) 
         got = poser.points(entry["startTimeCode"] + t * tcps)
         want = anim.vertex_positions(scene, clip, t)
         assert np.abs(got - want).max() < 1e-5, (t, got, want)
+
+
+@pytest.mark.external
+@pytest.mark.parametrize("folder", ["cal3d_cally", "mm3d_model_equal_test", "obj_spider"])
+def test_maverick_opens_a_fork_model_written_as_1_7(folder: str, tmp_path: Path) -> None:
+    """A fork user's way back: the 1.7 file opens in the real program, whose OBJ export
+    shows our geometry."""
+    from test_mm3d_interop import assert_obj_shows, program_obj
+
+    scene, _ = mm3d2x.read(_path_2020(folder))
+    model = tmp_path / "back.mm3d"
+    mm3d2x.write(scene, model)
+    assert_obj_shows(read_mm3d_file(model), program_obj(model, tmp_path / "export"))
+
+
+def read_mm3d_file(path: Path):  # type: ignore[no-untyped-def]
+    return mm3d2x.read(path)[0]

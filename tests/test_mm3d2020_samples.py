@@ -305,3 +305,20 @@ def test_1_7_output_gives_back_the_1x_original(folder: str, tmp_path) -> None:  
     codes = {e.code for e in report}
     assert ("slerp-as-nlerp" in codes) == bool(list(new.clips()))
     assert "frame-times-resampled" not in codes and "scale-keys-dropped" not in codes
+
+
+def test_info_shows_magic_version_and_the_2x_content() -> None:
+    from mm3d2x.info import describe, format_text
+
+    scene, report = _read_2020("mm3d_model_equal_test")
+    doc = describe(scene, report)
+    assert (doc["magic"], doc["version"]) == ("MM3D2020", "2.1")
+    assert doc["counts"]["skeletal_clips"] == 2 and doc["counts"]["frame_clips"] == 2
+    updown = doc["clips"][0]
+    # The fork dropped the frames without keys: 11 frames of a 20-frame clip.
+    assert (updown["playback"], updown["frames"], updown["length"]) == ("per-key", 11, 20.0)
+    assert updown["uniform_frame_times"] is False and updown["duration"] == 20 / 30
+    assert updown["scale_keys"] == 0 and updown["vertex_frames"] is False
+    text = format_text(doc)
+    assert text.splitlines()[0].endswith("MM3D 2.1 (MM3D2020)")
+    assert "per-key interpolation, length 20 frames, uneven frame times" in text
