@@ -292,3 +292,38 @@ def test_options_for_another_output_are_reported(tmp_path) -> None:  # type: ign
     assert len(notes) == 1 and "--no-usd-frame-normals does not apply to .glb" in notes[0]
     report = mm3d2x.convert(src, tmp / "m2.glb", quantize=True)
     assert not [e for e in report if e.code == "option-not-applicable"]
+
+
+def test_draco_counts_must_match_their_accessors(tmp_path) -> None:  # type: ignore[no-untyped-def]
+    import json
+    import struct
+    from pathlib import Path
+
+    from conftest import shared_sample
+
+    import mm3d2x
+    from mm3d2x.report import MM3DError
+
+    _need_dracopy()
+    out = Path(tmp_path) / "d.glb"
+    mm3d2x.convert(shared_sample("ms3d_bird"), out, compress="draco")
+    data = out.read_bytes()
+    length = struct.unpack_from("<I", data, 12)[0]
+    doc = json.loads(data[20:20 + length])
+    prim = doc["meshes"][0]["primitives"][0]
+    for change in ({"POSITION": 1}, {"indices": 3}):
+        broken = json.loads(json.dumps(doc))
+        target = broken["meshes"][0]["primitives"][0]
+        key = next(iter(change))
+        index = target["attributes"][key] if key in target["attributes"] else target[key]
+        broken["accessors"][index]["count"] += change[key]
+        text = json.dumps(broken).encode()
+        text += b" " * (-len(text) % 4)
+        rest = data[20 + length:]
+        glb = struct.pack("<III", 0x46546C67, 2, 20 + len(text) + len(rest))
+        glb += struct.pack("<II", len(text), 0x4E4F534A) + text + rest
+        path = Path(tmp_path) / f"broken_{key}.glb"
+        path.write_bytes(glb)
+        with pytest.raises(MM3DError, match="Draco"):
+            mm3d2x.read(path)
+    assert prim["extensions"]["KHR_draco_mesh_compression"]["attributes"]

@@ -284,12 +284,28 @@ def _decode_draco(doc: GltfFile) -> None:
                 return  # not required and no decoder: the uncompressed fallback is read
             except (KeyError, TypeError, ValueError) as exc:
                 raise doc.error(f"bad Draco data ({exc})", section) from exc
-            for name, values in decoded.items():
-                if name in attrs:
-                    doc._cache[int(attrs[name])] = _decoded_values(
-                        accessors[int(attrs[name])], values)
-            if "indices" in prim:
-                doc._cache[int(prim["indices"])] = triangles.reshape(-1)
+            try:
+                _fill_decoded(doc, accessors, attrs, prim, decoded, triangles, section)
+            except (KeyError, TypeError, ValueError, IndexError) as exc:
+                raise doc.error(f"bad Draco primitive ({exc})", section) from exc
+
+
+def _fill_decoded(doc: GltfFile, accessors: list[dict[str, Any]], attrs: dict[str, Any],
+                  prim: dict[str, Any], decoded: dict[str, np.ndarray],
+                  triangles: np.ndarray, section: str) -> None:
+    """Put one primitive's decoded attributes and triangles into the accessor cache,
+    each checked against its accessor's count."""
+    for name, values in decoded.items():
+        if name in attrs:
+            acc = accessors[int(attrs[name])]
+            if values.shape[0] != int(acc.get("count", -1)):
+                raise doc.error(f"Draco data holds {values.shape[0]} {name} values, "
+                                f"its accessor {acc.get('count')}", section)
+            doc._cache[int(attrs[name])] = _decoded_values(acc, values)
+    if "indices" in prim:
+        if triangles.size != int(accessors[int(prim["indices"])].get("count", -1)):
+            raise doc.error("Draco triangles do not match their accessor's count", section)
+        doc._cache[int(prim["indices"])] = triangles.reshape(-1)
 
 
 def _decoded_values(acc: dict[str, Any], values: np.ndarray) -> np.ndarray:
