@@ -185,6 +185,35 @@ def versus_assimp(models: list[tuple[str, Path]], work: Path, rows: list[Row]) -
                         f"{_ms(ours)} vs {_ms(theirs)} = ×{ratio:.2f}", "≤ 2×", ratio <= 2.0))
 
 
+def runner_versus_assimp(models: list[tuple[str, Path]], work: Path, rows: list[Row]) -> None:
+    """convert() through the child-process runner (time limit, memory cap; the child
+    kept between calls, as a batch does) against Assimp's process."""
+    from mm3d2x.isolation import ChildRunner
+
+    exe, _note = ensure_assimp()
+    out = work / "runner"
+    out.mkdir(exist_ok=True)
+    for label, mm3d in models:
+        ms3d = make_ms3d(mm3d, work / "ms3d")
+        if exe is None or ms3d is None:
+            continue
+
+        def isolated(mm3d: Path = mm3d) -> None:
+            dst = _fresh_name(out, mm3d.stem, ".glb")
+            runner.call("mm3d2x.api:convert", str(mm3d), str(dst), time_limit=120)
+            dst.unlink()
+
+        with ChildRunner() as runner:
+            ours, theirs = interleaved_medians([
+                isolated,
+                _process_fn(lambda ms3d=ms3d: assimp_export_command(
+                    exe, ms3d, _fresh_name(out, "assimp", ".glb"))),
+            ])
+        rows.append(Row("1", f"{label}: convert() in the child-process runner vs assimp",
+                        f"{_ms(ours)} vs {_ms(theirs)} = ×{ours / theirs:.2f}", "≤ 2×",
+                        ours / theirs <= 2.0))
+
+
 # -- goal 2 -----------------------------------------------------------------------------
 
 def _cli() -> list[str]:
@@ -236,12 +265,16 @@ def as_input(value):
     # arrays as numpy, the form a writer holds them in; the rest as they are
     return (type(value), np.asarray(value)) if hasattr(type(value), "FromNumpy") else (None, value)
 
+SKIPPED = {"specifier", "typeName", "default", "variability", "timeSamples",
+           "connectionPaths", "targetPaths"}
+
 def visit(path):
+    if path.ContainsPrimVariantSelection():
+        raise SystemExit("variant content is not copied by this reference")
     if path.IsPrimPath():
         spec = layer.GetPrimAtPath(path)
         prims.append((path, spec.specifier, spec.typeName,
-                       {k: spec.GetInfo(k) for k in spec.ListInfoKeys()
-                        if k not in ("specifier", "typeName")}))
+                       {k: spec.GetInfo(k) for k in spec.ListInfoKeys() if k not in SKIPPED}))
     elif path.IsPropertyPath():
         spec = layer.GetPropertyAtPath(path)
         if isinstance(spec, Sdf.AttributeSpec):
@@ -249,8 +282,8 @@ def visit(path):
                        for t in layer.ListTimeSamplesForPath(path)]
             default = as_input(spec.default) if spec.HasDefaultValue() else None
             attrs.append((path, spec.typeName, spec.variability, default, samples,
-                          {k: spec.GetInfo(k) for k in spec.ListInfoKeys()
-                           if k not in ("typeName", "default", "variability", "timeSamples")}))
+                          list(spec.connectionPathList.explicitItems),
+                          {k: spec.GetInfo(k) for k in spec.ListInfoKeys() if k not in SKIPPED}))
         else:
             rels.append((path, list(spec.targetPathList.explicitItems)))
 
@@ -263,7 +296,6 @@ def value(pair):
 
 t0 = time.perf_counter()
 out = Sdf.Layer.CreateNew(dst)
-out.pseudoRoot.customData = layer.pseudoRoot.customData
 for key in layer.pseudoRoot.ListInfoKeys():
     out.pseudoRoot.SetInfo(key, layer.pseudoRoot.GetInfo(key))
 for path, specifier, type_name, info in prims:
@@ -271,7 +303,7 @@ for path, specifier, type_name, info in prims:
     spec.specifier, spec.typeName = specifier, type_name
     for k, v in info.items():
         spec.SetInfo(k, v)
-for path, type_name, variability, default, samples, info in attrs:
+for path, type_name, variability, default, samples, connections, info in attrs:
     prim = out.GetPrimAtPath(path.GetPrimPath())
     spec = Sdf.AttributeSpec(prim, path.name, type_name, variability)
     if default is not None:
@@ -280,6 +312,8 @@ for path, type_name, variability, default, samples, info in attrs:
         out.SetTimeSample(path, t, value(v))
     for k, v in info.items():
         spec.SetInfo(k, v)
+    if connections:
+        spec.connectionPathList.explicitItems = connections
 for path, targets in rels:
     spec = Sdf.RelationshipSpec(out.GetPrimAtPath(path.GetPrimPath()), path.name)
     spec.targetPathList.explicitItems = targets
@@ -315,7 +349,7 @@ def large_rig(src: Path, rig60: Path, work: Path, rows: list[Row], triangles: in
     for suffix in (".usdc", ".usda"):
         ours, theirs = [], []
         peak = size = 0.0
-        for _ in range(repeat):
+        for _ in range(max(1, repeat // 2)):  # seconds each: noise matters less
             dst = _fresh_name(out, "rig200k", suffix)
             got = _child(_CHILD, str(src), str(dst))
             ours.append(got["seconds"])
@@ -454,23 +488,29 @@ def collect(parts: Sequence[str] = ALL_PARTS) -> list[Row]:
             rigs[label] = work / label.replace(" ", "") / (label.replace(" ", "") + ".mm3d")
             rigs[label].parent.mkdir()
             mm3d2x.write(_rig(triangles), rigs[label])
-        if "check" in parts:
-            subframe_cost(rows)
-        if "1" in parts or "3" in parts:
-            versus_assimp(models + [("rig 32k", rigs["rig 32k"])], work, rows)
-        if "2" in parts:
-            cli_versus_numpy(models, work, rows)
+        steps: list[tuple[str, Callable[[], object]]] = [
+            ("check", lambda: subframe_cost(rows)),
+            ("1", lambda: versus_assimp(models + [("rig 32k", rigs["rig 32k"])], work, rows)),
+            ("1", lambda: runner_versus_assimp(
+                [m for m in models if m[0] in ("cal3d_cally", "ms3d_bird")], work, rows)),
+            ("2", lambda: cli_versus_numpy(models, work, rows)),
+            ("3", lambda: large_rig(rig200, rigs["rig 60k"], work, rows, tris200)),
+            ("4", lambda: decode_throughput(rig200, rows)),
+            ("5", lambda: scaling(work, rows)),
+        ]
         rig200 = work / "rig200k.mm3d"
         scene200 = _rig(200_000)
         tris200 = scene200.triangle_count
         mm3d2x.write(scene200, rig200)
         del scene200
-        if "3" in parts:
-            large_rig(rig200, rigs["rig 60k"], work, rows, tris200)
-        if "4" in parts:
-            decode_throughput(rig200, rows)
-        if "5" in parts:
-            scaling(work, rows)
+        for part, step in steps:
+            if part not in parts:
+                continue
+            try:
+                step()
+            except Exception as exc:  # one failed figure must not hide the others
+                rows.append(Row(part, "failed", f"{type(exc).__name__}: "
+                                f"{str(exc).strip().splitlines()[-1][:120]}", "—", False))
     finally:
         shutil.rmtree(work, ignore_errors=True)
     return rows

@@ -280,15 +280,13 @@ _declare(
 _declare(
     "writing glTF and USD",
     ("option-not-applicable", "warning",
-     "an option given for another output format (e.g. --quantize for USD) is ignored"),
+     "an option that cannot affect this input or output (e.g. --quantize for USD) is "
+     "ignored; never a failure under --strict"),
     ("editor-data-dropped", "info",
      "editor-only data (projections, backgrounds, metadata...) is not written",
      ("gltf.editor_data_dropped", "usd-editor-data-dropped")),
-    ("triangle-index-out-of-range", "warning",
-     "triangles with vertex indices out of range are skipped",
-     ("gltf.bad_triangle",)),
     ("group-material-missing", "warning",
-     "a group names a material that does not exist",
+     "a group names a material that does not exist; it is drawn without material",
      ("gltf.bad_material",)),
     ("group-overlap-written-once", "info",
      "triangles in several groups are written once, in the last group (as drawn)",

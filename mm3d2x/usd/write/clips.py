@@ -31,12 +31,12 @@ import numpy as np
 from pxr import Sdf, Usd, UsdGeom, UsdSkel, Vt
 
 from ... import anim
-from ...options import Options
+from ...options import WriteOptions
 from ...report import Report
 from ...scene import FrameClip, Playback, Scene, SkeletalClip
 from .mesh import MeshNormals, extent_of
 from .names import prim_names
-from .points import scaled_translations, to_gf_matrix
+from .points import to_gf_matrix
 from .skel import Rig
 from .timeline import ClipPlacement, Timeline
 
@@ -52,8 +52,8 @@ class Targets:
 
     mesh: UsdGeom.Mesh | None
     point_ops: list[UsdGeom.XformOp]
-    rest_points: np.ndarray  # (V, 3) scaled
-    rest_point_matrices: np.ndarray  # (P, 4, 4) column-vector, scaled
+    rest_points: np.ndarray  # (V, 3)
+    rest_point_matrices: np.ndarray  # (P, 4, 4) column-vector
     #: The mesh's normals (frame clips sample them too); None: the mesh has none.
     normals: MeshNormals | None = None
 
@@ -70,11 +70,10 @@ def _on_frame(times: np.ndarray, fps: float, duration: float) -> np.ndarray:
 class SkeletalSamples:
     """Collects SkelAnimation samples (time code → local TRS of the animated joints)."""
 
-    def __init__(self, scene: Scene, joints: np.ndarray, scale: float) -> None:
+    def __init__(self, scene: Scene, joints: np.ndarray) -> None:
         self.joints = joints
-        self.scale = scale
         local = anim.rest_local_matrices(scene)[joints] if len(joints) else np.zeros((0, 4, 4))
-        self.rest_t = local[:, :3, 3] * scale
+        self.rest_t = local[:, :3, 3]
         self.rest_q = (anim.euler_to_quat(np.array([scene.joints[j].rotation for j in joints]))
                        if len(joints) else np.zeros((0, 4)))
         self.rest_s = (np.array([scene.joints[j].scale for j in joints], np.float64)
@@ -94,7 +93,7 @@ class SkeletalSamples:
             q = np.array(self.rest_q, copy=True)
             s = np.array(self.rest_s, copy=True)
             have = pick >= 0
-            t[have] = bake.translations[i][pick[have]] * self.scale
+            t[have] = bake.translations[i][pick[have]]
             q[have] = bake.rotations[i][pick[have]]
             if bake.scales is not None:
                 s[have] = bake.scales[i][pick[have]]
@@ -140,7 +139,7 @@ def author_clips(
     *,
     rig: Rig | None,
     animation_path: Sdf.Path | None,
-    options: Options,
+    options: WriteOptions,
     report: Report,
     rest_mesh_defaults: bool = False,
     rest_point_defaults: bool = False,
@@ -160,11 +159,10 @@ def author_clips(
         for pi, op in enumerate(targets.point_ops):
             op.Set(to_gf_matrix(targets.rest_point_matrices[pi]))
     tcps = timeline.time_codes_per_second
-    scale = options.scale
     skeletal = [p for p in placements if isinstance(p.clip, SkeletalClip)]
     frames = [p for p in placements if isinstance(p.clip, FrameClip)]
     animated = np.asarray(anim.animated_joints(scene), np.int64) if scene.joints else np.zeros(0, np.int64)
-    skel_samples = SkeletalSamples(scene, animated, scale) if (
+    skel_samples = SkeletalSamples(scene, animated) if (
         rig is not None and skeletal and len(animated)) else None
     point_samples: dict[float, np.ndarray] = {}
     mesh_samples: dict[float, tuple[int, int]] = {}  # code → (frame clip slot, frame) or (-1, -1)
@@ -187,7 +185,7 @@ def author_clips(
         if skel_samples is not None:
             skel_samples.add_bake(bake, codes, keep)
         if targets.point_ops:
-            mats = scaled_translations(np.asarray(bake.point_matrices), scale)
+            mats = np.asarray(bake.point_matrices)
             for kept in np.nonzero(keep)[0]:
                 point_samples[float(codes[kept])] = mats[kept]
 
@@ -202,8 +200,7 @@ def author_clips(
         codes = p.start + np.asarray(frame_bake.times, np.float64) * tcps
         shown = np.asarray(frame_bake.frames, np.int64)
         hold = _hold_offset(timeline, p)
-        frame_mats = scaled_translations(np.asarray(frame_bake.point_matrices), scale) \
-            if targets.point_ops else None
+        frame_mats = np.asarray(frame_bake.point_matrices) if targets.point_ops else None
         for i, code in enumerate(codes.tolist()):
             mesh_samples[code] = (slot, int(shown[i]))
             if frame_mats is not None:
@@ -256,7 +253,7 @@ def author_clips(
                                                           for j in animated.tolist()]))
         skel_samples.author(animation)
     if sources and targets.mesh is not None:
-        _author_mesh_samples(scene, sources, mesh_samples, targets, scale)
+        _author_mesh_samples(scene, sources, mesh_samples, targets)
     if targets.point_ops and point_samples:
         point_codes = sorted(point_samples)
         for pi, op in enumerate(targets.point_ops):
@@ -270,7 +267,6 @@ def _author_mesh_samples(
     frames: list[FrameClip],
     samples: dict[float, tuple[int, int]],
     targets: Targets,
-    scale: float,
 ) -> None:
     mesh = targets.mesh
     assert mesh is not None
@@ -290,7 +286,7 @@ def _author_mesh_samples(
             continue
         if key not in cache:
             clip = frames[key[0]]
-            pos = np.asarray(clip.positions[key[1]], np.float64) * scale
+            pos = np.asarray(clip.positions[key[1]], np.float64)
             nrm_value = None
             if normals is not None:
                 nrm_value = np.asarray(anim.frame_vertex_normals(scene, clip, key[1]),
@@ -306,7 +302,7 @@ def _author_mesh_samples(
 
 
 def _author_per_prim(stage: Usd.Stage, scene: Scene, timeline: Timeline, targets: Targets, *,
-                     rig: Rig | None, skeleton: UsdSkel.Skeleton | None, options: Options,
+                     rig: Rig | None, skeleton: UsdSkel.Skeleton | None, options: WriteOptions,
                      report: Report) -> None:
     """Timeline layout, but each skeletal clip in its own SkelAnimation (its samples in
     its range, the rest pose at every other clip's bounds) named after the clip, under
@@ -348,7 +344,7 @@ def author_timeline(
     skeleton: UsdSkel.Skeleton | None,
     owner: Usd.Prim,
     animation_path: Sdf.Path,
-    options: Options,
+    options: WriteOptions,
     report: Report,
 ) -> None:
     """Author every placed clip: all on the stage timeline with one bound SkelAnimation,
