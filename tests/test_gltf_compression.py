@@ -327,3 +327,44 @@ def test_draco_counts_must_match_their_accessors(tmp_path) -> None:  # type: ign
         with pytest.raises(MM3DError, match="Draco"):
             mm3d2x.read(path)
     assert prim["extensions"]["KHR_draco_mesh_compression"]["attributes"]
+
+
+@pytest.mark.parametrize("options", [{"quantize": True}, {"compress": "draco"},
+                                     {"quantize": True, "compress": "meshopt"}],
+                         ids=["quantize", "draco", "quantize-meshopt"])
+def test_random_scenes_write_and_read_back(tmp_path_factory, options) -> None:  # type: ignore[no-untyped-def]
+    """Any scene: the compressed file reads back with every vertex, each within the
+    encoding's quantisation step of the original (relative to the model's extent)."""
+    from hypothesis import HealthCheck, given, settings
+    from strategies import scenes
+
+    import mm3d2x
+
+    if options.get("compress") == "draco":
+        _need_dracopy()
+    if options.get("compress") == "meshopt":
+        _need_meshopt()
+
+    @settings(max_examples=25, deadline=None,
+              suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow])
+    @given(scenes(with_editor=False))
+    def run(scene: mm3d2x.Scene) -> None:
+        folder = tmp_path_factory.mktemp("web")
+        mm3d2x.write(scene, folder / "s.glb", **options)
+        back, _ = mm3d2x.read(folder / "s.glb")
+        if not scene.triangle_count:
+            return
+        used = np.unique(scene.triangles)
+        got = np.asarray(back.positions, np.float64)
+        want = np.asarray(scene.positions, np.float64)[used]
+        # Every used vertex comes back, in vertex-id order (the file keeps the ids).
+        assert got.shape[0] == used.size
+        points = [np.asarray(scene.positions, np.float64)]
+        points += [np.asarray(c.positions, np.float64).reshape(-1, 3) for c in scene.frame_clips]
+        allp = np.concatenate(points)
+        allp = allp[np.all(np.isfinite(allp), axis=1)]
+        extent = float((allp.max(axis=0) - allp.min(axis=0)).max()) if allp.size else 1.0
+        gap = np.abs(got - want).max()
+        assert gap <= extent * 2e-5 + 1e-6, gap
+
+    run()
