@@ -180,15 +180,22 @@ def convert_many(
         raise UsageError(f"max_memory must be positive, not {max_memory}")
     out = Path(out_dir)
     jobs_list = plan(sources, out, fmts)
+    extensions = {"." + f for f in fmts} | {job.source.suffix.lower() for job in jobs_list}
+    # The executor first: a scheduler that cannot be reached is a usage error before
+    # anything is written (local workers start only with their first file).
+    runner, owned = _make_executor(executor, jobs, timeout, max_memory, scheduler, ship,
+                                   extensions)
     try:
         out.mkdir(parents=True, exist_ok=True)
         staging_root = out / STAGING_NAME
         staging_root.mkdir(exist_ok=True)
+        if not os.access(out, os.W_OK):
+            raise PermissionError(13, "Permission denied")
     except OSError as exc:
-        raise OutputError(f"cannot create the output folder: {exc.strerror or exc}",
+        if owned:
+            runner.close()
+        raise OutputError(f"cannot write to the output folder: {exc.strerror or exc}",
                           file=str(out)) from exc
-    if not os.access(out, os.W_OK):
-        raise OutputError("output folder is not writable", file=str(out))
     tracker = progress if isinstance(progress, Progress) else (
         _CallbackProgress(progress) if progress is not None else Progress())
     kwargs = _option_kwargs(opts)
@@ -212,13 +219,11 @@ def convert_many(
         run.report.inputs.append(item)
         tracker.advance(item)
 
-    extensions = {"." + f for f in fmts} | {job.source.suffix.lower() for job, _ in pending}
-    runner, owned = _make_executor(executor, jobs, timeout, max_memory, scheduler, ship,
-                                   extensions)
     by_name = {job.name: (job, todo) for job, todo in pending}
     done: set[str] = set()
     try:
-        tasks = [_task(run, job, todo, kwargs, runner, staging_root) for job, todo in pending]
+        # Built as the executor asks for them: shipped bundles are never all in memory.
+        tasks = (_task(run, job, todo, kwargs, runner, staging_root) for job, todo in pending)
         results = runner.results(tasks)
         try:
             for result in results:

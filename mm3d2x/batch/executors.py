@@ -4,8 +4,9 @@ results as they finish; closing the iterator early stops what is still queued.""
 
 from __future__ import annotations
 
+import itertools
 import uuid
-from collections.abc import Iterator, Sequence
+from collections.abc import Iterable, Iterator
 from typing import Any, Protocol, runtime_checkable
 
 from .failures import failure
@@ -26,7 +27,7 @@ class Executor(Protocol):
     #: when not, inputs are shipped as bundles and outputs come back as bytes.
     shared_filesystem: bool
 
-    def results(self, tasks: Sequence[Task]) -> Iterator[TaskResult]: ...
+    def results(self, tasks: Iterable[Task]) -> Iterator[TaskResult]: ...
 
     def close(self) -> None: ...
 
@@ -37,7 +38,7 @@ class InlineExecutor:
 
     shared_filesystem = True
 
-    def results(self, tasks: Sequence[Task]) -> Iterator[TaskResult]:
+    def results(self, tasks: Iterable[Task]) -> Iterator[TaskResult]:
         for task in tasks:
             yield run_task(task)
 
@@ -79,20 +80,35 @@ class DaskExecutor:
 
         return cls(Client(scheduler), own_client=True, **kwargs)
 
-    def results(self, tasks: Sequence[Task]) -> Iterator[TaskResult]:
+    def results(self, tasks: Iterable[Task]) -> Iterator[TaskResult]:
+        """Keeps a window of tasks in flight (twice the cluster's threads), submitting
+        the next as each finishes, so shipped inputs never all sit in memory at once."""
         from distributed import as_completed
 
-        futures = {self.client.submit(_dask_task, task, self.timeout, self.max_memory,
-                                      key=f"mm3d2x-batch-{uuid.uuid4().hex}", pure=False): task
-                   for task in tasks}
+        pending = iter(tasks)
+        window = max(4, 2 * sum(self.client.nthreads().values()))
+        futures: dict[Any, Task] = {}
+
+        def submit(count: int) -> list[Any]:
+            new = []
+            for task in itertools.islice(pending, count):
+                future = self.client.submit(_dask_task, task, self.timeout, self.max_memory,
+                                            key=f"mm3d2x-batch-{uuid.uuid4().hex}", pure=False)
+                futures[future] = task
+                new.append(future)
+            return new
+
+        running = as_completed(submit(window))
         try:
-            for future in as_completed(list(futures)):
+            for future in running:
+                task = futures.pop(future)
+                running.update(submit(1))
                 try:
                     yield future.result()
                 except Exception as exc:  # the scheduler gave up (workers kept dying)
-                    yield lost_task(futures[future], f"{type(exc).__name__}: {exc}")
+                    yield lost_task(task, f"{type(exc).__name__}: {exc}")
         finally:
-            self.client.cancel([f for f in futures if not f.done()])
+            self.client.cancel(list(futures))
 
     def close(self) -> None:
         if self._own_client:

@@ -62,7 +62,8 @@ class ProcessPoolExecutor:
                 else DEFAULT_MEMORY_LIMIT, preload=self.preload))
         return self._runners[index]
 
-    def results(self, tasks: Sequence[Task]) -> Iterator[TaskResult]:
+    def results(self, tasks: Iterable[Task]) -> Iterator[TaskResult]:
+        tasks = list(tasks)
         todo: queue.Queue[Task] = queue.Queue()
         for task in tasks:
             todo.put(task)

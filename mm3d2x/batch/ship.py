@@ -70,7 +70,10 @@ def bundle_for(source: Path, options: dict[str, Any]) -> tuple[Bundle, dict[str,
     source = Path(source)
     root = source.parent.resolve()
     texture_dirs = [Path(d).resolve() for d in options.get("texture_dir") or []]
-    files = {source.name: source.read_bytes()}
+    try:
+        files = {source.name: source.read_bytes()}
+    except OSError:  # the worker then fails this input with "cannot read"
+        return Bundle({}, source.name), {}
     carried: dict[str, str] = {}
     try:
         referenced = _referenced(source, options)
