@@ -52,10 +52,12 @@ def _referenced(source: Path, options: dict[str, Any]) -> list[Path]:
         return [Path(layer.realPath) for layer in layers if layer.realPath] + \
             [Path(a) for a in assets]
     if ext == ".mm3d":
-        from ..api import read
+        from ..convert import read_scene
         from ..options import Options
+        from ..report import Report
 
-        scene, _report = read(source, options=Options.from_kwargs(**options))
+        scene = read_scene(source, options=Options.from_kwargs(**options).for_reading(),
+                           report=Report())
         return [Path(t.resolved) for t in scene.textures if t.resolved is not None]
     return []  # .usdz carries everything inside itself
 

@@ -20,7 +20,8 @@ from dataclasses import dataclass, field
 from pathlib import Path, PurePosixPath
 from typing import Any
 
-from ..report import MM3DError, OutputError
+from ..report import InputError, MM3DError, OutputError, Report
+from ..scene import Scene
 from .failures import exception_code, failure
 from .memory import PeakMemory
 
@@ -116,20 +117,34 @@ def _unpack(bundle: Bundle, root: Path) -> Path:
     return root / bundle.input
 
 
-def _stage_outputs(task: Task, scene: Any, options: Any, folder: Path, report: Any
-                   ) -> tuple[dict[str, Path], dict[str, list[str]]]:
-    """Write every format into its own subfolder, then merge them; two formats of one
-    input may share a side file only when its bytes agree."""
-    from ..api import write
+def _convert(task: Task, source: Path, options: Any, folder: Path, report: Report
+             ) -> tuple[Scene, dict[str, Path], dict[str, list[str]]]:
+    """Read once, then write every format into its own subfolder through the conversion
+    layer, and merge them (two formats of one input may share a side file only when
+    its bytes agree). Returns the scene, the merged files and each format's files;
+    ``report`` gets what was noticed (also when an error is raised)."""
+    from ..convert import pipeline, report_ineffective_options
 
+    # Once for the whole batch's formats: an option for some of them only is no mistake.
+    report_ineffective_options(options, report, inputs=[source],
+                               outputs=["." + f for f in task.batch_formats or task.outputs])
+    try:
+        scene = pipeline.read_scene(source, options=options.for_reading(), report=report)
+    except OSError as exc:
+        raise InputError(f"cannot read: {exc.strerror or exc}", file=str(source)) from exc
     merged: dict[str, Path] = {}
     by_format: dict[str, list[str]] = {}
     for index, (fmt, rel) in enumerate(sorted(task.outputs.items())):
         own = folder / f"f{index}"
         target = own / PurePosixPath(rel)
         target.parent.mkdir(parents=True, exist_ok=True)
-        written = write(scene, target, options=options)
-        report.entries.extend(e for e in written if e.code != "option-not-applicable")
+        written = Report(file=rel)
+        try:
+            pipeline.write_scene(scene, target, options=options, report=written)
+        except OSError as exc:
+            raise OutputError(f"cannot write: {exc.strerror or exc}", file=rel) from exc
+        finally:
+            report.extend(written)
         by_format[fmt] = []
         for path in sorted(p for p in own.rglob("*") if p.is_file()):
             name = path.relative_to(own).as_posix()
@@ -138,28 +153,11 @@ def _stage_outputs(task: Task, scene: Any, options: Any, folder: Path, report: A
                 raise OutputError(f"the {fmt} output and another format both write {name!r} "
                                   "with different contents", file=rel)
             merged.setdefault(name, path)
-    _report_options_applying_nowhere(task, options, report)
-    return merged, by_format
-
-
-def _report_options_applying_nowhere(task: Task, options: Any, report: Any) -> None:
-    """One warning for the options no output format of the batch uses (an option for
-    some of them only is no mistake in a batch over several)."""
-    from ..api import BACKENDS
-
-    backends = {BACKENDS["." + f].lstrip(".") for f in task.batch_formats or task.outputs}
-    unused = [set(options.not_applicable(b)) for b in sorted(backends)]
-    ignored = sorted(set.intersection(*unused)) if unused else []
-    if ignored:
-        verb = "does" if len(ignored) == 1 else "do"
-        formats = ", ".join("." + f for f in (task.batch_formats or tuple(task.outputs)))
-        report.warn("option-not-applicable",
-                    f"{', '.join(ignored)} {verb} not apply to {formats} outputs; ignored")
+    return scene, merged, by_format
 
 
 def run_task(task: Task) -> TaskResult:
     """Convert one input (see the module docstring); never raises for a bad input."""
-    from ..api import read
     from ..options import Options
 
     start = time.perf_counter()
@@ -169,6 +167,7 @@ def run_task(task: Task) -> TaskResult:
     folder = Path(tempfile.mkdtemp(prefix=f"task-{uuid.uuid4().hex[:8]}-", dir=base))
     keep = False
     sampler = PeakMemory()
+    report = Report(file=task.source or (task.bundle.input if task.bundle else task.name))
     try:
         with sampler:
             kwargs = dict(task.options)
@@ -183,18 +182,14 @@ def run_task(task: Task) -> TaskResult:
                 result.input_sha256 = sha256_file(source)
             except OSError as exc:
                 raise MM3DError(f"cannot read: {exc.strerror or exc}", file=str(source)) from exc
-            try:
-                scene, report = read(source, options=options)
-            except OSError as exc:
-                raise MM3DError(f"cannot read: {exc.strerror or exc}", file=str(source)) from exc
+            scene, staged, result.by_format = _convert(task, source, options,
+                                                       folder / "out", report)
             for tex in scene.textures:
                 resolved = getattr(tex, "resolved", None)
                 if resolved is not None and Path(resolved).is_file():
                     result.textures[str(resolved)] = sha256_file(Path(resolved))
                 elif tex.data is None:
                     result.missing_textures.append(tex.path)
-            staged, result.by_format = _stage_outputs(task, scene, options, folder / "out",
-                                                      report)
             result.files = {name: sha256_file(path) for name, path in staged.items()}
             if task.staging is not None:
                 result.staged = {name: os.fspath(path) for name, path in staged.items()}
@@ -202,7 +197,6 @@ def run_task(task: Task) -> TaskResult:
                 keep = True
             else:
                 result.data = {name: path.read_bytes() for name, path in staged.items()}
-            result.entries = [_entry_dict(e) for e in report]
             result.ok = True
     except Exception as exc:  # one bad input costs one failed entry, never the batch
         result.error = error_record(exc)
@@ -210,6 +204,7 @@ def run_task(task: Task) -> TaskResult:
     finally:
         if not keep:
             shutil.rmtree(folder, ignore_errors=True)
+    result.entries = [_entry_dict(e) for e in report]
     result.seconds = time.perf_counter() - start
     result.peak_memory = sampler.peak
     return result
