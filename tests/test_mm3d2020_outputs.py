@@ -295,3 +295,15 @@ def test_maverick_opens_a_fork_model_written_as_1_7(folder: str, tmp_path: Path)
 
 def read_mm3d_file(path: Path):  # type: ignore[no-untyped-def]
     return mm3d2x.read(path)[0]
+
+
+def test_all_step_channels_get_step_samplers(tmp_path: Path) -> None:
+    _, _, glb = _synthetic(tmp_path, _scale_file(), "steps")
+    doc = _glb_doc(glb)
+    (animation,) = doc["animations"]
+    kinds = {(c["target"]["node"], c["target"]["path"]):
+             animation["samplers"][c["sampler"]]["interpolation"] for c in animation["channels"]}
+    root = next(i for i, n in enumerate(doc["nodes"]) if n.get("name") == "root")
+    # The root's only rotation key steps; its translation keys are linear.
+    assert kinds[(root, "rotation")] == "STEP"
+    assert kinds[(root, "translation")] == "LINEAR"

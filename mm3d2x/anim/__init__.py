@@ -37,7 +37,7 @@ from .frames import (
     frame_point_matrices,
     frame_vertex_normals,
 )
-from .keyed import DenseTracks, evaluate_dense
+from .keyed import DenseTracks, evaluate_dense, frame_times_of
 from .pose import LocalPose, local_to_world, skeletal_local_pose, skeletal_world_matrices
 from .rotations import (
     affine_inverse,
@@ -93,6 +93,7 @@ __all__ = [
     "euler_to_matrix",
     "euler_to_quat",
     "frame_index",
+    "frame_times_of",
     "frame_indices",
     "frame_point_matrices",
     "frame_vertex_normals",

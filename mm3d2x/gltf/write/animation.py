@@ -11,7 +11,16 @@ import numpy as np
 from ... import anim
 from ...options import WriteOptions
 from ...report import Report
-from ...scene import Clip, FrameClip, Scene, SkeletalClip
+from ...scene import (
+    Clip,
+    FrameClip,
+    Interpolation,
+    JointKeys,
+    KeyTrack,
+    Playback,
+    Scene,
+    SkeletalClip,
+)
 from .buffer import GltfBuilder, sparse_is_smaller
 from .skin import NodeLayout, rigid_inverse, unit_quats
 
@@ -121,7 +130,14 @@ class AnimationWriter:
         channels: list[dict[str, Any]] = []
         input_acc = self.b.add_accessor(times, min_max=True)
         scales = None if bake.scales is None else np.asarray(bake.scales)[keep]
+        stepped = _StepInputs(self.b, clip, np.asarray(bake.times, np.float64)[keep], times,
+                              bake.fps)
         for k, j in enumerate(np.asarray(bake.joints, np.int64)):
+            if clip.playback is Playback.PER_KEY:
+                stepped.channels(samplers, channels, input_acc, self.layout.joint_nodes[j],
+                                 int(j), bake.translations[keep, k], bake.rotations[keep, k],
+                                 None if scales is None else scales[:, k])
+                continue
             self._channels(samplers, channels, input_acc, self.layout.joint_nodes[j],
                            bake.translations[keep, k], bake.rotations[keep, k],
                            "LINEAR", None if scales is None else scales[:, k])
@@ -224,6 +240,56 @@ class AnimationWriter:
         samplers.append({"input": input_acc, "output": out, "interpolation": interpolation})
         channels.append({"sampler": len(samplers) - 1,
                          "target": {"node": mesh_node, "path": "weights"}})
+
+
+class _StepInputs:
+    """Per-key clips: a channel whose every key steps gets a STEP sampler over its own
+    key times (and 0); the others are LINEAR over all samples (steps there are
+    δ-jumps of the bake)."""
+
+    def __init__(self, b: GltfBuilder, clip: SkeletalClip, exact: np.ndarray,
+                 times32: np.ndarray, fps: float) -> None:
+        self.b = b
+        self.clip = clip
+        self.exact = exact
+        self.times32 = times32
+        self.fps = fps
+        self.frame_times = anim.frame_times_of(clip.frame_times, int(clip.frame_count))
+        self.inputs: dict[bytes, int] = {}
+
+    def _step_rows(self, track: KeyTrack) -> np.ndarray | None:
+        if not len(track) or not bool((track.modes() == Interpolation.STEP).all()):
+            return None
+        frames = np.asarray(track.frames, np.int64)
+        key_times = np.append(self.frame_times[frames[frames < self.frame_times.size]], 0.0)
+        key_times = key_times / self.fps
+        rows = np.flatnonzero(np.isclose(self.exact[:, None], key_times[None, :], rtol=0,
+                                         atol=1e-9).any(axis=1))
+        return rows if rows.size else None
+
+    def channels(self, samplers: list[dict[str, Any]], channels: list[dict[str, Any]],
+                 input_acc: int, node: int, joint: int, translations: np.ndarray,
+                 rotations: np.ndarray, scales: np.ndarray | None) -> None:
+        keys = self.clip.keys.get(joint, JointKeys())
+        paths: list[tuple[str, np.ndarray, KeyTrack]] = [
+            ("translation", translations.astype(np.float32), keys.translation),
+            ("rotation", unit_quats(rotations), keys.rotation)]
+        if scales is not None:
+            paths.append(("scale", np.asarray(scales, np.float64).astype(np.float32),
+                          keys.scale))
+        for path, values, track in paths:
+            rows = self._step_rows(track)
+            if rows is None:
+                source, data, interpolation = input_acc, values, "LINEAR"
+            else:
+                tag = rows.tobytes()
+                if tag not in self.inputs:
+                    self.inputs[tag] = self.b.add_accessor(self.times32[rows], min_max=True)
+                source, data, interpolation = self.inputs[tag], values[rows], "STEP"
+            out = self.b.add_accessor(np.ascontiguousarray(data))
+            samplers.append({"input": source, "output": out, "interpolation": interpolation})
+            channels.append({"sampler": len(samplers) - 1,
+                             "target": {"node": node, "path": path}})
 
 
 def animation_names(clips: list[tuple[str, Clip]]) -> dict[str, str]:
