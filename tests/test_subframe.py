@@ -105,6 +105,7 @@ def check_promise(scene: Scene, clip: SkeletalClip, tolerance: float) -> tuple[i
 
 
 @pytest.mark.slow
+@pytest.mark.slow
 @pytest.mark.parametrize("tolerance", [1e-3, 1e-4])
 def test_random_rigs_stay_within_tolerance_between_frames(tolerance: float) -> None:
     counts = np.array([check_promise(scene, scene.skeletal_clips[0], tolerance)
@@ -112,6 +113,7 @@ def test_random_rigs_stay_within_tolerance_between_frames(tolerance: float) -> N
     assert counts[:, 0].sum() > 0  # the rigs do turn fast enough to need sub-frame samples
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("folder", sorted(SAMPLE_FILES))
 def test_samples_stay_within_tolerance_between_frames(folder: str) -> None:
     scene, _ = read(shared_sample(folder))
