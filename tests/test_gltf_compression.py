@@ -292,3 +292,79 @@ def test_options_for_another_output_are_reported(tmp_path) -> None:  # type: ign
     assert len(notes) == 1 and "--no-usd-frame-normals does not apply to .glb" in notes[0]
     report = mm3d2x.convert(src, tmp / "m2.glb", quantize=True)
     assert not [e for e in report if e.code == "option-not-applicable"]
+
+
+def test_draco_counts_must_match_their_accessors(tmp_path) -> None:  # type: ignore[no-untyped-def]
+    import json
+    import struct
+    from pathlib import Path
+
+    from conftest import shared_sample
+
+    import mm3d2x
+    from mm3d2x.report import MM3DError
+
+    _need_dracopy()
+    out = Path(tmp_path) / "d.glb"
+    mm3d2x.convert(shared_sample("ms3d_bird"), out, compress="draco")
+    data = out.read_bytes()
+    length = struct.unpack_from("<I", data, 12)[0]
+    doc = json.loads(data[20:20 + length])
+    prim = doc["meshes"][0]["primitives"][0]
+    for change in ({"POSITION": 1}, {"indices": 3}):
+        broken = json.loads(json.dumps(doc))
+        target = broken["meshes"][0]["primitives"][0]
+        key = next(iter(change))
+        index = target["attributes"][key] if key in target["attributes"] else target[key]
+        broken["accessors"][index]["count"] += change[key]
+        text = json.dumps(broken).encode()
+        text += b" " * (-len(text) % 4)
+        rest = data[20 + length:]
+        glb = struct.pack("<III", 0x46546C67, 2, 20 + len(text) + len(rest))
+        glb += struct.pack("<II", len(text), 0x4E4F534A) + text + rest
+        path = Path(tmp_path) / f"broken_{key}.glb"
+        path.write_bytes(glb)
+        with pytest.raises(MM3DError, match="Draco"):
+            mm3d2x.read(path)
+    assert prim["extensions"]["KHR_draco_mesh_compression"]["attributes"]
+
+
+@pytest.mark.parametrize("options", [{"quantize": True}, {"compress": "draco"},
+                                     {"quantize": True, "compress": "meshopt"}],
+                         ids=["quantize", "draco", "quantize-meshopt"])
+def test_random_scenes_write_and_read_back(tmp_path_factory, options) -> None:  # type: ignore[no-untyped-def]
+    """Any scene: the compressed file reads back with every vertex, each within the
+    encoding's quantisation step of the original (relative to the model's extent)."""
+    from hypothesis import HealthCheck, given, settings
+    from strategies import scenes
+
+    import mm3d2x
+
+    if options.get("compress") == "draco":
+        _need_dracopy()
+    if options.get("compress") == "meshopt":
+        _need_meshopt()
+
+    @settings(max_examples=25, deadline=None,
+              suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow])
+    @given(scenes(with_editor=False))
+    def run(scene: mm3d2x.Scene) -> None:
+        folder = tmp_path_factory.mktemp("web")
+        mm3d2x.write(scene, folder / "s.glb", **options)
+        back, _ = mm3d2x.read(folder / "s.glb")
+        if not scene.triangle_count:
+            return
+        used = np.unique(scene.triangles)
+        got = np.asarray(back.positions, np.float64)
+        want = np.asarray(scene.positions, np.float64)[used]
+        # Every used vertex comes back, in vertex-id order (the file keeps the ids).
+        assert got.shape[0] == used.size
+        points = [np.asarray(scene.positions, np.float64)]
+        points += [np.asarray(c.positions, np.float64).reshape(-1, 3) for c in scene.frame_clips]
+        allp = np.concatenate(points)
+        allp = allp[np.all(np.isfinite(allp), axis=1)]
+        extent = float((allp.max(axis=0) - allp.min(axis=0)).max()) if allp.size else 1.0
+        gap = np.abs(got - want).max()
+        assert gap <= extent * 2e-5 + 1e-6, gap
+
+    run()
