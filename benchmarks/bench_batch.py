@@ -3,7 +3,8 @@ samples ×10 (nested folders) → .glb with
 
 - a loop calling ``mm3d2x.convert`` in this process (the library's own pace),
 - ``mm3d2x batch -j 1`` and ``-j 2`` (``convert_many``: worker processes, manifest,
-  hashing; child start-up included),
+  hashing; child start-up included), interleaved with the library loop over
+  ``ROUNDS`` rounds, the best of each kept,
 - a Dask ``LocalCluster`` of 2 single-threaded workers on loopback (cluster start
   excluded, printed apart),
 - a shell loop of ``mm3d2x IN OUT`` processes and a shell loop of ``assimp export`` on
@@ -32,6 +33,8 @@ from bench_goals import SAMPLE_FILES, SAMPLES, Row, print_table
 COPIES = int(os.environ.get("MM3D2X_BENCH_BATCH_COPIES", "10"))
 PROCESS_COPIES = int(os.environ.get("MM3D2X_BENCH_BATCH_PROCESS_COPIES", "2"))
 EXE = Path(sys.executable).with_name("mm3d2x")
+#: Interleaved rounds of the library loop, -j 1 and -j 2 (the best of each is kept).
+ROUNDS = int(os.environ.get("MM3D2X_BENCH_BATCH_ROUNDS", "2"))
 
 
 def corpus(root: Path, copies: int) -> list[Path]:
@@ -123,9 +126,11 @@ def collect() -> list[Row]:
     try:
         files = corpus(work / "lib", COPIES)
         n = len(files)
-        lib = library_loop(files, work / "loop")
-        j1 = batch(work / "lib", work / "j1", n, jobs=1)
-        j2 = batch(work / "lib", work / "j2", n, jobs=2)
+        lib = j1 = j2 = 0.0
+        for round_ in range(ROUNDS):  # interleaved, best of each: load hits all alike
+            lib = max(lib, library_loop(files, work / f"loop{round_}"))
+            j1 = max(j1, batch(work / "lib", work / f"j1-{round_}", n, jobs=1))
+            j2 = max(j2, batch(work / "lib", work / f"j2-{round_}", n, jobs=2))
         dask, dask_note = dask_cluster(work / "lib", work / "dask", n)
         few = corpus(work / "few", PROCESS_COPIES)
         (work / "proc").mkdir()

@@ -20,7 +20,7 @@ from ..report import OutputError, UsageError
 from ..textures import resolve_texture
 from .executors import DaskExecutor, Executor, InlineExecutor
 from .failures import failure
-from .manifest import Entry, Manifest, options_digest
+from .manifest import MANIFEST_NAME, Entry, Manifest, options_digest
 from .results import BatchReport, InputReport
 from .sources import Job, plan
 from .task import Task, TaskResult, error_record
@@ -100,7 +100,7 @@ def _option_kwargs(options: Options) -> dict[str, Any]:
 
 def _make_executor(executor: Any, jobs: int | None, timeout: float | None,
                    max_memory: int | None, scheduler: str | None, ship: bool,
-                   extensions: set[str]) -> tuple[Executor, bool]:
+                   extensions: tuple[set[str], set[str]]) -> tuple[Executor, bool]:
     """The executor to use, and whether this call owns it (closes it at the end)."""
     if isinstance(executor, Executor):
         return executor, False
@@ -123,7 +123,7 @@ def _make_executor(executor: Any, jobs: int | None, timeout: float | None,
     from .pool import ProcessPoolExecutor, backend_modules
 
     return ProcessPoolExecutor(jobs, timeout=timeout, max_memory=max_memory,
-                               preload=backend_modules(extensions)), True
+                               preload=backend_modules(*extensions)), True
 
 
 def convert_many(
@@ -180,7 +180,7 @@ def convert_many(
         raise UsageError(f"max_memory must be positive, not {max_memory}")
     out = Path(out_dir)
     jobs_list = plan(sources, out, fmts)
-    extensions = {"." + f for f in fmts} | {job.source.suffix.lower() for job in jobs_list}
+    extensions = ({job.source.suffix.lower() for job in jobs_list}, {"." + f for f in fmts})
     # The executor first: a scheduler that cannot be reached is a usage error before
     # anything is written (local workers start only with their first file).
     runner, owned = _make_executor(executor, jobs, timeout, max_memory, scheduler, ship,
@@ -196,6 +196,9 @@ def convert_many(
             runner.close()
         raise OutputError(f"cannot write to the output folder: {exc.strerror or exc}",
                           file=str(out)) from exc
+    warm_up = getattr(runner, "warm_up", None)
+    if warm_up is not None and (force or not (out / MANIFEST_NAME).is_file()):
+        warm_up(len(jobs_list))  # everything will run: start the workers meanwhile
     tracker = progress if isinstance(progress, Progress) else (
         _CallbackProgress(progress) if progress is not None else Progress())
     kwargs = _option_kwargs(opts)

@@ -25,11 +25,16 @@ from .task import Task, TaskResult, run_task
 PRELOAD = ("mm3d2x.api", "mm3d2x.batch.task")
 
 
-def backend_modules(extensions: Iterable[str]) -> tuple[str, ...]:
-    """The backend packages reading or writing these extensions (``.glb``, ``.usdc``…)."""
+def backend_modules(inputs: Iterable[str], outputs: Iterable[str]) -> tuple[str, ...]:
+    """The backend packages reading the ``inputs`` and writing the ``outputs``
+    extensions (``.mm3d``, ``.glb``…), and the image modules, for workers to preload."""
     from ..api import BACKENDS
 
-    names = {"mm3d2x" + BACKENDS[e] for e in (x.lower() for x in extensions) if e in BACKENDS}
+    names = {"mm3d2x.images", "PIL.Image"}
+    for role, extensions in (("read", inputs), ("write", outputs)):
+        for ext in (e.lower() for e in extensions):
+            if ext in BACKENDS:
+                names.add(f"mm3d2x{BACKENDS[ext]}.{role}")
     return tuple(sorted(names))
 
 
@@ -61,6 +66,13 @@ class ProcessPoolExecutor:
                 memory_limit=self.max_memory if self.max_memory is not None
                 else DEFAULT_MEMORY_LIMIT, preload=self.preload))
         return self._runners[index]
+
+    def warm_up(self, count: int) -> None:
+        """Start ``count`` workers now, in the background (their start-up then overlaps
+        the client's own checks)."""
+        for index in range(min(count, self.jobs)):
+            threading.Thread(target=_start_quietly, args=(self._runner(index),), daemon=True,
+                             name=f"mm3d2x-start-{index}").start()
 
     def results(self, tasks: Iterable[Task]) -> Iterator[TaskResult]:
         tasks = list(tasks)
@@ -116,6 +128,18 @@ class ProcessPoolExecutor:
     def close(self) -> None:
         for runner in self._runners:
             runner.close()
+
+
+def ready() -> bool:
+    """What a starting worker answers (its imports are done)."""
+    return True
+
+
+def _start_quietly(runner: ChildRunner) -> None:
+    try:
+        runner.call(ready)
+    except (ChildFailedError, OSError):
+        pass  # the first real task reports it
 
 
 _worker_runners: dict[int | None, ChildRunner] = {}

@@ -135,9 +135,12 @@ def _convert(task: Task, source: Path, options: Any, folder: Path, report: Repor
     merged: dict[str, Path] = {}
     by_format: dict[str, list[str]] = {}
     for index, (fmt, rel) in enumerate(sorted(task.outputs.items())):
+        # Staged flat (the output and its side files only): every folder made here is
+        # one more to remove, and removing folders is slow on journaled file systems.
         own = folder / f"f{index}"
-        target = own / PurePosixPath(rel)
-        target.parent.mkdir(parents=True, exist_ok=True)
+        own.mkdir()
+        pure = PurePosixPath(rel)
+        target = own / pure.name
         written = Report(file=rel)
         try:
             pipeline.write_scene(scene, target, options=options, report=written)
@@ -147,7 +150,7 @@ def _convert(task: Task, source: Path, options: Any, folder: Path, report: Repor
             report.extend(written)
         by_format[fmt] = []
         for path in sorted(p for p in own.rglob("*") if p.is_file()):
-            name = path.relative_to(own).as_posix()
+            name = (pure.parent / path.relative_to(own).as_posix()).as_posix()
             by_format[fmt].append(name)
             if name in merged and merged[name].read_bytes() != path.read_bytes():
                 raise OutputError(f"the {fmt} output and another format both write {name!r} "
@@ -183,7 +186,7 @@ def run_task(task: Task) -> TaskResult:
             except OSError as exc:
                 raise MM3DError(f"cannot read: {exc.strerror or exc}", file=str(source)) from exc
             scene, staged, result.by_format = _convert(task, source, options,
-                                                       folder / "out", report)
+                                                       folder, report)
             for tex in scene.textures:
                 resolved = getattr(tex, "resolved", None)
                 if resolved is not None and Path(resolved).is_file():
