@@ -89,7 +89,7 @@ def dask_cluster(root: Path, out: Path, count: int) -> tuple[float | None, str]:
         return None, "dask extra missing"
     t0 = time.perf_counter()
     with LocalCluster(n_workers=2, threads_per_worker=1, host="127.0.0.1",
-                      dashboard_address=None, silence_logs=40) as cluster, \
+                      dashboard_address="127.0.0.1:0", silence_logs=40) as cluster, \
             Client(cluster) as client:
         client.run(lambda: __import__("mm3d2x.batch.task"))  # warm the workers' imports
         start = time.perf_counter() - t0

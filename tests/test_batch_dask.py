@@ -40,7 +40,7 @@ def bounded_in_time():  # type: ignore[no-untyped-def]
 @pytest.fixture(scope="module")
 def cluster():  # type: ignore[no-untyped-def]
     with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
-                                  host="127.0.0.1", dashboard_address=None,
+                                  host="127.0.0.1", dashboard_address="127.0.0.1:0",
                                   silence_logs=40) as local:
         with distributed.Client(local, timeout=60) as client:
             yield local, client
