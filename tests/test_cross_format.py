@@ -50,13 +50,6 @@ def written(tmp_path_factory: pytest.TempPathFactory) -> dict[str, tuple[Scene, 
     return out
 
 
-#: MM3D stores influence weights as whole percents; the glTF and USD writers write them
-#: normalised, so a skinned clip read from glTF/USD and written as MM3D poses up to
-#: ~2e-4 of the model size off (measured on these samples). Known, not yet solved.
-PERCENT_WEIGHTS = pytest.mark.xfail(strict=True, reason="MM3D percent weights of "
-                                    "normalised glTF/USD weights")
-
-
 def _cases() -> list:  # type: ignore[type-arg]
     cases = []
     for folder in sorted(MODELS):
@@ -64,11 +57,8 @@ def _cases() -> list:  # type: ignore[type-arg]
             for out_ext in FORMATS:
                 for scale in SCALES:
                     for selected in (False, True):
-                        skinned_clip = not selected or MODELS[folder].startswith("skeletal")
-                        known = source_ext != ".mm3d" and out_ext == ".mm3d" and skinned_clip
                         cases.append(pytest.param(
                             folder, source_ext, out_ext, scale, selected,
-                            marks=[PERCENT_WEIGHTS] if known else [],
                             id=f"{folder}-{source_ext[1:]}-{out_ext[1:]}-x{scale:g}-"
                                f"{'one' if selected else 'all'}"))
     return cases

@@ -362,6 +362,7 @@ def test_fixed_records_influences_and_primary_joints() -> None:
 def test_weight_bytes_round_half_away_from_zero() -> None:
     scene = _full_scene()
     scene.vertex_influences.weights[:3, 0] = [0.005, -0.125, 1.27]
+    scene.vertex_influences.kinds[0, 1] = 2  # a remainder: absolute percents, not ratios
     infl = records(payloads(encode_mm3d(scene))[L.WEIGHTED_INFLUENCES | L.UNIFORM_BIT],
                    L.INFLUENCE_DTYPE)
     assert infl["weight"][[0, 2, 4]].tolist() == [1, -13, 127]
@@ -418,7 +419,7 @@ def _broken(change) -> Scene:  # type: ignore[no-untyped-def]
     (lambda s: setattr(s.materials[1], "name", "\ud800"), ["materials", "UTF-8"]),
     (lambda s: setattr(s.groups[0], "name", "x" * 1024), ["groups", "1024"]),
     (lambda s: s.vertex_influences.joints.__setitem__((3, 0), 2), ["influences", "joint"]),
-    (lambda s: s.vertex_influences.weights.__setitem__((0, 0), 1.3), ["influences", "weight"]),
+    (lambda s: s.vertex_influences.weights.__setitem__((0, 0), -1.3), ["influences", "weight"]),
     (lambda s: s.skeletal_clips[0].keys[0].rotation.frames.__setitem__(0, 3), ["skeletal", "frame"]),
     (lambda s: setattr(s.skeletal_clips[0], "keys", {5: JointKeys()}), ["skeletal", "joint 5"]),
     (lambda s: s.editor.triangle_projections.__setitem__(0, 2), ["projection", "2"]),

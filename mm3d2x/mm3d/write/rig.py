@@ -22,6 +22,7 @@ from .base import (
     type_a,
     type_b,
 )
+from .weights import storable_weights
 
 _ANIM_TAIL = struct.Struct("<fI")
 _FRAME_POINTS_HEAD = struct.Struct("<HII")
@@ -29,9 +30,11 @@ _KIND_ROTATION, _KIND_TRANSLATION = 0, 1
 _I32 = (-(2**31), 2**31 - 1)
 
 
-def influence_table(ctx: Ctx, infl: Influences, count: int, what: str, joint_count: int
-                    ) -> Influences:
-    """The influences of ``count`` objects (an empty table means none), validated."""
+def influence_table(ctx: Ctx, infl: Influences, count: int, what: str, joint_count: int,
+                    *, skinned: bool) -> Influences:
+    """The influences of ``count`` objects (an empty table means none), validated, with
+    the weights whose percent bytes keep each object's ratios (``skinned``: vertices,
+    whose weights ≤ 1e-5 do not count)."""
     sec = "weighted influences"
     if len(infl) == 0:
         return Influences.empty(count)
@@ -51,7 +54,8 @@ def influence_table(ctx: Ctx, infl: Influences, count: int, what: str, joint_cou
     if twice.any():
         row = int(np.flatnonzero(twice)[0])
         raise ctx.fail(sec, f"{what} {row} lists a joint twice: {joints[row].tolist()}")
-    return Influences(joints=joints, kinds=kinds, weights=np.asarray(infl.weights, np.float64))
+    weights = storable_weights(joints, kinds, infl.weights, skinned=skinned)
+    return Influences(joints=joints, kinds=kinds, weights=weights)
 
 
 def primary_influence(infl: Influences) -> np.ndarray:

@@ -50,9 +50,9 @@ def encode_mm3d(scene: Scene, report: Report | None = None, *,
     table, stored_texture = mesh.texture_table(ctx, scene, paths)
     per_triangle_projection = mesh.triangle_projection_of(ctx, scene)
     vertex_infl = rig.influence_table(ctx, scene.vertex_influences, scene.vertex_count,
-                                      "vertex", len(scene.joints))
+                                      "vertex", len(scene.joints), skinned=True)
     point_infl = rig.influence_table(ctx, scene.point_influences, len(scene.points),
-                                     "point", len(scene.joints))
+                                     "point", len(scene.joints), skinned=False)
     if scene.editor.model_flags:
         ctx.info("model-flags-dropped", "the reserved model flags are written as 0, "
                  "as the program writes them", "header")
