@@ -780,3 +780,34 @@ def test_dense_bake_adds_subframe_samples_only_where_players_would_stray() -> No
     calm = single_rotation_clip([0, 2], [0.0, 0.01], frame_count=3, fps=10.0)
     scene.skeletal_clips.append(calm)
     np.testing.assert_allclose(anim.bake_skeletal(scene, calm).times, [0.0, 0.1, 0.2, 0.3])
+
+
+def test_resampling_grid_samples_both_ends() -> None:
+    from mm3d2x.anim import resample_grid
+
+    count, times = resample_grid(1.0, 30.0)
+    assert count == 31 and times[0] == 0 and times[-1] == 1.0
+    count, times = resample_grid(1.02, 30.0)  # the end is off the grid: one more frame
+    assert count == 32 and np.allclose(times[:-1], np.arange(31) / 30) and times[-1] == 1.02
+    count, times = resample_grid(29.9999999 / 30, 30.0)  # within 1e-6 of a whole frame
+    assert count == 31
+    assert resample_grid(0.0, 24.0)[0] == 1
+
+
+def test_keys_from_world_invert_the_evaluator() -> None:
+    from mm3d2x.anim import keys_from_world, rest_local_matrices, skeletal_world_matrices
+    from mm3d2x.scene import Joint, Scene, SkeletalClip
+
+    scene = Scene(name="chain", positions=np.zeros((1, 3)), triangles=np.zeros((0, 3), np.int64))
+    scene.joints = [Joint("a", -1, np.array([0.1, 0.2, 0.3]), np.array([1.0, 0, 0])),
+                    Joint("b", 0, np.array([-0.4, 0.0, 0.5]), np.array([0, 2.0, 0]))]
+    rng = np.random.default_rng(3)
+    from mm3d2x.anim.rotations import rigid_matrix
+
+    world = np.stack([np.stack([rigid_matrix(anim.euler_to_matrix(rng.normal(size=3)),
+                                             rng.normal(size=3)) for _ in range(2)])
+                      for _ in range(5)])
+    keys = keys_from_world(world, np.array([-1, 0]), rest_local_matrices(scene))
+    clip = SkeletalClip("c", fps=10, frame_count=5, keys=keys)
+    posed = skeletal_world_matrices(scene, clip, np.arange(5) / 10)
+    assert np.allclose(posed, world, atol=1e-9)

@@ -169,8 +169,9 @@ def test_fox_has_its_three_named_clips(read_foreign: dict) -> None:
     data = GltfData(foreign("Fox.glb"))
     for clip, a in zip(scene.skeletal_clips, data.g.animations, strict=True):
         end = max(float(data.accessor(s.input).max()) for s in a.samplers)
-        # Frames at 1/30 s cover the clip: the last frame is the last one <= its end.
-        assert (clip.frame_count - 1) / 30 <= end + 1e-6 < clip.frame_count / 30
+        # The one resampling grid (mm3d2x.anim.inverse): frames at k/30 s up to the
+        # first at or past the clip's end, which holds the end pose.
+        assert (clip.frame_count - 2) / 30 < end - 1e-6 and end <= (clip.frame_count - 1) / 30 + 1e-6
 
 
 def test_morph_animation_becomes_a_frame_clip(read_foreign: dict) -> None:

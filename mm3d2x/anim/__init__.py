@@ -10,6 +10,7 @@ at once.
 
 from __future__ import annotations
 
+from . import inverse
 from .bake import (
     SUBFRAME_TOLERANCE,
     FrameBake,
@@ -37,6 +38,7 @@ from .frames import (
     frame_point_matrices,
     frame_vertex_normals,
 )
+from .inverse import keys_from_local, keys_from_world, resample_grid
 from .keyed import DenseTracks, evaluate_dense
 from .pose import LocalPose, local_to_world, skeletal_local_pose, skeletal_world_matrices
 from .rotations import (
@@ -67,6 +69,10 @@ from .skinning import (
 from .uv import animated_uvs, uv_channels, uv_matrices
 
 __all__ = [
+    "inverse",
+    "keys_from_local",
+    "keys_from_world",
+    "resample_grid",
     "posed_bounds",
     "SUBFRAME_TOLERANCE",
     "FALLBACK_FRAME_FPS",

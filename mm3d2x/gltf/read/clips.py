@@ -8,7 +8,7 @@ from typing import Any
 import numpy as np
 
 from ... import anim
-from ...scene import FrameClip, JointKeys, KeyTrack, Scene, SkeletalClip
+from ...scene import FrameClip, Scene, SkeletalClip
 from ..write.animation import CLIP_KIND
 from .geometry import Geometry, GeometryPart
 from .nodes import animated_trs, animation_duration, trs_matrices, world_matrices
@@ -43,7 +43,8 @@ class ClipsPart(GeometryPart):
             framey = (kind == "frame") or (kind is None and has_weights)
             dropped_nodes |= {n for n in trs_nodes if not affects_joint[n] and n not in point_set}
             fps, count = self._clip_grid(animation, extras)
-            times = np.arange(count) / fps
+            times = (np.arange(count) / fps if kind is not None else anim.inverse.resample_grid(
+                animation_duration(self.doc, animation), fps)[1])
             if kind is not None:
                 # Sample exactly at the float32 key times the writer stored.
                 times = times.astype(np.float32).astype(np.float64)
@@ -73,8 +74,8 @@ class ClipsPart(GeometryPart):
         if "fps" in extras and "frame_count" in extras:
             return float(extras["fps"]), int(extras["frame_count"])
         fps = float(self.options.fps)
-        duration = animation_duration(self.doc, animation)
-        return fps, int(np.floor(duration * fps + 1e-6)) + 1
+        count, _times = anim.inverse.resample_grid(animation_duration(self.doc, animation), fps)
+        return fps, count
 
     def _skeletal_clip(self, animation: dict[str, Any], name: str, fps: float, count: int,
                        times: np.ndarray, loop: bool) -> tuple[SkeletalClip, bool]:
@@ -85,19 +86,9 @@ class ClipsPart(GeometryPart):
         world = world_matrices(local, self.parents, self.order)
         t, q, _s = anim.decompose_matrix(world[:, self.joint_nodes])
         fj = anim.compose_matrix(t, q)  # (n, J, 4, 4) rigid
-        par = self.joint_parent
-        fp = np.where(par[None, :, None, None] >= 0, fj[:, np.maximum(par, 0)], np.eye(4))
-        posed_local = anim.rigid_inverse(fp) @ fj
-        key = anim.rigid_inverse(self.joint_rest_local)[None] @ posed_local
-        rot = anim.matrix_to_euler_exact(key[..., :3, :3])
-        trans = key[..., :3, 3]
-        size = max(1.0, float(np.abs(self.joint_rest_world[:, :3, 3]).max(initial=0.0)))
-        moving = (np.abs(rot).max(axis=(0, 2)) > 1e-9) | (np.abs(trans).max(axis=(0, 2))
-                                                          > 1e-9 * size)
-        frames = np.arange(count, dtype=np.int64)
-        keys = {int(j): JointKeys(KeyTrack(frames.copy(), rot[:, j].copy()),
-                                  KeyTrack(frames.copy(), trans[:, j].copy()))
-                for j in np.flatnonzero(moving)}
+        size = float(np.abs(self.joint_rest_world[:, :3, 3]).max(initial=0.0))
+        keys = anim.inverse.keys_from_world(fj, self.joint_parent, self.joint_rest_local,
+                                            size=size)
         return SkeletalClip(name, fps=fps, frame_count=count, loop=loop, keys=keys), scaled
 
     def _frame_clip(self, animation: dict[str, Any], extras: dict[str, Any], name: str,

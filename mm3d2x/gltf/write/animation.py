@@ -9,11 +9,12 @@ from typing import Any
 import numpy as np
 
 from ... import anim
+from ...anim.rotations import rigid_inverse
 from ...options import WriteOptions
 from ...report import Report
 from ...scene import Clip, FrameClip, Scene, SkeletalClip
 from .buffer import GltfBuilder, sparse_is_smaller
-from .skin import NodeLayout, rigid_inverse, unit_quats
+from .skin import NodeLayout, unit_quats
 
 #: Animation extras key holding the clip kind ("skeletal" / "frame").
 CLIP_KIND = "mm3d_clip"

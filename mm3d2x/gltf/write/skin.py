@@ -32,18 +32,6 @@ class NodeLayout:
     rest_world: np.ndarray = field(default_factory=lambda: np.zeros((0, 4, 4)))
 
 
-def rigid_inverse(m: np.ndarray) -> np.ndarray:
-    """Inverse of (..., 4, 4) rigid transforms with an exact [0, 0, 0, 1] last row."""
-    r = m[..., :3, :3]
-    t = m[..., :3, 3]
-    out = np.zeros_like(m)
-    rt = np.swapaxes(r, -1, -2)
-    out[..., :3, :3] = rt
-    out[..., :3, 3] = -np.einsum("...ij,...j->...i", rt, t)
-    out[..., 3, 3] = 1.0
-    return out
-
-
 def unit_quats(q: np.ndarray) -> np.ndarray:
     """Quaternions normalised in float64, then stored as float32."""
     q = np.asarray(q, np.float64)

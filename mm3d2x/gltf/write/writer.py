@@ -13,6 +13,7 @@ from typing import Any, BinaryIO
 import numpy as np
 
 from ... import anim
+from ...anim.rotations import rigid_inverse
 from ...atomic import staged_output
 from ...naming import file_safe_name, gltf_safe_name, unique_names
 from ...options import WriteOptions
@@ -33,7 +34,6 @@ from .skin import (
     point_attachment,
     point_influence_extras,
     point_influenced,
-    rigid_inverse,
     trs_json,
 )
 from .vertex_storage import vertex_storage

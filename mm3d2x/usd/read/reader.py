@@ -28,6 +28,7 @@ import numpy as np
 from pxr import Sdf, Tf, Usd, UsdGeom, UsdShade, UsdSkel
 
 from ... import anim
+from ...anim import matrix_to_euler_exact
 from ...options import ReadOptions
 from ...report import FormatError, Report
 from ...scene import (
@@ -44,7 +45,6 @@ from .skel import (
     SkeletonData,
     gf_matrix,
     keys_from_transforms,
-    matrix_to_euler_exact,
     model_joint_transforms,
     read_influences,
     read_skeleton,
@@ -439,9 +439,8 @@ class _StageReader:
             return
         start, end = float(min(samples)), float(max(samples))
         fps = float(self.options.fps)
-        duration = (end - start) / tcps
-        count = int(np.ceil(duration * fps - 1e-9)) + 1
-        codes = np.minimum(start + np.arange(count) / fps * tcps, end)
+        count, times = anim.inverse.resample_grid((end - start) / tcps, fps)
+        codes = np.minimum(start + times * tcps, end)
         keys = keys_from_transforms(scene.joints, parents, skel.rest_local,
                                     model_joint_transforms(skel, codes))
         name = query.GetPrim().GetDisplayName() or query.GetPrim().GetName()

@@ -16,8 +16,9 @@ import numpy as np
 from pxr import Usd, UsdGeom, UsdSkel
 
 from ... import anim
+from ...anim import matrix_to_euler_exact
 from ...report import Report
-from ...scene import MAX_INFLUENCES, InfluenceKind, Influences, Joint, JointKeys, KeyTrack
+from ...scene import MAX_INFLUENCES, InfluenceKind, Influences, Joint, JointKeys
 
 #: Key tracks whose deltas stay below this at every frame are left out.
 CONSTANT_TRACK_TOLERANCE = 1e-9
@@ -32,19 +33,6 @@ def usd_to_numpy_matrices(values) -> np.ndarray:  # type: ignore[no-untyped-def]
 def gf_matrix(m) -> np.ndarray:  # type: ignore[no-untyped-def]
     """One Gf.Matrix4d → (4, 4) column-vector."""
     return np.array(m, np.float64).reshape(4, 4).T
-
-
-def matrix_to_euler_exact(matrices: np.ndarray) -> np.ndarray:
-    """(..., 3, 3) rotation → Euler (rx, ry, rz) with ``R = Rz·Ry·Rx``, accurate up to
-    ±90° pitch (the program's own formula snaps to gimbal lock within 1e-5, which
-    would lose near-vertical orientations read from a file)."""
-    m = np.asarray(matrices, np.float64)
-    cp = np.hypot(m[..., 2, 1], m[..., 2, 2])
-    locked = cp < 1e-12
-    rx = np.where(locked, np.arctan2(-m[..., 1, 2], m[..., 1, 1]), np.arctan2(m[..., 2, 1], m[..., 2, 2]))
-    ry = np.arctan2(-m[..., 2, 0], cp)
-    rz = np.where(locked, 0.0, np.arctan2(m[..., 1, 0], m[..., 0, 0]))
-    return np.stack([rx, ry, rz], axis=-1)
 
 
 def rigid_part(matrices: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -139,27 +127,8 @@ def model_joint_transforms(skel: SkeletonData, codes: np.ndarray) -> np.ndarray:
 def keys_from_transforms(joints: list[Joint], parents: np.ndarray, rest_local: np.ndarray,
                          world: np.ndarray) -> dict[int, JointKeys]:
     """MM3D keys at frames 0…n-1 reproducing the model-space ``world`` (n, J, 4, 4)."""
-    n = world.shape[0]
-    parent_world = np.where((parents >= 0)[None, :, None, None],
-                            world[:, np.clip(parents, 0, None)], np.eye(4))
-    local = anim.rigid_inverse(parent_world) @ world
-    key = anim.rigid_inverse(rest_local)[None] @ local
-    euler = matrix_to_euler_exact(key[..., :3, :3])
-    trans = key[..., :3, 3]
-    frames = np.arange(n, dtype=np.int64)
-    keys: dict[int, JointKeys] = {}
-    moving_r = np.abs(euler).max(axis=0).max(axis=-1) > CONSTANT_TRACK_TOLERANCE if n else []
-    moving_t = np.abs(trans).max(axis=0).max(axis=-1) > CONSTANT_TRACK_TOLERANCE if n else []
-    for j in range(len(joints)):
-        if not (moving_r[j] or moving_t[j]):
-            continue
-        jk = JointKeys()
-        if moving_r[j]:
-            jk.rotation = KeyTrack(frames.copy(), euler[:, j].copy())
-        if moving_t[j]:
-            jk.translation = KeyTrack(frames.copy(), trans[:, j].copy())
-        keys[j] = jk
-    return keys
+    size = float(np.abs(rest_local[:, :3, 3]).max(initial=0.0)) if len(joints) else 1.0
+    return anim.inverse.keys_from_world(world, parents, rest_local, size=size)
 
 
 def read_influences(query: UsdSkel.SkinningQuery, point_count: int, skel: SkeletonData,
