@@ -10,6 +10,10 @@ from __future__ import annotations
 import re
 import unicodedata
 from collections.abc import Callable, Iterable
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from .scene import Clip
 
 #: Characters animation-binding paths of common glTF tools treat as separators.
 _GLTF_UNSAFE = re.compile(r"[\x00-\x1f\x7f\[\]\.:/\\]")
@@ -99,4 +103,27 @@ def unique_file_names(names: Iterable[str]) -> list[str]:
             candidate = f"{stem}_{k}{dot}{ext}"
         seen.add(candidate.casefold())
         out.append(candidate)
+    return out
+
+
+def unique_clip_names(clips: list[tuple[str, Clip]]) -> dict[str, str]:
+    """Clip id → a name unique among the clips (glTF animation names, one file per
+    clip), since players look clips up by name. In scene order (skeletal clips first)
+    a clip keeps its name unless an earlier one has it; then it gets ``_frame`` (a frame
+    clip) or ``_2``, ``_3``… until the name is no clip's. Backends keep the original
+    name beside it."""
+    taken = {clip.name for _, clip in clips}
+    used: set[str] = set()
+    out: dict[str, str] = {}
+    for cid, clip in clips:
+        name = clip.name
+        if name in used:
+            stem = f"{name}_frame" if clip.kind == "frame" else name
+            candidate, k = stem, 1
+            while candidate in used or candidate in taken:  # never another clip's name
+                k += 1
+                candidate = f"{stem}_{k}"
+            name = candidate
+        used.add(name)
+        out[cid] = name
     return out

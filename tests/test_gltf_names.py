@@ -11,7 +11,7 @@ import pytest
 from conftest import shared_sample
 
 import mm3d2x
-from mm3d2x.gltf.write.animation import animation_names
+from mm3d2x.naming import unique_clip_names as animation_names
 from mm3d2x.scene import FrameClip, Scene, SkeletalClip
 
 

@@ -11,7 +11,7 @@ import numpy as np
 from ... import anim
 from ...options import Options
 from ...report import Report
-from ...scene import Clip, FrameClip, Scene, SkeletalClip
+from ...scene import FrameClip, Scene, SkeletalClip
 from .buffer import GltfBuilder, sparse_is_smaller
 from .skin import NodeLayout, rigid_inverse, scaled, unit_quats
 
@@ -66,7 +66,7 @@ class AnimationWriter:
         self.report = report
         self.scale = float(options.scale)
         self._attach = layout.point_parent_joint
-        #: Clip id → animation name, unique within the file (see :func:`animation_names`).
+        #: Clip id → animation name, unique within the file (:func:`~mm3d2x.naming.unique_clip_names`).
         self.names: dict[str, str] = {}
 
     # -- helpers ----------------------------------------------------------------------
@@ -197,24 +197,3 @@ class AnimationWriter:
                                   "samplers": samplers,
                                   "channels": channels, "extras": extras})
 
-
-def animation_names(clips: list[tuple[str, Clip]]) -> dict[str, str]:
-    """Clip id → animation name, unique within one file, since players look clips up by
-    name. In scene order (skeletal clips first) a clip keeps its name unless an
-    earlier one has it; then it gets ``_frame`` (a frame clip) or ``_2``, ``_3``… until
-    the name is no clip's. The original name stays in the animation's ``extras.name``."""
-    taken = {clip.name for _, clip in clips}
-    used: set[str] = set()
-    out: dict[str, str] = {}
-    for cid, clip in clips:
-        name = clip.name
-        if name in used:
-            stem = f"{name}_frame" if clip.kind == "frame" else name
-            candidate, k = stem, 1
-            while candidate in used or candidate in taken:  # never another clip's name
-                k += 1
-                candidate = f"{stem}_{k}"
-            name = candidate
-        used.add(name)
-        out[cid] = name
-    return out

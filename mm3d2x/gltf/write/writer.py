@@ -12,11 +12,11 @@ import numpy as np
 
 from ... import anim
 from ...atomic import staged_output
-from ...naming import file_safe_name, gltf_safe_name, unique_names
+from ...naming import file_safe_name, gltf_safe_name, unique_clip_names, unique_names
 from ...options import Options
 from ...report import OutputError, Report
 from ...scene import FrameClip, Scene, SkeletalClip
-from .animation import AnimationWriter, MorphPlan, animation_names
+from .animation import AnimationWriter, MorphPlan
 from .buffer import GltfBuilder
 from .dropped import report_dropped
 from .materials import MaterialWriter
@@ -142,7 +142,7 @@ def build_document(scene: Scene, options: Options, report: Report, *, embed: boo
             nodes[mesh_node]["skin"] = b.add("skins", skin)
 
     writer = AnimationWriter(b, scene, layout, options, report)
-    writer.names = animation_names(selected)
+    writer.names = unique_clip_names(selected)
     animated_points = np.flatnonzero(point_influenced(scene) & (layout.point_parent_joint < 0))
     plan_of = {p.clip_id: p for p in plans}
     for cid, clip in selected:
