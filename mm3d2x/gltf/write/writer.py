@@ -5,6 +5,8 @@ from __future__ import annotations
 import json
 import struct
 import urllib.parse
+from collections.abc import Iterator
+from itertools import chain
 from pathlib import Path
 from typing import Any, BinaryIO
 
@@ -123,7 +125,8 @@ def build_document(scene: Scene, options: Options, report: Report, *, embed: boo
                     "leave frame clips out with --vertex-anim none")
 
     storage = vertex_storage(options.quantize, options.compress,
-                             [welded.positions] + _frame_positions(plans, welded, scale))
+                             lambda: chain([welded.positions],
+                                           _frame_positions(plans, welded, scale)))
     if mesh_node is not None:
         mesh = mesh_json(b, scene, welded, material_index, default_index, plans, options,
                          skin_slots=layout if skinned else None, storage=storage)
@@ -147,7 +150,8 @@ def build_document(scene: Scene, options: Options, report: Report, *, embed: boo
     plan_of = {p.clip_id: p for p in plans}
     for cid, clip in selected:
         if isinstance(clip, SkeletalClip):
-            writer.skeletal(cid, clip, animated_points if scene.joints else np.zeros(0, int))
+            writer.skeletal(cid, clip, animated_points if scene.joints else np.zeros(0, int),
+                            plan_of.get(cid), mesh_node, target_count)
         elif cid in plan_of:
             writer.frame(plan_of[cid], mesh_node, target_count)
 
@@ -164,15 +168,17 @@ def build_document(scene: Scene, options: Options, report: Report, *, embed: boo
     if options.compress == "meshopt" and b.length:
         from ..meshopt import compress_document
 
-        chunks, length = compress_document(tree, b.blob())
+        chunks, length = compress_document(tree, b"".join(b.chunks()))
         return Document(tree, chunks, length, mats.files.files)
     return Document(tree, b.chunks(), b.length, mats.files.files)
 
 
-def _frame_positions(plans: list[MorphPlan], welded: Any, scale: float) -> list[np.ndarray]:
-    """Every exported frame's positions of the glTF vertices, scaled."""
-    return [np.asarray(p.clip.positions[:p.count], np.float64)[:, welded.source_vertex] * scale
-            for p in plans]
+def _frame_positions(plans: list[MorphPlan], welded: Any, scale: float
+                     ) -> Iterator[np.ndarray]:
+    """Every exported frame's positions of the glTF vertices, scaled, one at a time."""
+    for p in plans:
+        for f in range(p.count):
+            yield np.asarray(p.clip.positions[f], np.float64)[welded.source_vertex] * scale
 
 
 def _vertex_weights(scene: Scene) -> np.ndarray | None:
@@ -217,6 +223,8 @@ def _morph_plans(scene: Scene, selected: list[tuple[str, Any]], options: Options
     plans: list[MorphPlan] = []
     offset = 0
     for cid, clip in selected:
+        if isinstance(clip, SkeletalClip) and clip.morph is not None:
+            clip = clip.morph  # its vertex frames: morph targets of the same animation
         if not isinstance(clip, FrameClip):
             continue
         if options.vertex_anim == "none":
