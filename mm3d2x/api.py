@@ -7,6 +7,7 @@ Each backend package (``mm3d2x.mm3d``, ``mm3d2x.gltf``, ``mm3d2x.usd``) provides
 
 from __future__ import annotations
 
+import dataclasses
 import importlib
 import os
 from pathlib import Path
@@ -146,8 +147,36 @@ def write(
 
     report_loop_mode(scene, report, legacy_loop=opts.legacy_loop,
                      keeps_loop_bits=Path(target).suffix.lower() == ".mm3d")
-    backend.write_scene(scene, target, options=opts, report=report)
+    scene, opts = _orient_and_measure(scene, opts, BACKENDS[target.suffix.lower()], report)
+    if not opts.split_clips:
+        backend.write_scene(scene, target, options=opts, report=report)
+        return report
+    from .split import write_with_clip_files
+
+    chosen = {id(c) for _, c in scene.select_clips(opts.clips)}
+    selected = dataclasses.replace(
+        scene, skeletal_clips=[c for c in scene.skeletal_clips if id(c) in chosen],
+        frame_clips=[c for c in scene.frame_clips if id(c) in chosen])
+    every = dataclasses.replace(opts, clips=None)
+    write_with_clip_files(selected, target, lambda part, path: backend.write_scene(
+        part, path, options=every, report=report))
     return report
+
+
+def _orient_and_measure(scene: Scene, opts: Options, backend: str,
+                        report: Report) -> tuple[Scene, Options]:
+    """The scene stood up (--up-axis) and the options with the units resolved: glTF
+    outputs scale to metres, USD outputs keep the numbers and declare metersPerUnit,
+    MM3D outputs (no unit) keep the numbers."""
+    from .orientation import stand_up
+
+    scene = stand_up(scene, opts.up_axis, report)
+    meters = opts.unit_meters(scene.meters_per_unit)
+    if backend == ".gltf" and meters != 1.0:
+        opts = dataclasses.replace(opts, scale=opts.scale * meters)
+    elif backend == ".usd":
+        opts = dataclasses.replace(opts, meters_per_unit=meters)
+    return scene, opts
 
 
 def convert(

@@ -38,7 +38,16 @@ class _Parser(argparse.ArgumentParser):
 def add_conversion_options(p: argparse.ArgumentParser) -> None:
     """The conversion options, shared by the single-file and the batch command."""
     g = p.add_argument_group("geometry")
-    g.add_argument("--scale", type=float, default=1.0, help="multiply positions (default 1)")
+    g.add_argument("--scale", type=float, default=1.0,
+                   help="multiply every length by this explicit factor (default 1)")
+    g.add_argument("--up-axis", choices=("auto", "y", "z"), default="auto",
+                   help="the source's up axis: 'auto' (default) what the file declares (Y for "
+                   "MM3D), 'z' turns a Z-up model (Cal3D, many MS3D) to stand on +Y")
+    g.add_argument("--units", metavar="UNIT",
+                   help="what one model unit is: m, cm, mm, in, ft or metres per unit "
+                   "(default: what the file declares, else m); glTF outputs are scaled to "
+                   "metres, USD outputs keep the numbers and set metersPerUnit "
+                   "('mm3d2x info' shows the size)")
     g.add_argument("--normals", choices=("final", "vn"), default="final",
                    help="corner normals: the editor's 'final' (default) or the exporters' 'vn'")
     g.add_argument("--texture-dir", action="append", default=[], metavar="DIR", type=Path,
@@ -51,6 +60,9 @@ def add_conversion_options(p: argparse.ArgumentParser) -> None:
     a.add_argument("--vertex-anim", choices=("step", "linear", "none"), default="step",
                    help="glTF frame clips: stepped (default), interpolated or left out")
     a.add_argument("--morph-normals", action="store_true", help="glTF: also write NORMAL morph targets")
+    a.add_argument("--split-clips", action="store_true",
+                   help="also write one file per clip beside OUT (OUT.CLIP.ext), each with "
+                   "the model and that clip alone")
     a.add_argument("--fps", type=float, default=30.0,
                    help="frame rate for resampling glTF/USD animations on import (default 30)")
     w = p.add_argument_group("glTF web delivery")
@@ -66,7 +78,8 @@ def add_conversion_options(p: argparse.ArgumentParser) -> None:
                    help="all clips end to end on one timeline (default), one variant per clip "
                    "(variant set 'clip' on the model prim), or the timeline with one "
                    "SkelAnimation per skeletal clip under the Skeleton (per-prim)")
-    u.add_argument("--meters-per-unit", type=float, default=1.0, help="stage metersPerUnit (default 1)")
+    u.add_argument("--meters-per-unit", type=float, default=1.0, metavar="M",
+                   help="alias of --units M (metres per model unit; not with --units)")
     u.add_argument("--no-usd-step-hold", dest="usd_step_hold", action="store_false",
                    help="do not add hold samples before stepped changes")
     u.add_argument("--no-usd-frame-normals", dest="usd_frame_normals", action="store_false",

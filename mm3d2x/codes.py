@@ -160,7 +160,7 @@ _declare(
 _declare(
     "reading glTF and USD",
     ("up-axis-z", "info",
-     "the stage is Z-up; it is turned to Y-up",
+     "the model is Z-up (its file says so, or --up-axis z); it is turned to Y-up, once",
      ("usd-z-up",)),
     ("content-dropped", "info",
      "content MM3D cannot hold (cameras, lights, other prim types) is dropped",

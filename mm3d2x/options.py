@@ -10,11 +10,13 @@ from pathlib import Path
 from typing import Any, Literal
 
 from .report import UsageError
+from .units import meters_per_unit
 
 NormalsMode = Literal["final", "vn"]
 VertexAnimMode = Literal["step", "linear", "none"]
 UsdClipLayout = Literal["timeline", "variants", "per-prim"]
 MeshCompression = Literal["none", "draco", "meshopt"]
+UpAxisOption = Literal["auto", "y", "z"]
 
 
 #: Options only some outputs use: name → (the output backends that do, the CLI flag).
@@ -22,6 +24,7 @@ OUTPUT_ONLY: dict[str, tuple[tuple[str, ...], str]] = {
     "quantize": (("gltf",), "--quantize"),
     "compress": (("gltf",), "--compress"),
     "usd_frame_normals": (("usd",), "--no-usd-frame-normals"),
+    "units": (("gltf", "usd"), "--units"),
 }
 
 
@@ -31,6 +34,15 @@ class Options:
 
     #: Multiply positions (and joint/point translations) by this factor.
     scale: float = 1.0
+    #: The source's up axis: ``auto`` (what the file declares; MM3D declares Y), ``y``
+    #: or ``z`` (turned to Y-up, once).
+    up_axis: UpAxisOption = "auto"
+    #: What one model unit is: ``m``, ``cm``, ``mm``, ``in``, ``ft`` or metres per unit
+    #: (None: what the source declares, else metres). glTF outputs are scaled to
+    #: metres; USD outputs keep the numbers and set metersPerUnit.
+    units: str | float | None = None
+    #: Also write one file per clip beside the output (``OUT.CLIP.ext``).
+    split_clips: bool = False
     #: Corner normals to export: the editor's blended ``final`` or the exporters' ``vn``.
     normals: NormalsMode = "final"
     #: Also write NORMAL morph targets for frame clips (glTF).
@@ -56,7 +68,7 @@ class Options:
     #: USD: sample the mesh normals during frame clips (off: the mesh holds no
     #: normals when frame clips are written; consumers compute them).
     usd_frame_normals: bool = True
-    #: USD stage metersPerUnit.
+    #: USD stage metersPerUnit: an alias of ``units`` given as a number (not both).
     meters_per_unit: float = 1.0
     #: USD: hold stepped values with a duplicate sample just before the next frame.
     usd_step_hold: bool = True
@@ -100,8 +112,23 @@ class Options:
             raise UsageError(f"fps must be a positive number, not {self.fps!r}")
         if not (self.meters_per_unit > 0):
             raise UsageError("meters_per_unit must be positive")
+        if self.up_axis not in ("auto", "y", "z"):
+            raise UsageError(f"up_axis must be auto, y or z, not {self.up_axis!r}")
+        if self.units is not None:
+            if self.meters_per_unit != 1.0:
+                raise UsageError("give --units or --meters-per-unit (its alias), not both")
+            meters_per_unit(self.units)  # raises on a bad value
         if isinstance(self.texture_dir, (str, Path)):
             self.texture_dir = [Path(self.texture_dir)]
         self.texture_dir = [Path(p) for p in self.texture_dir]
         if isinstance(self.clips, str):
             self.clips = [c for c in self.clips.split(",") if c]
+
+    def unit_meters(self, declared: float | None) -> float:
+        """Metres per model unit: ``units`` (or its alias ``meters_per_unit``), else what
+        the source declares, else 1."""
+        if self.units is not None:
+            return meters_per_unit(self.units)
+        if self.meters_per_unit != 1.0:
+            return float(self.meters_per_unit)
+        return float(declared) if declared else 1.0

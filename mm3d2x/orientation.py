@@ -16,6 +16,7 @@ import numpy as np
 
 from .anim.rotations import euler_to_matrix, matrix_to_euler_exact
 from .anim.skeleton import joint_parents
+from .report import Report
 from .scene import FrameClip, JointKeys, Scene
 
 UpAxis = Literal["y", "z"]
@@ -86,3 +87,19 @@ def z_up_to_y_up(scene: Scene) -> Scene:
     out = turned(scene, Z_UP_TO_Y_UP)
     out.up_axis = "y"
     return out
+
+
+def stand_up(scene: Scene, up_axis: str, report: Report) -> Scene:
+    """The scene in the Y-up convention: ``up_axis`` ``"auto"`` follows what the source
+    declares (:attr:`~mm3d2x.scene.Scene.up_axis`), ``"z"`` turns it once whatever it
+    declares, ``"y"`` keeps the numbers. Reported when it turns."""
+    source = scene.up_axis if up_axis == "auto" else up_axis
+    if source == "z":
+        why = "the file declares Z-up" if up_axis == "auto" else "--up-axis z"
+        report.info("up-axis-z", f"the model is Z-up ({why}); turned to Y-up")
+        return z_up_to_y_up(scene)
+    if scene.up_axis != "y":
+        out = copy.copy(scene)
+        out.up_axis = "y"
+        return out
+    return scene

@@ -142,13 +142,21 @@ def test_zup_ngon_transform_and_drops(tmp_path: Path) -> None:
     scene, report = read(path)
     assert scene.triangle_count == 3
     assert scene.triangles.tolist() == [[0, 1, 2], [0, 2, 3], [0, 3, 4]]
-    # Z-up (x, y, z) → Y-up (x, z, −y), after the world translation by +10 in x.
+    # The reader keeps the stage's numbers (after the world translation by +10 in x)
+    # and reports the axis; the conversion layer turns it: (x, y, z) → (x, z, −y).
     angles = np.arange(5) * 2 * np.pi / 5
+    held = np.stack([np.cos(angles) + 10, np.sin(angles), np.full(5, 2.0)], axis=1)
+    assert np.allclose(scene.positions, held, atol=1e-6)
+    assert scene.up_axis == "z" and not report.has("up-axis-z")
+    out = tmp_path / "zup.glb"
+    written = mm3d2x.convert(path, out)
+    assert written.has("up-axis-z")
+    back, _ = mm3d2x.read(out)
     expected = np.stack([np.cos(angles) + 10, np.full(5, 2.0), -np.sin(angles)], axis=1)
-    assert np.allclose(scene.positions, expected, atol=1e-6)
+    assert np.allclose(back.positions, expected, atol=1e-6)
     # Face-varying st: triangle corners take the pentagon's corners 0, k, k+1.
     assert np.allclose(scene.uvs[1], [[0, 1], [4, 5], [6, 7]])
-    assert report.has("faces-degenerate-dropped") and report.has("up-axis-z")
+    assert report.has("faces-degenerate-dropped")
     assert any(e.code == "content-dropped" and "Cube" in e.message for e in report)
     assert not scene.joints and not scene.skeletal_clips
 

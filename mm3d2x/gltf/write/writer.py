@@ -121,8 +121,9 @@ def build_document(scene: Scene, options: Options, report: Report, *, embed: boo
     if target_count > MORPH_TARGET_COMFORT:
         report.warn("morph-targets-many",
                     f"{target_count} morph targets (one per frame); many viewers handle "
-                    f"at most {MORPH_TARGET_COMFORT}: choose clips with --clips SEL,... or "
-                    "leave frame clips out with --vertex-anim none")
+                    f"at most {MORPH_TARGET_COMFORT}: choose clips with --clips SEL,..., "
+                    "write one file per clip with --split-clips, or leave frame clips out "
+                    "with --vertex-anim none")
 
     storage = vertex_storage(options.quantize, options.compress,
                              lambda: chain([welded.positions],

@@ -22,7 +22,7 @@ import tempfile
 from collections import Counter
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
 from pxr import Sdf, Tf, Usd, UsdGeom, UsdShade, UsdSkel
@@ -54,7 +54,6 @@ from .skel import (
 #: Prim types the reader understands (everything else is reported as dropped).
 _KNOWN_TYPES = {"", "Xform", "Scope", "Mesh", "GeomSubset", "Material", "Shader", "NodeGraph",
                 "SkelRoot", "Skeleton", "SkelAnimation"}
-_Z_UP_TO_Y_UP = np.array([[1.0, 0, 0, 0], [0, 0, 1, 0], [0, -1, 0, 0], [0, 0, 0, 1]])
 
 
 def _sniff_suffix(data: bytes) -> str:
@@ -130,9 +129,11 @@ class _StageReader:
         self.options = options
         self.report = report
         self.scale = float(options.scale)
-        self.up_fix = _Z_UP_TO_Y_UP if UsdGeom.GetStageUpAxis(stage) == UsdGeom.Tokens.z else np.eye(4)
-        if UsdGeom.GetStageUpAxis(stage) == UsdGeom.Tokens.z:
-            report.info("up-axis-z", "stage is Z-up; turned to Y-up")
+        # The numbers stay as the stage holds them; a Z-up stage is reported as scene
+        # data (Scene.up_axis) and the conversion layer turns it, once.
+        self.up_axis: Literal["y", "z"] = (
+            "z" if UsdGeom.GetStageUpAxis(stage) == UsdGeom.Tokens.z else "y")
+        self.up_fix = np.eye(4)
         layer_data = stage.GetRootLayer().customLayerData.get("mm3d2x")
         self.own = layer_data if isinstance(layer_data, dict) and "clips" in layer_data else None
         self.materials = MaterialReader(base_dir or path.parent, report, options.texture_dir)
@@ -207,7 +208,11 @@ class _StageReader:
         scene.name = self._model_name()
         scene.metadata = self._metadata()
         scene.source = SourceInfo(format="usd", version=_usd_version(self.stage), path=self.path)
-        scene.meters_per_unit = float(UsdGeom.GetStageMetersPerUnit(self.stage))
+        # Only an authored value declares a unit (USD's fallback, centimetres, is not
+        # what files without one usually mean).
+        if self.stage.HasAuthoredMetadata(UsdGeom.Tokens.metersPerUnit):
+            scene.meters_per_unit = float(UsdGeom.GetStageMetersPerUnit(self.stage))
+        scene.up_axis = self.up_axis
         self._clips(scene, skel, skeleton, [m.part for m in meshes], point_prims)
         return scene
 
