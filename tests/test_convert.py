@@ -59,7 +59,8 @@ def test_api_write_still_scales_and_selects(tmp_path: Path) -> None:
 @pytest.mark.parametrize("ext, option, value", [
     (".glb", "arkit", True),
     (".glb", "usd_clips", "variants"),
-    (".glb", "meters_per_unit", 0.01),
+    (".mm3d", "meters_per_unit", 0.01),  # an alias of --units: MM3D has no unit
+    (".mm3d", "units", "cm"),
     (".usdc", "morph_normals", True),
     (".usdc", "arkit", True),
     (".usda", "vertex_anim", "linear"),
