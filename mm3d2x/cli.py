@@ -154,6 +154,9 @@ def _preview_parser() -> argparse.ArgumentParser:
                    help="frames shown per clip, spread evenly, first and last included (default 4)")
     p.add_argument("--size", default="256x256", metavar="WxH",
                    help="size of each picture in pixels (default 256x256)")
+    p.add_argument("--up-axis", choices=("auto", "y", "z"), default="auto",
+                   help="the model's up axis, as for conversion: 'z' stands a Z-up model "
+                   "(Cal3D, many MS3D) on +Y; 'auto' (default) follows the file")
     p.add_argument("--texture-dir", action="append", default=[], metavar="DIR", type=Path,
                    help="extra folder searched for textures after the model's own (repeatable)")
     p.add_argument("--no-legacy-loop", dest="legacy_loop", action="store_false",
@@ -178,7 +181,7 @@ def _run_preview(argv: Sequence[str]) -> int:
         clips = [c for c in args.clips.split(",") if c] if args.clips else None
         try:
             render_preview(scene, args.output, clips=clips, frames=args.frames, size=size,
-                           legacy_loop=args.legacy_loop)
+                           legacy_loop=args.legacy_loop, up_axis=args.up_axis)
         except OSError as exc:
             raise OutputError(f"cannot write: {exc.strerror or exc}", file=args.output) from exc
     except MM3DError as exc:

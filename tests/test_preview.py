@@ -209,3 +209,20 @@ def test_cli_refuses_non_png_output(tmp_path: Path, capsys: pytest.CaptureFixtur
     out = tmp_path / "sheet.jpg"
     assert main(["preview", str(shared_sample("ms3d_bird")), str(out)]) == 2
     assert not out.exists() and ".png" in capsys.readouterr().err
+
+
+def test_up_axis_z_stands_the_model_up(tmp_path: Path) -> None:
+    """cally (Z-up) drawn with up_axis="z": every tile matches the turned evaluator's
+    pose, and the picture is taller than wide (she stands)."""
+    from mm3d2x.orientation import z_up_to_y_up
+    from mm3d2x.preview import render_preview
+
+    scene, _ = mm3d2x.read(shared_sample("cal3d_cally"))
+    sheet = render_preview(scene, tmp_path / "sheet.png", frames=2, size=(512, 512), up_axis="z")
+    for label, iou, _ in _tile_ious(z_up_to_y_up(scene), sheet):
+        assert iou >= MIN_IOU, (label, iou)
+    pixels = _sheet_pixels(sheet.path)
+    x, y, w, h = sheet.tiles[1].box
+    mask = (np.abs(pixels[y:y + h, x:x + w] - np.array(sheet.background)) > MASK_THRESHOLD).any(-1)
+    rows, cols = np.nonzero(mask)
+    assert np.ptp(rows) > 1.5 * np.ptp(cols)

@@ -27,8 +27,8 @@ from mm3d2x.cli import main
 from mm3d2x.orientation import Z_UP_TO_Y_UP
 
 TOOLS = ROOT / "tests" / "tools"
-#: three.js and UsdSkel pose in float32: allowed gap to the turned evaluator, × size.
-CONSUMER_TOLERANCE = 1e-5
+#: Allowed gap of three.js and UsdSkel (float32) to the turned evaluator, × size.
+CONSUMER_TOLERANCE = 1e-6
 
 
 def _size(points: np.ndarray) -> float:

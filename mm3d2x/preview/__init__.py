@@ -13,7 +13,8 @@ from pathlib import Path
 
 import numpy as np
 
-from ..report import UsageError
+from ..orientation import stand_up
+from ..report import Report, UsageError
 from ..scene import Scene
 from ._poses import PosedTile, plan_tiles
 from ._sheet import SheetLayout, compose_sheet
@@ -81,6 +82,7 @@ def render_preview(
     frames: int = DEFAULT_FRAMES,
     size: tuple[int, int] = DEFAULT_TILE_SIZE,
     legacy_loop: bool = True,
+    up_axis: str = "auto",
 ) -> PreviewSheet:
     """Render a contact sheet of ``scene`` to the PNG ``path`` (written atomically).
 
@@ -88,12 +90,17 @@ def render_preview(
     ``clips`` selects: ids, names, ``skeletal:NAME`` / ``frame:NAME``) with ``frames``
     evenly spread frames, first and last included. ``size`` is each picture's
     (width, height). All tiles share one camera, so sizes and motion compare.
+    ``up_axis`` as ``--up-axis``: ``auto`` stands up a scene whose source declares Z-up,
+    ``z`` turns any scene, ``y`` shows the numbers as they are.
     Raises :class:`~mm3d2x.report.UsageError` for bad arguments or an unknown clip and
     :class:`~mm3d2x.report.OutputError` when the file cannot be written.
     """
     if not 1 <= int(frames) <= MAX_FRAMES:
         raise UsageError(f"frames must be 1 to {MAX_FRAMES}, not {frames}")
     tile_size = _checked_size(size)
+    if up_axis not in ("auto", "y", "z"):
+        raise UsageError(f"up_axis must be auto, y or z, not {up_axis!r}")
+    scene = stand_up(scene, up_axis, Report())
     posed = plan_tiles(scene, clips, int(frames), legacy_loop=legacy_loop)
     layout = SheetLayout.for_tiles(posed, tile_size, columns=max(int(frames), 1))
     if layout.width * layout.height > MAX_SHEET_PIXELS:
