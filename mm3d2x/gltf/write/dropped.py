@@ -5,30 +5,14 @@ from __future__ import annotations
 import numpy as np
 
 from ... import anim
+from ...dropped import report_not_kept
 from ...report import Report
 from ...scene import Scene
 
 
 def report_dropped(scene: Scene, report: Report) -> None:
-    """Name what the scene holds that glTF cannot express (editor state)."""
-    ed = scene.editor
-    pieces = []
-    if ed.projections:
-        pieces.append(f"{len(ed.projections)} texture projection(s)")
-    if ed.canvas_backgrounds:
-        pieces.append(f"{len(ed.canvas_backgrounds)} canvas background image(s)")
-    if ed.unknown_sections:
-        pieces.append(f"{len(ed.unknown_sections)} unknown section(s)")
-    flags = {"vertex": ed.vertex_flags, "triangle": ed.triangle_flags, "group": ed.group_flags,
-             "joint": ed.joint_flags, "point": ed.point_flags}
-    hidden = [k for k, v in flags.items() if np.any(np.asarray(v) & 1)]
-    selected = [k for k, v in flags.items() if np.any(np.asarray(v) & 2)]
-    if hidden:
-        pieces.append("hidden flags (" + ", ".join(hidden) + "; hidden items are exported)")
-    if selected:
-        pieces.append("selection (" + ", ".join(selected) + ")")
-    if pieces:
-        report.info("editor-data-dropped", "editor data not written: " + "; ".join(pieces))
+    """Name what the scene holds that glTF cannot express (editor state and more)."""
+    report_not_kept(scene, report, blending="glTF materials blend by alpha only")
     _report_unkept(scene, report)
     _report_approximations(scene, report)
 
@@ -39,11 +23,6 @@ def _report_unkept(scene: Scene, report: Report) -> None:
         report.warn("uv-animation-dropped", f"{len(scene.uv_animations)} UV animation(s) "
                     "dropped: glTF animates texture transforms only through "
                     "KHR_animation_pointer, which this writer does not use")
-    if scene.corner_colors is not None:
-        report.warn("corner-colors-dropped", "triangle corner colours dropped")
-    if any(m.additive for m in scene.materials):
-        report.warn("additive-blend-dropped", "additive blending dropped: glTF materials "
-                    "blend by alpha only")
     if rest_scale_turns(scene):
         report.warn("rest-scale-approximated", "joints with a non-uniform rest scale turn "
                     "in a clip; their node TRS holds rest · key only approximately")

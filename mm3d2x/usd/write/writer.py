@@ -30,6 +30,7 @@ import numpy as np
 from pxr import Sdf, Tf, Usd, UsdGeom, UsdSkel, Vt
 
 from ... import __version__, anim
+from ...dropped import report_not_kept
 from ...options import WriteOptions
 from ...report import OutputError, Report
 from ...scene import Scene, SkeletalClip
@@ -58,25 +59,13 @@ def _corner_normals(scene: Scene, options: WriteOptions) -> np.ndarray:
 
 
 def _report_not_written(scene: Scene, options: WriteOptions, report: Report) -> None:
-    editor = scene.editor
-    dropped = [what for what, present in (
-        ("texture projections", bool(editor.projections)),
-        ("canvas background images", bool(editor.canvas_backgrounds)),
-        ("unknown sections", bool(editor.unknown_sections)),
-    ) if present]
-    if dropped:
-        report.info("editor-data-dropped", "editor-only data not written: " + ", ".join(dropped))
+    report_not_kept(scene, report, blending="UsdPreviewSurface blends by opacity only")
     if options.usd_clips == "per-prim":
         for _cid, clip in scene.clips():
             if isinstance(clip, SkeletalClip) and clip.morph is not None:
                 report.warn("vertex-frames-dropped", f"clip {clip.name!r}: its vertex "
                             "frames are not written with per-prim clips (its joint motion "
                             "is)")
-    if scene.corner_colors is not None:
-        report.warn("corner-colors-dropped", "triangle corner colours dropped")
-    if any(m.additive for m in scene.materials):
-        report.warn("additive-blend-dropped", "additive blending dropped: UsdPreviewSurface "
-                    "blends by opacity only")
     if options.arkit and options.usd_clips == "variants" and len(list(scene.clips())) > 1:
         report.info("arkit-variants", "Quick Look plays only the selected clip variant")
 
