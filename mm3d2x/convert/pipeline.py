@@ -5,6 +5,7 @@ enforces the invariants writers rely on, and writers translate the scene they ge
 
 from __future__ import annotations
 
+import dataclasses
 import importlib
 import os
 from pathlib import Path
@@ -14,7 +15,8 @@ from ..anim import report_loop_mode
 from ..detect import HEAD_SIZE, USD_FORMATS, sniff, sniff_file
 from ..options import Options, ReadOptions, WriteOptions
 from ..report import FormatError, InputError, MM3DError, Report, UsageError
-from ..scene import Scene
+from ..scene import Scene, scaled
+from ..split import write_with_clip_files
 from .checks import check_scene
 from .transforms import apply_transforms
 
@@ -110,10 +112,33 @@ def prepare_scene(scene: Scene, options: Options, report: Report) -> Scene:
 
 def write_scene(scene: Scene, path: str | os.PathLike[str], *, options: Options,
                 report: Report) -> None:
-    """Transform, check and write ``scene``; the format follows the extension."""
+    """Transform, check and write ``scene``; the format follows the extension. With
+    ``split_clips`` each clip also gets a file of its own beside it, in the same
+    all-or-nothing step."""
     target = Path(path)
     backend = backend_for(target, role="output")
+    declared = scene.meters_per_unit
     prepared = prepare_scene(scene, options, report)
     report_loop_mode(prepared, report, legacy_loop=options.legacy_loop,
                      keeps_loop_bits=target.suffix.lower() == ".mm3d")
-    backend.write_scene(prepared, target, options=options.for_writing(), report=report)
+    prepared, writing = in_output_units(prepared, options, declared, target)
+    if not options.split_clips:
+        backend.write_scene(prepared, target, options=writing, report=report)
+        return
+    write_with_clip_files(prepared, target, lambda part, file: backend.write_scene(
+        part, file, options=writing, report=report))
+
+
+def in_output_units(scene: Scene, options: Options, declared: float | None,
+                    target: Path) -> tuple[Scene, WriteOptions]:
+    """The scene and writer options for ``--units``: glTF outputs are scaled to metres,
+    USD outputs keep the numbers and declare the metres per unit, MM3D outputs (which
+    have no unit) keep the numbers. ``declared``: what the source declared."""
+    meters = options.unit_meters(declared)
+    writing = options.for_writing()
+    suffix = target.suffix.lower()
+    if BACKENDS.get(suffix) == ".gltf" and meters != 1.0:
+        scene = scaled(scene, meters)
+    if BACKENDS.get(suffix) == ".usd":
+        writing = dataclasses.replace(writing, meters_per_unit=meters)
+    return scene, writing

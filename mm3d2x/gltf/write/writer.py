@@ -15,11 +15,11 @@ import numpy as np
 from ... import anim
 from ...anim.rotations import rigid_inverse
 from ...atomic import staged_output
-from ...naming import file_safe_name, gltf_safe_name, unique_names
+from ...naming import file_safe_name, gltf_safe_name, unique_clip_names, unique_names
 from ...options import WriteOptions
 from ...report import OutputError, Report
 from ...scene import FrameClip, Scene, SkeletalClip
-from .animation import AnimationWriter, MorphPlan, animation_names
+from .animation import AnimationWriter, MorphPlan
 from .buffer import GltfBuilder
 from .dropped import report_dropped
 from .materials import MaterialWriter
@@ -117,8 +117,9 @@ def build_document(scene: Scene, options: WriteOptions, report: Report, *, embed
     if target_count > MORPH_TARGET_COMFORT:
         report.warn("morph-targets-many",
                     f"{target_count} morph targets (one per frame); many viewers handle "
-                    f"at most {MORPH_TARGET_COMFORT}: choose clips with --clips SEL,... or "
-                    "leave frame clips out with --vertex-anim none")
+                    f"at most {MORPH_TARGET_COMFORT}: choose clips with --clips SEL,..., "
+                    "write one file per clip with --split-clips, or leave frame clips out "
+                    "with --vertex-anim none")
 
     storage = vertex_storage(options.quantize, options.compress,
                              lambda: chain([welded.positions],
@@ -141,7 +142,7 @@ def build_document(scene: Scene, options: WriteOptions, report: Report, *, embed
             nodes[mesh_node]["skin"] = b.add("skins", skin)
 
     writer = AnimationWriter(b, scene, layout, options, report)
-    writer.names = animation_names(selected)
+    writer.names = unique_clip_names(selected)
     animated_points = np.flatnonzero(point_influenced(scene) & (layout.point_parent_joint < 0))
     plan_of = {p.clip_id: p for p in plans}
     for cid, clip in selected:
