@@ -1,5 +1,5 @@
 """Scene-level transforms the conversion layer applies once, between reading and
-writing: clip selection, then scale. Each is a function ``(scene, options, report) →
+writing: clip selection, the up axis, then scale. Each is a function ``(scene, options, report) →
 scene`` that returns its input untouched when its option is at the default, and never
 changes the caller's scene. A later transform (an up-axis change, units) is one more
 function and one more entry in :data:`TRANSFORMS`."""
@@ -10,6 +10,7 @@ import dataclasses
 from collections.abc import Callable
 from typing import NamedTuple
 
+from .. import orientation
 from ..options import SceneOptions
 from ..report import Report, UsageError
 from ..scene import Scene, scaled
@@ -37,6 +38,12 @@ def select_clips(scene: Scene, options: SceneOptions, report: Report) -> Scene:
     )
 
 
+def stand_up(scene: Scene, options: SceneOptions, report: Report) -> Scene:
+    """The scene in the Y-up convention (``--up-axis``; see
+    :func:`mm3d2x.orientation.stand_up`): a Z-up source is turned once."""
+    return orientation.stand_up(scene, options.up_axis, report)
+
+
 def scale_scene(scene: Scene, options: SceneOptions, report: Report) -> Scene:
     """Every length multiplied by ``options.scale`` (see :func:`mm3d2x.scene.scaled`)."""
     return scene if options.scale == 1.0 else scaled(scene, options.scale)
@@ -45,6 +52,7 @@ def scale_scene(scene: Scene, options: SceneOptions, report: Report) -> Scene:
 #: The transforms in the order they are applied.
 TRANSFORMS: tuple[Transform, ...] = (
     Transform("clips", select_clips),
+    Transform("up_axis", stand_up),
     Transform("scale", scale_scene),
 )
 

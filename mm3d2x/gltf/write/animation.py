@@ -9,10 +9,10 @@ from typing import Any
 import numpy as np
 
 from ... import anim
+from ...anim.rotations import rigid_inverse
 from ...options import WriteOptions
 from ...report import Report
 from ...scene import (
-    Clip,
     FrameClip,
     Interpolation,
     JointKeys,
@@ -22,7 +22,7 @@ from ...scene import (
     SkeletalClip,
 )
 from .buffer import GltfBuilder, sparse_is_smaller
-from .skin import NodeLayout, rigid_inverse, unit_quats
+from .skin import NodeLayout, unit_quats
 
 #: Animation extras key holding the clip kind ("skeletal" / "frame").
 CLIP_KIND = "mm3d_clip"
@@ -74,7 +74,7 @@ class AnimationWriter:
         self.options = options
         self.report = report
         self._attach = layout.point_parent_joint
-        #: Clip id → animation name, unique within the file (see :func:`animation_names`).
+        #: Clip id → animation name, unique within the file (:func:`~mm3d2x.naming.unique_clip_names`).
         self.names: dict[str, str] = {}
 
     # -- helpers ----------------------------------------------------------------------
@@ -292,23 +292,3 @@ class _StepInputs:
                              "target": {"node": node, "path": path}})
 
 
-def animation_names(clips: list[tuple[str, Clip]]) -> dict[str, str]:
-    """Clip id → animation name, unique within one file, since players look clips up by
-    name. In scene order (skeletal clips first) a clip keeps its name unless an
-    earlier one has it; then it gets ``_frame`` (a frame clip) or ``_2``, ``_3``… until
-    the name is no clip's. The original name stays in the animation's ``extras.name``."""
-    taken = {clip.name for _, clip in clips}
-    used: set[str] = set()
-    out: dict[str, str] = {}
-    for cid, clip in clips:
-        name = clip.name
-        if name in used:
-            stem = f"{name}_frame" if clip.kind == "frame" else name
-            candidate, k = stem, 1
-            while candidate in used or candidate in taken:  # never another clip's name
-                k += 1
-                candidate = f"{stem}_{k}"
-            name = candidate
-        used.add(name)
-        out[cid] = name
-    return out
