@@ -20,11 +20,13 @@ from typing import Any, Literal, TypeVar
 from .confine import DEFAULT_MAX_FILE_SIZE
 from .limits import Limits
 from .report import UsageError
+from .units import meters_per_unit
 
 NormalsMode = Literal["final", "vn"]
 VertexAnimMode = Literal["step", "linear", "none"]
 UsdClipLayout = Literal["timeline", "variants", "per-prim"]
 MeshCompression = Literal["none", "draco", "meshopt"]
+UpAxisOption = Literal["auto", "y", "z"]
 
 #: Extensions of each output format family, for the applicability of options.
 MM3D = frozenset({".mm3d"})
@@ -58,6 +60,16 @@ def _positive(value: Any) -> str | None:
 def _positive_int(value: Any) -> str | None:
     ok = isinstance(value, int) and not isinstance(value, bool) and value > 0
     return None if ok else f"must be a positive integer, not {value!r}"
+
+
+def _units(value: Any) -> str | None:
+    if value is None:
+        return None
+    try:
+        meters_per_unit(value)
+    except UsageError as exc:
+        return str(exc).removeprefix("units ")
+    return None
 
 
 def _one_of(*choices: str) -> Callable[[Any], str | None]:
@@ -94,6 +106,15 @@ class SceneOptions:
     scale: float = option(1.0, check=_positive)
     #: Clip selectors (ids, names, ``skeletal:NAME`` / ``frame:NAME``); None = all.
     clips: list[str] | None = option(None)
+    #: The source's up axis: ``auto`` (what the file declares; MM3D declares none: Y),
+    #: ``y`` or ``z`` (turned to Y-up, once).
+    up_axis: UpAxisOption = option("auto", check=_one_of("auto", "y", "z"))
+    #: What one model unit is: ``m``, ``cm``, ``mm``, ``in``, ``ft`` or metres per unit
+    #: (None: what the source declares, else metres). glTF outputs are scaled to
+    #: metres; USD outputs keep the numbers and declare metersPerUnit.
+    units: str | float | None = option(None, formats=GLTF | USD, check=_units)
+    #: Also write one file per clip beside the output (``OUT.CLIP.ext``).
+    split_clips: bool = option(False)
 
 
 @dataclass(kw_only=True)
@@ -122,7 +143,8 @@ class WriteOptions:
     #: normals when frame clips are written; consumers compute them).
     usd_frame_normals: bool = option(True, formats=USD)
     #: USD stage metersPerUnit.
-    meters_per_unit: float = option(1.0, formats=USD, check=_positive)
+    #: Metres per model unit: an alias of ``units`` given as a number (not both).
+    meters_per_unit: float = option(1.0, formats=GLTF | USD, check=_positive)
     #: USD: hold stepped values with a duplicate sample just before the next frame.
     usd_step_hold: bool = option(True, formats=USD)
     #: usdz: also satisfy ARKit's packaging rules.
@@ -170,6 +192,17 @@ class Options(WriteOptions, SceneOptions, ReadOptions):
         if self.quantize and self.compress == "draco":
             raise UsageError("--quantize and --compress draco exclude each other: Draco "
                              "quantises the geometry it compresses")
+        if self.units is not None and self.meters_per_unit != 1.0:
+            raise UsageError("give --units or --meters-per-unit (its alias), not both")
+
+    def unit_meters(self, declared: float | None) -> float:
+        """Metres per model unit: ``units`` (or its alias ``meters_per_unit``), else what
+        the source declares, else 1."""
+        if self.units is not None:
+            return meters_per_unit(self.units)
+        if self.meters_per_unit != 1.0:
+            return float(self.meters_per_unit)
+        return float(declared) if declared else 1.0
 
     def given(self) -> list[str]:
         """Names of the options whose value differs from the default."""

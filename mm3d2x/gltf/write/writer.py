@@ -13,12 +13,13 @@ from typing import Any, BinaryIO
 import numpy as np
 
 from ... import anim, outputs
+from ...anim.rotations import rigid_inverse
 from ...atomic import staged_output
-from ...naming import gltf_safe_name, unique_names
+from ...naming import gltf_safe_name, unique_clip_names, unique_names
 from ...options import WriteOptions
 from ...report import OutputError, Report
 from ...scene import FrameClip, Scene, SkeletalClip
-from .animation import AnimationWriter, MorphPlan, animation_names
+from .animation import AnimationWriter, MorphPlan
 from .buffer import GltfBuilder
 from .dropped import report_dropped
 from .materials import MaterialWriter
@@ -33,7 +34,6 @@ from .skin import (
     point_attachment,
     point_influence_extras,
     point_influenced,
-    rigid_inverse,
     trs_json,
 )
 from .vertex_storage import vertex_storage
@@ -117,8 +117,9 @@ def build_document(scene: Scene, options: WriteOptions, report: Report, *, embed
     if target_count > MORPH_TARGET_COMFORT:
         report.warn("morph-targets-many",
                     f"{target_count} morph targets (one per frame); many viewers handle "
-                    f"at most {MORPH_TARGET_COMFORT}: choose clips with --clips SEL,... or "
-                    "leave frame clips out with --vertex-anim none")
+                    f"at most {MORPH_TARGET_COMFORT}: choose clips with --clips SEL,..., "
+                    "write one file per clip with --split-clips, or leave frame clips out "
+                    "with --vertex-anim none")
 
     storage = vertex_storage(options.quantize, options.compress,
                              lambda: chain([welded.positions],
@@ -141,7 +142,7 @@ def build_document(scene: Scene, options: WriteOptions, report: Report, *, embed
             nodes[mesh_node]["skin"] = b.add("skins", skin)
 
     writer = AnimationWriter(b, scene, layout, options, report)
-    writer.names = animation_names(selected)
+    writer.names = unique_clip_names(selected)
     animated_points = np.flatnonzero(point_influenced(scene) & (layout.point_parent_joint < 0))
     plan_of = {p.clip_id: p for p in plans}
     for cid, clip in selected:

@@ -22,12 +22,13 @@ import tempfile
 from collections import Counter
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
 from pxr import Sdf, Tf, Usd, UsdGeom, UsdShade, UsdSkel
 
 from ... import anim, limits
+from ...anim import matrix_to_euler_exact
 from ...confine import Confinement, is_url, policy_for
 from ...options import ReadOptions
 from ...report import FormatError, InputError, Report
@@ -45,7 +46,6 @@ from .skel import (
     SkeletonData,
     gf_matrix,
     keys_from_transforms,
-    matrix_to_euler_exact,
     model_joint_transforms,
     read_influences,
     read_skeleton,
@@ -55,7 +55,6 @@ from .skel import (
 #: Prim types the reader understands (everything else is reported as dropped).
 _KNOWN_TYPES = {"", "Xform", "Scope", "Mesh", "GeomSubset", "Material", "Shader", "NodeGraph",
                 "SkelRoot", "Skeleton", "SkelAnimation"}
-_Z_UP_TO_Y_UP = np.array([[1.0, 0, 0, 0], [0, 0, 1, 0], [0, -1, 0, 0], [0, 0, 0, 1]])
 
 
 def _sniff_suffix(data: bytes) -> str:
@@ -130,9 +129,11 @@ class _StageReader:
         self.path = path
         self.options = options
         self.report = report
-        self.up_fix = _Z_UP_TO_Y_UP if UsdGeom.GetStageUpAxis(stage) == UsdGeom.Tokens.z else np.eye(4)
-        if UsdGeom.GetStageUpAxis(stage) == UsdGeom.Tokens.z:
-            report.info("up-axis-z", "stage is Z-up; turned to Y-up")
+        # The numbers stay as the stage holds them; a Z-up stage is reported as scene
+        # data (Scene.up_axis) and the conversion layer turns it, once.
+        self.up_axis: Literal["y", "z"] = (
+            "z" if UsdGeom.GetStageUpAxis(stage) == UsdGeom.Tokens.z else "y")
+        self.up_fix = np.eye(4)
         layer_data = stage.GetRootLayer().customLayerData.get("mm3d2x")
         self.own = layer_data if isinstance(layer_data, dict) and "clips" in layer_data else None
         self.materials = MaterialReader(base_dir or path.parent, report, options.texture_dir,
@@ -208,7 +209,11 @@ class _StageReader:
         scene.name = self._model_name()
         scene.metadata = self._metadata()
         scene.source = SourceInfo(format="usd", version=_usd_version(self.stage), path=self.path)
-        scene.meters_per_unit = float(UsdGeom.GetStageMetersPerUnit(self.stage))
+        # Only an authored value declares a unit (USD's fallback, centimetres, is not
+        # what files without one usually mean).
+        if self.stage.HasAuthoredMetadata(UsdGeom.Tokens.metersPerUnit):
+            scene.meters_per_unit = float(UsdGeom.GetStageMetersPerUnit(self.stage))
+        scene.up_axis = self.up_axis
         self._clips(scene, skel, skeleton, [m.part for m in meshes], point_prims)
         return scene
 
@@ -444,11 +449,8 @@ class _StageReader:
             return
         start, end = float(min(samples)), float(max(samples))
         fps = float(self.options.fps)
-        duration = (end - start) / tcps
-        limits.current().check("max_frames", duration * fps + 1,
-                               f"{query.GetPrim().GetPath()}: frames after resampling at {fps:g} fps")
-        count = int(np.ceil(duration * fps - 1e-9)) + 1
-        codes = np.minimum(start + np.arange(count) / fps * tcps, end)
+        count, times = anim.inverse.resample_grid((end - start) / tcps, fps)
+        codes = np.minimum(start + times * tcps, end)
         keys = keys_from_transforms(scene.joints, parents, skel.rest_local,
                                     model_joint_transforms(skel, codes))
         name = query.GetPrim().GetDisplayName() or query.GetPrim().GetName()
