@@ -11,6 +11,7 @@ HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
 
 SCRIPTS = ["bench_mm3d", "bench_anim", "bench_gltf", "bench_usd", "bench_web", "bench_batch",
+           "bench_safety",
            "bench_goals"]
 
 
