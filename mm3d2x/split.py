@@ -4,11 +4,13 @@ the model and that clip alone; all of them appear together or none does."""
 from __future__ import annotations
 
 import dataclasses
+import os
 from collections.abc import Callable
 from pathlib import Path
 
 from .atomic import staged_output
 from .naming import unique_clip_names, unique_file_names
+from .report import UsageError
 from .scene import Scene
 
 
@@ -41,6 +43,12 @@ def write_with_clip_files(scene: Scene, output: Path,
     ``write_one(scene, path)``, in one all-or-nothing step. Returns the clip files."""
     output = Path(output)
     names = clip_file_names(output, scene)
+    source = scene.source.path
+    for name in names.values():
+        path = output.with_name(name)
+        if source is not None and path.exists() and os.path.samefile(path, source):
+            raise UsageError(f"the clip file {str(path)!r} would replace the input; choose "
+                             "another output name", file=str(output))
     with staged_output(output) as stage:
         write_one(scene, stage.file(output.name))
         for cid, name in names.items():

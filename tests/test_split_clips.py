@@ -80,3 +80,13 @@ def test_hostile_clip_names_stay_beside_the_model(tmp_path: Path) -> None:
     written = sorted(p.name for p in tmp_path.iterdir())
     assert len(written) == 2 and "bird.glb" in written
     assert all("/" not in n and "\\" not in n and not n.startswith(".") for n in written)
+
+
+def test_a_clip_file_never_replaces_the_input(tmp_path: Path) -> None:
+    src = tmp_path / "bird.Keyframe.mm3d"
+    src.write_bytes(shared_sample("ms3d_bird").read_bytes())
+    before = src.read_bytes()
+    with pytest.raises(mm3d2x.UsageError, match="would replace the input"):
+        mm3d2x.convert(src, tmp_path / "bird.mm3d", split_clips=True)
+    assert src.read_bytes() == before
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["bird.Keyframe.mm3d"]
