@@ -10,6 +10,8 @@ import numpy as np
 from ... import anim
 from ...report import Report
 from ...scene import Scene
+from ...skin import needs_rest_root as shared_needs_rest_root
+from ...skin import usable_weights
 
 #: Node extras key naming what a node stands for ("joint", "point", "rest_root", "mesh").
 ROLE = "mm3d_role"
@@ -56,14 +58,13 @@ def trs_json(translation: np.ndarray, rotation: np.ndarray,
     return out
 
 
-def needs_rest_root(scene: Scene, parents: np.ndarray, weights: np.ndarray) -> bool:
-    """An extra root joint is needed for vertices without influence, or to give
-    several root joints one common skeleton root."""
+def needs_rest_root(scene: Scene, parents: np.ndarray, vertices: np.ndarray) -> bool:
+    """An extra root joint is needed for exported vertices without influence, or (glTF
+    only) to give several root joints one common skeleton root."""
     if len(scene.joints) == 0:
         return False
     roots = int((parents < 0).sum())
-    unweighted = bool(np.any(weights.sum(axis=1) <= 0)) if weights.size else True
-    return roots > 1 or unweighted
+    return roots > 1 or len(vertices) == 0 or shared_needs_rest_root(scene, vertices)
 
 
 def point_attachment(scene: Scene) -> np.ndarray:
@@ -156,12 +157,9 @@ def skin_attributes(scene: Scene, source_vertex: np.ndarray, rest_slot: int | No
                     joint_count: int) -> tuple[np.ndarray, np.ndarray]:
     """JOINTS_0 (smallest unsigned type) and WEIGHTS_0 (float32 summing to 1 within
     2e-7) of every glTF vertex; unweighted vertices go to the rest root slot."""
-    joints, weights = anim.effective_weights(scene.vertex_influences)
-    joints = np.asarray(joints, np.int64)[source_vertex].copy()
-    weights = np.asarray(weights, np.float64)[source_vertex].copy()
-    bad = (joints < 0) | (joints >= len(scene.joints)) | ~np.isfinite(weights) | (weights <= 0)
-    weights[bad] = 0.0
-    joints[weights == 0] = 0
+    skin = usable_weights(scene)
+    joints = skin.joints[source_vertex].copy()
+    weights = skin.weights[source_vertex].copy()
     total = weights.sum(axis=1)
     empty = total <= 0
     if empty.any():

@@ -19,6 +19,7 @@ from ...naming import file_safe_name, gltf_safe_name, unique_clip_names, unique_
 from ...options import WriteOptions
 from ...report import OutputError, Report
 from ...scene import FrameClip, Scene, SkeletalClip
+from ...skin import usable_weights
 from .animation import AnimationWriter, MorphPlan
 from .buffer import GltfBuilder
 from .dropped import report_dropped
@@ -84,13 +85,11 @@ def build_document(scene: Scene, options: WriteOptions, report: Report, *, embed
 
     # Skeleton: skin only when some exported vertex is weighted.
     parents = anim.joint_parents(scene, report) if scene.joints else np.zeros(0, np.int64)
-    weights = _vertex_weights(scene)
-    used_weights = weights[welded.source_vertex] if weights is not None else None
-    skinned = used_weights is not None and bool(np.any(used_weights > 0)) and bool(welded.primitives)
+    used_weights = usable_weights(scene).weights[welded.source_vertex]
+    skinned = bool(np.any(used_weights > 0)) and bool(welded.primitives)
     if scene.joints and not skinned and welded.primitives:
         report.info("mesh-unskinned", "no vertex is weighted to a joint; mesh written unskinned")
-    with_rest = skinned and used_weights is not None and needs_rest_root(scene, parents,
-                                                                          used_weights)
+    with_rest = skinned and needs_rest_root(scene, parents, welded.source_vertex)
 
     names = unique_names([scene.name] + [j.name for j in scene.joints] + [REST_ROOT_NAME]
                          + [p.name for p in scene.points],
@@ -175,13 +174,6 @@ def _frame_positions(plans: list[MorphPlan], welded: Any) -> Iterator[np.ndarray
     for p in plans:
         for f in range(p.count):
             yield np.asarray(p.clip.positions[f], np.float64)[welded.source_vertex]
-
-
-def _vertex_weights(scene: Scene) -> np.ndarray | None:
-    if not scene.joints or len(scene.vertex_influences) != scene.vertex_count:
-        return None
-    _j, w = anim.effective_weights(scene.vertex_influences)
-    return np.asarray(w, np.float64)
 
 
 def _add_points(nodes: list[dict[str, Any]], scene: Scene, layout: NodeLayout,

@@ -19,6 +19,7 @@ from pxr import Sdf, Usd, UsdGeom, UsdSkel, Vt
 from ... import anim
 from ...report import Report
 from ...scene import Scene
+from ...skin import usable_weights
 from .names import prim_names
 
 #: Joint name of the extra never-animated root.
@@ -95,7 +96,8 @@ def author_skeleton(stage: Usd.Stage, path: Sdf.Path, scene: Scene, rig: Rig) ->
 def skin_arrays(scene: Scene, rig: Rig) -> tuple[np.ndarray, np.ndarray, int]:
     """(V·k) joint slots and weights with k = the largest influence count (≥ 1);
     vertices with nothing usable bind to the rest root with weight 1."""
-    joints, weights, used = _usable_weights(scene)
+    skin = usable_weights(scene)
+    joints, weights, used = skin.joints, skin.weights, skin.used
     per_vertex = used.sum(axis=1)
     k = max(int(per_vertex.max(initial=0)), 1)
     # Move used entries to the front of each row, keep the k first.
@@ -115,21 +117,6 @@ def skin_arrays(scene: Scene, rig: Rig) -> tuple[np.ndarray, np.ndarray, int]:
         weights[at_rest] = 0.0
         weights[at_rest, 0] = 1.0
     return slots.reshape(-1), weights.reshape(-1), k
-
-
-def _usable_weights(scene: Scene) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    joints, weights = anim.effective_weights(scene.vertex_influences)
-    joints = np.asarray(joints, np.int64)
-    weights = np.asarray(weights, np.float64)
-    used = (weights > 0) & (joints >= 0) & (joints < len(scene.joints))
-    return joints, weights, used
-
-
-def needs_rest_root(scene: Scene) -> bool:
-    """Whether some vertex has no usable weight (and so needs the extra root joint)."""
-    if scene.vertex_count == 0:
-        return False
-    return bool((~_usable_weights(scene)[2].any(axis=1)).any())
 
 
 def bind_mesh(mesh: UsdGeom.Mesh, skel: UsdSkel.Skeleton, scene: Scene, rig: Rig) -> None:

@@ -34,6 +34,7 @@ from ...dropped import report_not_kept
 from ...options import WriteOptions
 from ...report import OutputError, Report
 from ...scene import Scene, SkeletalClip
+from ...skin import needs_rest_root
 from . import clips as _clips
 from . import materials as _materials
 from . import mesh as _mesh
@@ -119,7 +120,7 @@ def write_layer(
         parent_path = root_path.AppendChild(SKELROOT_NAME)
         skel_root = UsdSkel.Root.Define(stage, parent_path)
         UsdSkel.BindingAPI.Apply(skel_root.GetPrim())
-        rig = _skel.build_rig(scene, needs_rest_root=_skel.needs_rest_root(scene),
+        rig = _skel.build_rig(scene, needs_rest_root=needs_rest_root(scene),
                               report=report)
         skel = _skel.author_skeleton(stage, parent_path.AppendChild(SKELETON_NAME), scene, rig)
 
