@@ -1,31 +1,73 @@
-"""posed_bounds (skinned a block of frames at a time) is the box of what
-vertex_positions poses at every frame."""
+"""posed_bounds: exact for frame clips; for skeletal clips a box that holds every
+vertex vertex_positions poses at every frame of every clip and at its end, and stays
+close to the exact box on the shared samples."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
-from conftest import shared_sample
+from conftest import SAMPLE_FILES, shared_sample
 from test_subframe import random_rig
 
 from mm3d2x import anim, read
-from mm3d2x.scene import Scene
+from mm3d2x.anim.bounds import pose_times
+from mm3d2x.scene import Scene, SkeletalClip
+
+#: Largest ratio, per axis, of a skeletal bound's size to the exact box's size on the
+#: shared samples (measured: 1.07, ms3d_bird; cal3d_cally 1.016).
+SAMPLE_LOOSENESS = 1.5
 
 
-def box_frame_by_frame(scene: Scene, clip_ids: list[str]) -> np.ndarray:
+def every_pose(scene: Scene, clip_ids: list[str]) -> np.ndarray:
+    """(n, 3) rest vertices and every vertex at each clip's frames (by number and by
+    the clip's own frame times) and at its end."""
     points = [np.asarray(scene.positions, np.float64)]
     clips = dict(scene.clips())
     for cid in clip_ids:
-        fps = anim.clip_fps(clips[cid])
-        for f in range(int(clips[cid].frame_count) + 1):
-            points.append(anim.vertex_positions(scene, cid, f / fps))
-    stacked = np.concatenate(points)
-    return np.stack([stacked.min(axis=0), stacked.max(axis=0)])
+        clip = clips[cid]
+        fps = anim.clip_fps(clip)
+        times = set(pose_times(clip).tolist()) | {f / fps for f in range(int(clip.frame_count) + 1)}
+        points += [np.asarray(anim.vertex_positions(scene, cid, t), np.float64) for t in sorted(times)]
+    return np.concatenate(points)
 
 
-@pytest.mark.parametrize("source", ["cal3d_cally", "ms3d_bird", "rig"])
-def test_posed_bounds_match_every_frame(source: str) -> None:
-    scene = random_rig(5) if source == "rig" else read(shared_sample(source))[0]
+def _scene(source: str) -> Scene:
+    return random_rig(int(source[3:])) if source.startswith("rig") else read(shared_sample(source))[0]
+
+
+@pytest.mark.parametrize("source", [*SAMPLE_FILES, *(f"rig{seed}" for seed in range(12))])
+def test_posed_bounds_contain_every_pose(source: str) -> None:
+    scene = _scene(source)
     ids = [cid for cid, _clip in scene.clips()]
-    got = np.stack(anim.posed_bounds(scene, ids, 2.0))
-    np.testing.assert_allclose(got, 2.0 * box_frame_by_frame(scene, ids), rtol=0, atol=1e-12)
+    points = every_pose(scene, ids)
+    want_lo, want_hi = points.min(axis=0), points.max(axis=0)
+    lo, hi = anim.posed_bounds(scene, ids)
+    slack = 1e-12 * max(1.0, float(np.abs(points).max()))
+    assert np.all(lo <= want_lo + slack) and np.all(hi >= want_hi - slack)
+    lo2, hi2 = anim.posed_bounds(scene, ids, 2.0)
+    np.testing.assert_allclose(np.stack([lo2, hi2]), 2.0 * np.stack([lo, hi]), rtol=0, atol=0)
+    if not any(isinstance(clip, SkeletalClip) for _cid, clip in scene.clips()):
+        # Frame clips and the rest pose: the exact box.
+        np.testing.assert_allclose(np.stack([lo, hi]), np.stack([want_lo, want_hi]),
+                                   rtol=0, atol=slack)
+    elif not source.startswith("rig"):
+        size = want_hi - want_lo
+        assert np.all(hi - lo <= SAMPLE_LOOSENESS * size + slack)
+
+
+def test_weights_on_missing_joints_pull_toward_the_origin() -> None:
+    """A vertex half bound to a joint the skeleton lacks is blended with the origin by
+    the skinning; the bound holds it."""
+    scene = random_rig(3)
+    influences = scene.vertex_influences
+    joints = np.asarray(influences.joints).copy()
+    weights = np.asarray(influences.weights, np.float64).copy()
+    joints[:, 1], weights[:, 1] = len(scene.joints) + 5, weights[:, 0]
+    influences.joints[...] = joints
+    influences.weights[...] = weights
+    scene.positions[...] = np.asarray(scene.positions) + 100.0  # far from the origin
+    scene.skeletal_clips[0].keys.clear()  # joints at rest: the joints' boxes are the rest box
+    ids = [cid for cid, _clip in scene.clips()]
+    points = every_pose(scene, ids)
+    lo, hi = anim.posed_bounds(scene, ids)
+    assert np.all(lo <= points.min(axis=0) + 1e-9) and np.all(hi >= points.max(axis=0) - 1e-9)

@@ -11,10 +11,6 @@ from .keyed import frame_times_of
 from .pose import skeletal_world_matrices
 from .skinning import effective_weights, skinning_matrices
 
-#: Vertex poses (vertices × frames) evaluated exactly; past this, skeletal clips get a
-#: cheaper bound that still contains every pose (see :func:`posed_bounds`).
-EXACT_LIMIT = 1_000_000
-
 
 def pose_times(clip: SkeletalClip | FrameClip) -> np.ndarray:
     """Every frame's time of a clip, in seconds, and its end."""
@@ -24,28 +20,28 @@ def pose_times(clip: SkeletalClip | FrameClip) -> np.ndarray:
 
 
 def posed_bounds(scene: Scene, clip_ids: list[str], scale: float = 1.0, *,
-                 legacy_loop: bool = True, exact_limit: int = EXACT_LIMIT
-                 ) -> tuple[np.ndarray, np.ndarray]:
-    """(min, max) over every vertex of the rest pose and of each given clip at every
-    frame time and at its end, times ``scale``; zeros for a model without vertices.
+                 legacy_loop: bool = True) -> tuple[np.ndarray, np.ndarray]:
+    """A box holding the rest pose and each given clip at every frame time and at its
+    end, times ``scale``; zeros for a model without vertices.
 
-    Exact while vertices × poses stays within ``exact_limit``. Past it, a skeletal
-    clip's poses are bounded by each joint's box of the vertices it moves, carried by
-    the joint's skinning transform at every frame: a skinned vertex is a weighted mean
-    of its joints' transforms of it, so it lies in that box of boxes (larger than the
-    exact bound, never smaller)."""
+    Frame clips give the exact box of their poses. Skeletal clips give a containing
+    box, as an extent hint needs (it costs frames × joints, not frames × vertices): a
+    skinned vertex is a weighted mean of its joints' transforms of it, so it lies in
+    the union of each joint's bind-space box of the vertices it moves, carried by the
+    joint's skinning transform at that frame (on the shared samples at most 7 % larger
+    than the exact box per axis, never smaller)."""
     if scene.vertex_count == 0:
         return np.zeros(3), np.zeros(3)
     rest = np.asarray(scene.positions, np.float64)
     lo, hi = rest.min(axis=0), rest.max(axis=0)
     clips = dict(scene.clips())
-    plans = [(cid, clips[cid], pose_times(clips[cid])) for cid in clip_ids]
-    exact = scene.vertex_count * sum(len(t) for _c, _k, t in plans) <= exact_limit
     rest_boxes = None
-    for cid, clip, times in plans:
-        if isinstance(clip, SkeletalClip) and not exact:
+    for cid in clip_ids:
+        clip = clips[cid]
+        times = pose_times(clip)
+        if isinstance(clip, SkeletalClip):
             world = skeletal_world_matrices(scene, clip, times, legacy_loop=legacy_loop)
-            if clip.morph is not None:
+            if clip.morph is not None:  # morphed first, then skinned: boxes of every morph pose
                 shapes = [rest] + [vertex_positions(scene, clip.morph, t, legacy_loop=legacy_loop)
                                    for t in pose_times(clip.morph)]
                 boxes = _joint_boxes(scene, world.shape[1], shapes)
@@ -81,15 +77,22 @@ def _joint_boxes(scene: Scene, joint_count: int, sources: list[np.ndarray]
     if still.any():
         static_lo = points[:, still].reshape(-1, 3).min(axis=0)
         static_hi = points[:, still].reshape(-1, 3).max(axis=0)
+    # Weights on joints the skeleton lacks drop out of the blend unnormalised: such a
+    # vertex is a weighted mean of its joints' transforms of it and the origin.
+    partial = valid.any(axis=1) & (np.where(valid, weights, 0.0).sum(axis=1) < 1.0 - 1e-9)
+    if partial.any():
+        static_lo, static_hi = np.minimum(static_lo, 0.0), np.maximum(static_hi, 0.0)
     box_lo = np.full((joint_count, 3), np.inf)
     box_hi = np.full((joint_count, 3), -np.inf)
-    for k in range(joints.shape[1]):  # each influence slot: its joint's box grows
-        rows = np.flatnonzero(valid[:, k])
-        if rows.size:
-            shapes = points[:, rows].reshape(-1, 3)
-            slot_joints = np.tile(joints[rows, k], len(sources))
-            np.minimum.at(box_lo, slot_joints, shapes)
-            np.maximum.at(box_hi, slot_joints, shapes)
+    rows, slots = np.nonzero(valid)  # every (vertex, joint) pair, grouped by joint
+    if rows.size:
+        slot_joints = joints[rows, slots]
+        order = np.argsort(slot_joints, kind="stable")
+        slot_joints, rows = slot_joints[order], rows[order]
+        starts = np.flatnonzero(np.r_[True, slot_joints[1:] != slot_joints[:-1]])
+        moved = points[:, rows]  # (sources, pairs, 3)
+        box_lo[slot_joints[starts]] = np.minimum.reduceat(moved, starts, axis=1).min(axis=0)
+        box_hi[slot_joints[starts]] = np.maximum.reduceat(moved, starts, axis=1).max(axis=0)
     return box_lo, box_hi, static_lo, static_hi
 
 
@@ -102,10 +105,13 @@ def _skinned_box(scene: Scene, world: np.ndarray,
     used = np.flatnonzero(np.isfinite(box_lo[:, 0])) if len(box_lo) else np.zeros(0, np.int64)
     if used.size == 0:
         return lo, hi
-    pick = np.array([[(i >> k) & 1 for k in range(3)] for i in range(8)], bool)  # (8, 3)
-    corners = np.where(pick[None], box_hi[used, None, :], box_lo[used, None, :])
+    # A box carried by an affine map x -> Rx + t is bounded by the box of centre
+    # Rc + t and half-size |R|h: the same box as its 8 moved corners give.
+    centre = (box_lo[used] + box_hi[used]) / 2.0
+    half = (box_hi[used] - box_lo[used]) / 2.0
     skin = skinning_matrices(scene, world)[:, used]  # (F, J', 4, 4)
-    moved_corners = np.einsum("fjab,jcb->fjca", skin[..., :3, :3], corners) \
-        + skin[:, :, None, :3, 3]
-    flat = moved_corners.reshape(-1, 3)
-    return np.minimum(lo, flat.min(axis=0)), np.maximum(hi, flat.max(axis=0))
+    moved_centre = (skin[..., :3, :3] @ centre[None, :, :, None])[..., 0] + skin[..., :3, 3]
+    moved_half = (np.abs(skin[..., :3, :3]) @ half[None, :, :, None])[..., 0]
+    flat_lo = (moved_centre - moved_half).reshape(-1, 3)
+    flat_hi = (moved_centre + moved_half).reshape(-1, 3)
+    return np.minimum(lo, flat_lo.min(axis=0)), np.maximum(hi, flat_hi.max(axis=0))
