@@ -4,6 +4,8 @@ close to the exact box on the shared samples."""
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 from conftest import SAMPLE_FILES, shared_sample
@@ -71,3 +73,25 @@ def test_weights_on_missing_joints_pull_toward_the_origin() -> None:
     points = every_pose(scene, ids)
     lo, hi = anim.posed_bounds(scene, ids)
     assert np.all(lo <= points.min(axis=0) + 1e-9) and np.all(hi >= points.max(axis=0) - 1e-9)
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_written_extents_hint_holds_the_bound(tmp_path: Path, seed: int) -> None:
+    """The USD model's float32 extentsHint is rounded outward from posed_bounds."""
+    from pxr import Usd, UsdGeom
+
+    from mm3d2x.options import Options
+    from mm3d2x.report import Report
+    from mm3d2x.usd import write_scene
+
+    scene = random_rig(seed)
+    scene.positions[...] = np.asarray(scene.positions) * 1.2345678  # off float32's grid
+    out = tmp_path / "rig.usda"
+    write_scene(scene, out, options=Options(), report=Report())
+    stage = Usd.Stage.Open(str(out))
+    hint = np.asarray(UsdGeom.ModelAPI(stage.GetDefaultPrim()).GetExtentsHint(), np.float64)
+    lo, hi = anim.posed_bounds(scene, [cid for cid, _clip in scene.clips()])
+    assert np.all(hint[0] <= lo) and np.all(hint[1] >= hi)
+    # ... by at most one float32 step.
+    assert np.all(hint[0] >= np.nextafter(lo.astype(np.float32), np.float32(-np.inf)))
+    assert np.all(hint[1] <= np.nextafter(hi.astype(np.float32), np.float32(np.inf)))

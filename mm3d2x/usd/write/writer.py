@@ -171,9 +171,12 @@ def write_layer(
     if has_mesh:
         lo, hi = anim.posed_bounds(scene, [cid for cid, _c in clips],
                                     legacy_loop=options.legacy_loop)
+        # Rounded outward: a hint must hold the geometry, float32's nearest may not.
+        lo32, hi32 = lo.astype(np.float32), hi.astype(np.float32)
+        lo32 = np.where(lo32 > lo, np.nextafter(lo32, np.float32(-np.inf)), lo32)
+        hi32 = np.where(hi32 < hi, np.nextafter(hi32, np.float32(np.inf)), hi32)
         model_geom = UsdGeom.ModelAPI(root.GetPrim())
-        model_geom.SetExtentsHint(Vt.Vec3fArray.FromNumpy(
-            np.stack([lo, hi]).astype(np.float32)))
+        model_geom.SetExtentsHint(Vt.Vec3fArray.FromNumpy(np.stack([lo32, hi32])))
 
     _report_not_written(scene, options, report)
     layer = stage.GetRootLayer()
