@@ -123,3 +123,81 @@ def test_program_reads_models_converted_from_other_formats(name: str, tmp_path: 
     scene = read_mm3d(model)
     assert scene.triangle_count > 0 and scene.joints
     assert_obj_shows(scene, program_obj(model, tmp_path / "export"))
+
+
+def program_blends(model: Path, workdir: Path) -> list[tuple[np.ndarray, dict[str, float]]]:
+    """Per vertex of the program's IQE export of ``model``: its position in the model's
+    axes and its normalised weights by joint name, as the program poses it."""
+    workdir.mkdir()
+    copy = workdir / "copy.mm3d"
+    shutil.copyfile(model, copy)
+    env = dict(os.environ, QT_QPA_PLATFORM="offscreen")
+    subprocess.run([mm3d_program(), "--convert", "iqe", copy.name], cwd=workdir, env=env,
+                   check=True, timeout=120, capture_output=True)
+    return parse_iqe_blends((workdir / "copy.iqe").read_text(encoding="utf-8"))
+
+
+def parse_iqe_blends(text: str) -> list[tuple[np.ndarray, dict[str, float]]]:
+    names: list[str] = []
+    out: list[tuple[np.ndarray, dict[str, float]]] = []
+    for line in text.splitlines():
+        parts = line.split()
+        if parts[:1] == ["joint"]:
+            names.append(line.split('"')[1])
+        elif parts[:1] == ["vp"]:
+            z, x, y = (float(v) for v in parts[1:4])  # the export lists (z, x, y)
+            out.append((np.array([x, y, z]), {}))
+        elif parts[:1] == ["vb"]:
+            out[-1][1].update({names[int(j)]: float(w)
+                               for j, w in zip(parts[1::2], parts[2::2], strict=True)})
+    return out
+
+
+def _matches(blend: dict[str, float], others: list[dict[str, float]], tolerance: float) -> bool:
+    return any(o.keys() == blend.keys() and all(abs(o[j] - w) <= tolerance
+                                                for j, w in blend.items()) for o in others)
+
+
+def _at(blends: list[tuple[np.ndarray, dict[str, float]]], position: np.ndarray
+        ) -> list[dict[str, float]]:
+    return [b for p, b in blends if np.abs(p - position).max() <= 1e-5]
+
+
+def test_program_poses_weights_from_gltf_by_the_original_ratios(tmp_path: Path) -> None:
+    # Bird.mm3d → .glb (normalised float weights) → .mm3d: the program's own export of
+    # the result shows, vertex by vertex, the weights of its export of the original.
+    scene = read_mm3d(shared_sample("ms3d_bird"))
+    mm3d2x.write(scene, tmp_path / "bird.glb")
+    mm3d2x.convert(tmp_path / "bird.glb", tmp_path / "bird.mm3d")
+    ours = program_blends(tmp_path / "bird.mm3d", tmp_path / "ours")
+    original = program_blends(shared_sample("ms3d_bird"), tmp_path / "original")
+    assert len(ours) == scene.vertex_count and sum(len(b) > 1 for _, b in ours) == 105
+    for position, blend in ours:
+        assert _matches(blend, _at(original, position), 1e-7), (position, blend)
+
+
+def test_program_poses_foreign_float_weights_within_the_bound(tmp_path: Path) -> None:
+    # Float weights written by another tool: the program's weights are the ones our
+    # reader finds in the file we wrote, and those are within (k − 1)/254 of the glTF's.
+    source, _ = mm3d2x.read(foreign("CesiumMan.glb"))
+    model = tmp_path / "cesium.mm3d"
+    mm3d2x.convert(foreign("CesiumMan.glb"), model)
+    written = read_mm3d(model)
+    blends = program_blends(model, tmp_path / "export")
+    assert len(blends) > 0
+    names = [j.name for j in written.joints]
+    infl = written.vertex_influences
+    for v in range(written.vertex_count):
+        used = (infl.joints[v] >= 0) & (infl.weights[v] > 1e-5)
+        total = infl.weights[v][used].sum()
+        ours = {names[j]: w / total for j, w in zip(infl.joints[v][used], infl.weights[v][used],
+                                                     strict=True)}
+        assert _matches(ours, _at(blends, written.positions[v]), 1e-6), v
+    want = source.vertex_influences
+    got = written.vertex_influences
+    assert np.array_equal(want.joints >= 0, got.joints >= 0)
+    w = np.where(want.joints >= 0, want.weights, 0.0)
+    g = np.where(got.joints >= 0, got.weights, 0.0)
+    k = (w > 1e-5).sum(axis=1)
+    error = np.abs(g / g.sum(axis=1, keepdims=True) - w / w.sum(axis=1, keepdims=True))
+    assert (error.max(axis=1) <= (k - 1) / 254 + 1e-7).all()
