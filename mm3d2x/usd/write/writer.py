@@ -34,6 +34,7 @@ from ...dropped import report_not_kept
 from ...options import WriteOptions
 from ...report import OutputError, Report
 from ...scene import Scene, SkeletalClip
+from ...skin import needs_rest_root
 from . import clips as _clips
 from . import materials as _materials
 from . import mesh as _mesh
@@ -119,7 +120,7 @@ def write_layer(
         parent_path = root_path.AppendChild(SKELROOT_NAME)
         skel_root = UsdSkel.Root.Define(stage, parent_path)
         UsdSkel.BindingAPI.Apply(skel_root.GetPrim())
-        rig = _skel.build_rig(scene, needs_rest_root=_skel.needs_rest_root(scene),
+        rig = _skel.build_rig(scene, needs_rest_root=needs_rest_root(scene),
                               report=report)
         skel = _skel.author_skeleton(stage, parent_path.AppendChild(SKELETON_NAME), scene, rig)
 
@@ -171,9 +172,12 @@ def write_layer(
     if has_mesh:
         lo, hi = anim.posed_bounds(scene, [cid for cid, _c in clips],
                                     legacy_loop=options.legacy_loop)
+        # Rounded outward: a hint must hold the geometry, float32's nearest may not.
+        lo32, hi32 = lo.astype(np.float32), hi.astype(np.float32)
+        lo32 = np.where(lo32 > lo, np.nextafter(lo32, np.float32(-np.inf)), lo32)
+        hi32 = np.where(hi32 < hi, np.nextafter(hi32, np.float32(np.inf)), hi32)
         model_geom = UsdGeom.ModelAPI(root.GetPrim())
-        model_geom.SetExtentsHint(Vt.Vec3fArray.FromNumpy(
-            np.stack([lo, hi]).astype(np.float32)))
+        model_geom.SetExtentsHint(Vt.Vec3fArray.FromNumpy(np.stack([lo32, hi32])))
 
     _report_not_written(scene, options, report)
     layer = stage.GetRootLayer()
