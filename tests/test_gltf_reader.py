@@ -407,3 +407,59 @@ def test_rigidly_animated_meshes_become_joints(tmp_path: Path) -> None:
             m.assert_close(ours, posed[(m.node, m.prim)], 1e-6 * size, f"frame {f}")
     moved = anim.vertex_positions(scene, clip, 0.75)
     assert np.abs(moved - scene.positions).max() > 0.1  # the rigid copy does move
+
+
+# -- the document through pygltflib, files only through the confinement ----------------
+
+def _gltf_with_bin(tmp_path: Path) -> Path:
+    """A .gltf + .bin pair as the writer makes them."""
+    out = tmp_path / "cally.gltf"
+    mm3d2x.convert(Path(__file__).parents[1] / "samples" / "cally" / "cally.mm3d", out)
+    return out
+
+
+def test_pygltflib_never_opens_a_file(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    import pygltflib
+
+    def refuse(*_args: Any, **_kwargs: Any) -> None:
+        raise AssertionError("pygltflib was asked to open or probe a file")
+
+    gltf = _gltf_with_bin(tmp_path)
+    expected, _ = mm3d2x.read(gltf)
+    for method in ("load", "load_json", "load_binary", "load_file_uri", "identify_uri",
+                   "get_data_from_buffer_uri", "load_from_bytes"):
+        monkeypatch.setattr(pygltflib.GLTF2, method, refuse)
+    scene, _ = mm3d2x.read(gltf)  # the .bin beside it read through the confinement
+    source, _ = mm3d2x.read(Path(__file__).parents[1] / "samples" / "cally" / "cally.mm3d")
+    assert len(scene.triangles) == len(source.triangles) > 0
+    np.testing.assert_array_equal(scene.positions, expected.positions)
+
+
+def test_octet_stream_data_uri_reads_as_its_file(tmp_path: Path) -> None:
+    gltf = _gltf_with_bin(tmp_path)
+    external, _ = mm3d2x.read(gltf)
+    tree = json.loads(gltf.read_text())
+    bin_file = tmp_path / tree["buffers"][0]["uri"]
+    tree["buffers"][0]["uri"] = ("data:application/octet-stream;base64,"
+                                 + base64.b64encode(bin_file.read_bytes()).decode("ascii"))
+    embedded = tmp_path / "embedded.gltf"
+    embedded.write_text(json.dumps(tree))
+    bin_file.unlink()  # nothing left on disk to fall back on
+    scene, _ = mm3d2x.read(embedded)
+    assert len(scene.positions) > 0
+    np.testing.assert_array_equal(scene.positions, external.positions)
+    np.testing.assert_array_equal(scene.triangles, external.triangles)
+
+
+@pytest.mark.parametrize("text", [
+    '{"asset": {"version": "2.0"}, "buffers": null}',
+    '{"asset": {"version": "2.0"}, "buffers": [5]}',
+    '{"asset": {"version": "2.0"}, "meshes": [{"primitives": 5}]}',
+    '{"asset": {"version": "2.0"}, "buffers": [{"uri": "data:,ab", "byteLength": "x"}]}',
+])
+def test_document_shapes_pygltflib_cannot_take_are_clean_errors(text: str,
+                                                                  tmp_path: Path) -> None:
+    path = tmp_path / "bad.gltf"
+    path.write_text(text)
+    with pytest.raises(mm3d2x.report.FormatError):
+        mm3d2x.read(path)

@@ -1,4 +1,5 @@
-"""Start-up stays lazy: a glTF conversion never imports pxr, a model without textures
+"""Start-up stays lazy: a glTF conversion never imports pxr, only reading a glTF file
+imports pygltflib, a model without textures
 never imports Pillow, and an image is decoded only when its header says it can hold
 alpha (the blend mode still comes from whether some pixel is below 255)."""
 
@@ -18,7 +19,7 @@ _PROBE = """
 import json, sys
 import mm3d2x
 mm3d2x.convert(sys.argv[1], sys.argv[2])
-print(json.dumps({name: name in sys.modules for name in ("pxr", "PIL")}))
+print(json.dumps({name: name in sys.modules for name in ("pxr", "PIL", "pygltflib")}))
 """
 
 
@@ -31,13 +32,27 @@ def _imported_by_conversion(src: Path, dst: Path) -> dict[str, bool]:
 
 def test_glb_conversion_leaves_pxr_unimported(tmp_path: Path) -> None:
     got = _imported_by_conversion(shared_sample("ms3d_bird"), tmp_path / "bird.glb")
-    assert got == {"pxr": False, "PIL": True}  # its texture is looked at, USD is not
+    # Its texture is looked at; USD is not, nor pygltflib (the writer emits its own JSON).
+    assert got == {"pxr": False, "PIL": True, "pygltflib": False}
 
 
 def test_untextured_glb_conversion_leaves_pillow_unimported(tmp_path: Path) -> None:
     got = _imported_by_conversion(shared_sample("mm3d_model_hidden_test"),
                                   tmp_path / "hidden.glb")
-    assert got == {"pxr": False, "PIL": False}
+    assert got == {"pxr": False, "PIL": False, "pygltflib": False}
+
+
+def test_usd_conversion_leaves_pygltflib_unimported(tmp_path: Path) -> None:
+    got = _imported_by_conversion(shared_sample("mm3d_model_hidden_test"),
+                                  tmp_path / "hidden.usda")
+    assert got["pxr"] and not got["pygltflib"]
+
+
+def test_reading_gltf_imports_pygltflib(tmp_path: Path) -> None:
+    glb = tmp_path / "hidden.glb"
+    _imported_by_conversion(shared_sample("mm3d_model_hidden_test"), glb)
+    got = _imported_by_conversion(glb, tmp_path / "back.mm3d")
+    assert got["pygltflib"] and not got["pxr"]
 
 
 @pytest.fixture

@@ -1,4 +1,14 @@
-"""Parsing .glb / .gltf containers and decoding accessors into numpy arrays."""
+"""Parsing .glb / .gltf containers and decoding accessors into numpy arrays.
+
+The document model is pygltflib's (``GLTF2``, imported only when a glTF file is read),
+built from JSON this module parses itself: pygltflib's own loaders accept what a hostile
+file needs refused (nesting deep enough to exhaust the stack, a truncated or
+misordered GLB chunk, which it reads short or crashes on) and resolve buffer uris by
+opening paths relative to the file, outside any confinement. So the GLB container and
+the JSON text are checked here, every file is opened here through
+:mod:`mm3d2x.confine`, and pygltflib only decodes: the JSON tree into its model and
+octet-stream data uris into bytes.
+"""
 
 from __future__ import annotations
 
@@ -7,7 +17,7 @@ import json
 import struct
 import urllib.parse
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -16,6 +26,9 @@ from ...confine import DEFAULT_MAX_FILE_SIZE, Confinement, is_url, read_input_fi
 from ...report import FormatError, InputError, MM3DError
 from ...textures import split_stored_path
 from ..write.buffer import DTYPE_OF_COMPONENT, WIDTH_OF_TYPE
+
+if TYPE_CHECKING:
+    from pygltflib import GLTF2
 
 _NORMALIZED_SCALE = {np.dtype(np.int8): 127.0, np.dtype(np.uint8): 255.0,
                      np.dtype(np.int16): 32767.0, np.dtype(np.uint16): 65535.0}
@@ -40,8 +53,10 @@ class GltfFile:
     """A parsed glTF asset: the JSON tree and its binary buffers."""
 
     def __init__(self, tree: dict[str, Any], buffers: list[bytes], name: str,
-                 base_dir: Path | None) -> None:
+                 base_dir: Path | None, model: GLTF2 | None = None) -> None:
         self.tree = tree
+        #: pygltflib's document model of the same JSON (``None`` when built directly).
+        self.model = model
         self.buffers = buffers
         self.name = name
         self.base_dir = base_dir
@@ -196,8 +211,14 @@ class GltfFile:
 
 
 def _data_uri(uri: str, name: str) -> bytes:
+    """A data uri's bytes: octet-stream base64 (what buffers hold) through pygltflib,
+    other media types and percent-encoded payloads here."""
+    from pygltflib import DATA_URI_HEADER, GLTF2
+
     head, _, payload = uri.partition(",")
     try:
+        if uri.startswith(DATA_URI_HEADER):
+            return GLTF2.decode_data_uri(uri)
         if head.endswith(";base64"):
             return base64.b64decode(payload, validate=False)
         return urllib.parse.unquote_to_bytes(payload)
@@ -227,11 +248,12 @@ def parse_gltf(source: Path | bytes, base_dir: Path | None,
         tree, bin_chunk = _parse_json(data, name), None
     if not isinstance(tree, dict) or not isinstance(tree.get("asset"), dict):
         raise GltfFormatError("not a glTF asset (no asset object)", file=name, section="asset")
-    version = str(tree["asset"].get("version", ""))
+    model = _document_model(tree, name)
+    version = str(model.asset.version or "")
     if not version.startswith("2."):
         raise GltfFormatError(f"glTF version {version!r} is not supported (2.x only)",
                               file=name, section="asset")
-    required = set(tree.get("extensionsRequired", []))
+    required = set(model.extensionsRequired or [])
     blocking = sorted(required & _GEOMETRY_EXTENSIONS)
     if blocking:
         raise GltfFormatError("requires extension(s) this reader cannot decode: "
@@ -244,9 +266,9 @@ def parse_gltf(source: Path | bytes, base_dir: Path | None,
                                   f"'mm3d2x[{extra}]'", file=name, section="extensionsRequired")
     buffers = []
     files: list[Path] = []
-    for i, buf in enumerate(tree.get("buffers", [])):
-        uri = buf.get("uri")
-        fallback = ((buf.get("extensions") or {}).get(_MESHOPT) or {}).get("fallback")
+    for i, buf in enumerate(model.buffers):
+        uri = buf.uri
+        fallback = ((buf.extensions or {}).get(_MESHOPT) or {}).get("fallback")
         if fallback and uri is None and _has_module("meshopt"):
             buffers.append(b"")  # a placeholder: its views are decoded from another buffer
             continue
@@ -255,21 +277,53 @@ def parse_gltf(source: Path | bytes, base_dir: Path | None,
                 raise GltfFormatError("buffer without uri but no BIN chunk", file=name,
                                       section=f"buffers[{i}]")
             buffers.append(bin_chunk)
+        elif not isinstance(uri, str):
+            raise GltfFormatError(f"buffer uri {uri!r} is not a string", file=name,
+                                  section=f"buffers[{i}]")
         elif uri.startswith("data:"):
             buffers.append(_data_uri(uri, name))
         else:
             found, data = _external_buffer(str(uri), base_dir, policy, name, i)
             files.append(found)
             buffers.append(data)
-        if len(buffers[-1]) < int(buf.get("byteLength", 0)):
+        if len(buffers[-1]) < _byte_length(buf.byteLength, name, i):
             raise GltfFormatError("buffer shorter than its byteLength", file=name,
                                   section=f"buffers[{i}]")
-    doc = GltfFile(tree, buffers, name, base_dir)
+    doc = GltfFile(tree, buffers, name, base_dir, model)
     doc.policy = policy
     doc.files = files
-    if _DRACO in tree.get("extensionsUsed", []):
+    if _DRACO in (model.extensionsUsed or []):
         _decode_draco(doc)
     return doc
+
+
+def _document_model(tree: dict[str, Any], name: str) -> GLTF2:
+    """pygltflib's model of an already parsed tree (it never sees a path, so it cannot
+    resolve a uri); a tree its decoder cannot take is a format error."""
+    import warnings
+
+    from pygltflib import GLTF2
+
+    try:
+        with warnings.catch_warnings():
+            # Absent optional members are filled with None, which it warns about.
+            warnings.simplefilter("ignore", RuntimeWarning)
+            model = GLTF2.from_dict(tree, infer_missing=True)
+        if not isinstance(model.buffers, list) or not all(hasattr(b, "uri")
+                                                          for b in model.buffers):
+            raise TypeError("buffers is not an array of objects")
+    except (AttributeError, KeyError, TypeError, ValueError, RecursionError) as exc:
+        raise GltfFormatError(f"not a glTF document ({exc})", file=name,
+                              section="json") from None
+    return model
+
+
+def _byte_length(value: Any, name: str, index: int) -> int:
+    try:
+        return int(value or 0)
+    except (TypeError, ValueError, OverflowError):
+        raise GltfFormatError(f"byteLength {value!r} is not a number", file=name,
+                              section=f"buffers[{index}]") from None
 
 
 def decoded_extensions() -> set[str]:

@@ -1,4 +1,13 @@
-"""The binary buffer of a glTF document and the accessors describing it."""
+"""The binary buffer of a glTF document and the accessors describing it.
+
+The document is built and emitted as plain JSON, not through pygltflib's ``GLTF2`` model
+(which the reader uses): passing the finished tree through the model
+(``GLTF2.from_dict`` then ``to_json``) made a conversion as a process, import included,
+measured over 10 runs each of ``mm3d2x samples/cally/cally.mm3d out.glb`` and the same
+for faerie, go from 0.33 s to 0.52 s (cally, +59 %) and 0.36 s to 0.55 s (faerie, +53 %);
+a repeat gave +40 % and +91 %. Importing pygltflib alone takes about 75 ms (over 20 %
+of such a conversion), so the model costs far more than the 10 % it may.
+"""
 
 from __future__ import annotations
 
