@@ -5,7 +5,6 @@ manifest, determinism, collisions, strictness, interruption."""
 from __future__ import annotations
 
 import hashlib
-import importlib.util
 import json
 import os
 import shutil
@@ -208,8 +207,6 @@ def two_models_sharing_a_texture_name(root: Path) -> tuple[Path, Path]:
         textured_file(root / "blue" / "b.mm3d", blue, "b")
 
 
-@pytest.mark.xfail(importlib.util.find_spec("mm3d2x.outputs") is None, strict=True,
-                   reason="needs side files named from their output (mm3d2x.outputs)")
 @pytest.mark.slow
 def test_models_sharing_texture_names_keep_their_own_pixels(tmp_path: Path) -> None:
     from PIL import Image
