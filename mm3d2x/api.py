@@ -12,7 +12,6 @@ from typing import Any
 from .convert import BACKENDS, backend_for, pipeline, report_ineffective_options
 from .convert.pipeline import Source, format_extension
 from .options import Options
-from .outputs import check_outputs, scene_inputs
 from .report import InputError, OutputError, Report, UsageError
 from .scene import Scene
 
@@ -101,11 +100,9 @@ def convert_into(src: str | os.PathLike[str], dst: str | os.PathLike[str], *,
         scene = pipeline.read_scene(src, options=options.for_reading(), report=report)
     except OSError as exc:
         raise InputError(f"cannot read: {exc.strerror or exc}", file=str(src)) from exc
-    if report_path is not None:
-        check_outputs([], scene_inputs(scene), report=Path(report_path))
     out = Report(file=str(Path(dst)))
     try:
-        pipeline.write_scene(scene, dst, options=options, report=out)
+        pipeline.write_scene(scene, dst, options=options, report=out, report_path=report_path)
     except OSError as exc:
         raise OutputError(f"cannot write: {exc.strerror or exc}", file=str(dst)) from exc
     finally:

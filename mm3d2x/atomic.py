@@ -6,7 +6,7 @@ from __future__ import annotations
 import os
 import shutil
 import tempfile
-from collections.abc import Iterator
+from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
 from contextvars import ContextVar
 from pathlib import Path
@@ -16,6 +16,9 @@ from .report import OutputError
 
 #: Sub-folder of a staging folder for work files that are not part of the output.
 SCRATCH = ".scratch"
+#: Sub-folder of a staging folder where the side files an output replaces wait until the
+#: commit is done (restored if it fails, removed with the staging folder if it succeeds).
+REPLACED = ".replaced"
 
 _written: ContextVar[list[Path] | None] = ContextVar("mm3d2x_written", default=None)
 
@@ -62,13 +65,24 @@ class Staging:
 
 
 @contextmanager
-def staged_output(target: Path) -> Iterator[Staging]:
+def staged_output(target: Path, *, replaces: Sequence[str] = ()) -> Iterator[Staging]:
     """Stage the files of one output; commit them together on success.
 
+    ``replaces``: names (beside ``target``) of side files and folders the output owns.
+    Whatever stands there is replaced as a whole by what was staged under that name, or
+    removed if nothing was: an owned folder then holds exactly the files of this write.
+    Entries are moved, never followed, so a symlink there is removed as a link and
+    nothing outside the output's own names is touched.
+
     On any exception nothing appears beside ``target`` (files already moved during a
-    failing commit are removed again) and the exception propagates.
+    failing commit are removed again, replaced side files restored) and the exception
+    propagates.
     """
     target = Path(target)
+    for name in replaces:
+        if not name or name in {".", ".."} or "/" in name or os.sep in name or \
+                (os.altsep is not None and os.altsep in name):
+            raise ValueError(f"a replaced side file must be a plain name: {name!r}")
     final_dir = target.parent if str(target.parent) else Path(".")
     if not final_dir.is_dir():
         raise OutputError(f"output folder does not exist: {final_dir}", file=str(target))
@@ -81,7 +95,7 @@ def staged_output(target: Path) -> Iterator[Staging]:
     staging = Staging(folder, final_dir)
     try:
         yield staging
-        _commit(staging, target)
+        _commit(staging, target, replaces)
     finally:
         shutil.rmtree(folder, ignore_errors=True)
 
@@ -115,7 +129,7 @@ def _process_alive(pid: int) -> bool:
     return True
 
 
-def _commit(staging: Staging, target: Path) -> None:
+def _commit(staging: Staging, target: Path, replaces: Sequence[str]) -> None:
     scratch = staging.folder / SCRATCH
     main = staging.folder / target.name
     # Side files first, the output itself last: once it appears, all it refers to is there.
@@ -127,7 +141,15 @@ def _commit(staging: Staging, target: Path) -> None:
                            file=str(target))
     moved: list[Path] = []
     created: list[Path] = []
+    set_aside: list[tuple[Path, Path]] = []
     try:
+        for name in replaces:
+            old = staging.final_dir / name
+            if os.path.lexists(old):
+                aside = staging.folder / REPLACED / str(len(set_aside))
+                aside.parent.mkdir(exist_ok=True)
+                os.rename(old, aside)  # moves a symlink itself, never its target
+                set_aside.append((old, aside))
         for src in files:
             dst = staging.final_dir / src.relative_to(staging.folder)
             missing = [d for d in [dst.parent, *dst.parent.parents] if not d.exists()]
@@ -147,6 +169,11 @@ def _commit(staging: Staging, target: Path) -> None:
         for folder in reversed(created):
             try:
                 folder.rmdir()
+            except OSError:
+                pass
+        for old, aside in reversed(set_aside):
+            try:
+                os.rename(aside, old)
             except OSError:
                 pass
         raise OutputError(f"cannot write output: {exc.strerror or exc}", file=str(target)) from exc

@@ -3,8 +3,10 @@
 An output ``OUT.ext`` may come with side files: a ``.gltf``'s buffer ``OUT.bin`` and the
 texture images of ``.gltf``, ``.usda``/``.usdc``/``.usd`` and ``.mm3d`` outputs in
 ``OUT_textures/``. Their names derive from the output's alone (never from a texture's
-stored path), so they are deterministic, belong to that output and are replaced with it;
-no other file is created or replaced. Before anything is written, :func:`check_outputs`
+stored path), so they are deterministic, belong to that output and are replaced with it as a
+whole (after a write, ``OUT_textures/`` holds exactly that write's images); no other
+file is created or replaced. The clip files of ``--split-clips`` are outputs of their
+own, with their own side files. Before anything is written, :func:`check_outputs`
 refuses (usage error) an output, side file or report that would be the input or a file
 the input references.
 """
@@ -67,27 +69,47 @@ def _key(path: Path) -> str:
     return os.path.normcase(os.path.realpath(path))
 
 
+def side_file_names(output: Path) -> list[str]:
+    """Names (beside the output) of the side files and folder it owns, which a write of
+    it replaces as a whole (:func:`mm3d2x.atomic.staged_output`'s ``replaces``)."""
+    return [p.name for p in side_paths(output)[1:]]
+
+
 def check_outputs(outputs: Iterable[Path], inputs: Sequence[Path], *,
-                  report: Path | None = None) -> None:
+                  report: Path | None = None, clip_files: Sequence[Path] = ()) -> None:
     """Raise :class:`~mm3d2x.report.UsageError` when an output, one of its side files
-    (its texture folder included) or the report would be one of ``inputs``."""
+    (its texture folder included), one of its ``--split-clips`` ``clip_files`` (each
+    with its own side files) or the report would be one of ``inputs``, or when the report
+    would be one of the files the outputs write."""
     input_keys = {_key(p): p for p in inputs}
-    owned: list[tuple[Path, Path]] = []
+    owned: list[tuple[Path, Path, str]] = []  # (owner, path, what the owner is)
     for output in outputs:
-        owned += [(output, p) for p in side_paths(output)]
+        owned += [(output, p, "output") for p in side_paths(output)]
+    for clip in clip_files:
+        owned += [(Path(clip), p, "clip file") for p in side_paths(clip)]
     if report is not None:
-        owned.append((Path(report), Path(report)))
-    for output, path in owned:
+        report = Path(report)
+        report_key = _key(report)
+        for owner, path, what in owned:
+            if _inside(report_key, _key(path)):
+                raise ClobberError(f"the report {str(report)!r} would replace {str(path)!r}, "
+                                   f"which the {what} {str(owner)!r} writes; choose another "
+                                   "name", output=report, file=str(report))
+        owned.append((report, report, "report"))
+    for owner, path, what in owned:
         key = _key(path)
         for input_key, input_path in input_keys.items():
-            inside = input_key == key or input_key.startswith(key.rstrip(os.sep) + os.sep)
-            if not inside:
+            if not _inside(input_key, key):
                 continue
-            if path == output:
-                what = "the report" if report is not None and path == Path(report) else "the output"
-                raise ClobberError(f"{what} {str(path)!r} would replace the input file "
+            if path == owner:
+                raise ClobberError(f"the {what} {str(path)!r} would replace the input file "
                                    f"{str(input_path)!r}; choose another name",
-                                   output=output, file=str(path))
-            raise ClobberError(f"the output {str(output)!r} would write {str(path)!r}, which "
+                                   output=owner, file=str(path))
+            raise ClobberError(f"the {what} {str(owner)!r} would write {str(path)!r}, which "
                                f"would replace the input file {str(input_path)!r}; choose "
-                               "another output name", output=output, file=str(output))
+                               "another output name", output=owner, file=str(owner))
+
+
+def _inside(key: str, owned_key: str) -> bool:
+    """Whether the path ``key`` is the owned path ``owned_key`` or lies inside it."""
+    return key == owned_key or key.startswith(owned_key.rstrip(os.sep) + os.sep)

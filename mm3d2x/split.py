@@ -4,13 +4,12 @@ the model and that clip alone; all of them appear together or none does."""
 from __future__ import annotations
 
 import dataclasses
-import os
 from collections.abc import Callable
 from pathlib import Path
 
 from .atomic import staged_output
 from .naming import unique_clip_names, unique_file_names
-from .report import UsageError
+from .outputs import side_file_names
 from .scene import Scene
 
 
@@ -27,6 +26,12 @@ def clip_file_names(output: Path, scene: Scene) -> dict[str, str]:
     return {cid: name for (cid, _), name in zip(clips, files, strict=True)}
 
 
+def clip_paths(output: Path, scene: Scene) -> list[Path]:
+    """The clip files (beside ``output``) that ``--split-clips`` writes for ``scene``."""
+    output = Path(output)
+    return [output.with_name(name) for name in clip_file_names(output, scene).values()]
+
+
 def only_clip(scene: Scene, clip_id: str) -> Scene:
     """A shallow copy of ``scene`` keeping the one clip ``clip_id``."""
     _, chosen = scene.find_clip(clip_id)
@@ -40,16 +45,15 @@ def only_clip(scene: Scene, clip_id: str) -> Scene:
 def write_with_clip_files(scene: Scene, output: Path,
                           write_one: Callable[[Scene, Path], None]) -> list[Path]:
     """Write ``scene`` to ``output`` and each clip to its own file beside it with
-    ``write_one(scene, path)``, in one all-or-nothing step. Returns the clip files."""
+    ``write_one(scene, path)``, in one all-or-nothing step that replaces the side files
+    of every one of them. Returns the clip files. The caller has checked them (with
+    :func:`mm3d2x.outputs.check_outputs`'s ``clip_files``) against the inputs."""
     output = Path(output)
     names = clip_file_names(output, scene)
-    source = scene.source.path
+    owned = side_file_names(output)
     for name in names.values():
-        path = output.with_name(name)
-        if source is not None and path.exists() and os.path.samefile(path, source):
-            raise UsageError(f"the clip file {str(path)!r} would replace the input; choose "
-                             "another output name", file=str(output))
-    with staged_output(output) as stage:
+        owned += side_file_names(output.with_name(name))
+    with staged_output(output, replaces=owned) as stage:
         write_one(scene, stage.file(output.name))
         for cid, name in names.items():
             write_one(only_clip(scene, cid), stage.file(name))

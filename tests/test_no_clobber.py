@@ -161,3 +161,141 @@ def test_usdz_staging_stays_beside_the_output(tmp_path: Path,
     mm3d2x.convert(model, tmp_path / "out" / "m.usdz")
     assert list(private.iterdir()) == []
     assert [p.name for p in (tmp_path / "out").iterdir()] == ["m.usdz"]
+
+
+def test_a_clip_file_that_would_be_the_input_is_refused_before_writing(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    model = bird(tmp_path / "in")
+    clip_input = model.with_name("o.Keyframe.mm3d")  # the one clip of the bird is "Keyframe"
+    model.rename(clip_input)
+    before = snapshot(tmp_path)
+    code, err = run(str(clip_input), str(tmp_path / "in" / "o.mm3d"), "--split-clips",
+                    "--report", str(tmp_path / "r.json"), capsys=capsys)
+    assert code == 2 and "clip file" in err and "o.Keyframe.mm3d" in err
+    assert snapshot(tmp_path) == before | {"r.json": (tmp_path / "r.json").read_bytes()}
+    assert json.loads((tmp_path / "r.json").read_text())["files_written"] == []
+
+
+def test_a_clip_files_side_files_never_replace_what_the_input_references(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    model = bird(tmp_path / "in")
+    folder = tmp_path / "in" / "o.Keyframe_textures"  # the clip file's own texture folder
+    folder.mkdir()
+    shutil.move(tmp_path / "in" / "Bird_Skin.png", folder / "Bird_Skin.png")
+    before = snapshot(tmp_path)
+    code, err = run(str(model), str(tmp_path / "in" / "o.gltf"), "--split-clips",
+                    "--texture-dir", str(folder), capsys=capsys)
+    assert code == 2 and "o.Keyframe_textures" in err
+    assert snapshot(tmp_path) == before
+    code, err = run(str(model), str(tmp_path / "in" / "o.gltf"), "--texture-dir", str(folder),
+                    capsys=capsys)
+    assert code == 0, err  # without --split-clips that folder is nobody's
+
+
+def test_a_gltf_input_whose_buffer_is_a_clip_files_buffer_is_refused(tmp_path: Path) -> None:
+    work = tmp_path / "w"
+    work.mkdir()
+    mm3d2x.convert(bird(tmp_path / "in"), work / "in.gltf")
+    doc = json.loads((work / "in.gltf").read_text())
+    (work / "in.bin").rename(work / "out.Keyframe.bin")
+    doc["buffers"][0]["uri"] = "out.Keyframe.bin"
+    (work / "in.gltf").write_text(json.dumps(doc))
+    before = snapshot(work)
+    with pytest.raises(UsageError, match="out.Keyframe.bin"):
+        mm3d2x.convert(work / "in.gltf", work / "out.gltf", split_clips=True)
+    assert snapshot(work) == before
+
+
+@pytest.mark.parametrize("report_name", ["o.Keyframe.glb", "o.glb", "o_textures/r.json"])
+def test_a_report_that_would_be_a_file_the_output_writes_is_refused(
+        report_name: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    model = bird(tmp_path / "in")
+    out = tmp_path / "out"
+    (out / "o_textures").mkdir(parents=True)
+    output = out / ("o.gltf" if "textures" in report_name else "o.glb")
+    before = snapshot(tmp_path)
+    code, err = run(str(model), str(output), "--split-clips", "--report", str(out / report_name),
+                    capsys=capsys)
+    assert code == 2 and "report" in err and report_name.split("/")[0] in err
+    assert snapshot(tmp_path) == before
+
+
+def test_check_outputs_owns_the_clip_files_and_their_side_files(tmp_path: Path) -> None:
+    clip = tmp_path / "o.walk.gltf"
+    for owned in (clip, tmp_path / "o.walk.bin", tmp_path / "o.walk_textures" / "a.png"):
+        with pytest.raises(UsageError, match="clip file"):
+            check_outputs([tmp_path / "o.gltf"], [owned], clip_files=[clip])
+        with pytest.raises(UsageError, match="report"):
+            check_outputs([tmp_path / "o.gltf"], [], report=owned, clip_files=[clip])
+    check_outputs([tmp_path / "o.gltf"], [tmp_path / "o.run.gltf"], report=tmp_path / "r.json",
+                  clip_files=[clip])
+
+
+@pytest.mark.parametrize("suffix", [".gltf", ".usda", ".mm3d"])
+def test_a_rewrite_leaves_exactly_its_own_files_in_the_texture_folder(
+        suffix: str, tmp_path: Path) -> None:
+    model = bird(tmp_path / "in")
+    source = model
+    if suffix == ".mm3d":  # an .mm3d output writes only the images the source carries
+        source = tmp_path / "in" / "b.glb"
+        mm3d2x.convert(model, source)
+    out = tmp_path / "out"
+    out.mkdir()
+    mm3d2x.convert(source, out / ("m" + suffix))
+    textures = out / "m_textures"
+    (textures / "Old.png").write_bytes(b"an image of an earlier write")
+    (textures / "sub").mkdir()
+    (textures / "sub" / "deep.png").write_bytes(b"older still")
+    mm3d2x.convert(source, out / ("m" + suffix))
+    assert snapshot(textures) == {"Bird_Skin.png": (tmp_path / "in" / "Bird_Skin.png").read_bytes()}
+
+
+def test_a_rewrite_without_textures_removes_the_folder_and_buffer_it_owned(
+        tmp_path: Path) -> None:
+    model = bird(tmp_path / "in")
+    out = tmp_path / "out"
+    out.mkdir()
+    mm3d2x.convert(model, out / "m.gltf")
+    assert (out / "m_textures" / "Bird_Skin.png").is_file()
+    (tmp_path / "in" / "Bird_Skin.png").unlink()  # now the model's texture is missing
+    mm3d2x.convert(model, out / "m.gltf")
+    assert sorted(p.name for p in out.iterdir()) == ["m.bin", "m.gltf"]
+    doc = json.loads((out / "m.gltf").read_text())
+    assert "images" not in doc
+
+
+def test_a_texture_folder_that_is_a_symlink_is_replaced_not_followed(tmp_path: Path) -> None:
+    model = bird(tmp_path / "in")
+    elsewhere = tmp_path / "elsewhere"
+    elsewhere.mkdir()
+    (elsewhere / "Bird_Skin.png").write_bytes(b"not the output's")
+    (elsewhere / "keep.txt").write_bytes(b"the user's")
+    before = snapshot(elsewhere)
+    out = tmp_path / "out"
+    out.mkdir()
+    os.symlink(elsewhere, out / "m_textures")
+    mm3d2x.convert(model, out / "m.usda")
+    assert snapshot(elsewhere) == before
+    assert not (out / "m_textures").is_symlink()
+    assert snapshot(out / "m_textures") == {
+        "Bird_Skin.png": (tmp_path / "in" / "Bird_Skin.png").read_bytes()}
+
+
+def test_a_failing_write_restores_the_texture_folders_it_would_replace(tmp_path: Path) -> None:
+    model = bird(tmp_path / "in")
+    out = tmp_path / "out"
+    out.mkdir()
+    mm3d2x.convert(model, out / "m.gltf", split_clips=True)
+    for folder in ("m_textures", "m.Keyframe_textures"):
+        (out / folder / "Old.png").write_bytes(b"earlier")
+    (out / "m.Keyframe.gltf").unlink()
+    (out / "m.Keyframe.gltf").mkdir()  # a folder where the clip file must go: the commit fails
+    before = snapshot(out)
+    with pytest.raises(mm3d2x.MM3DError):
+        mm3d2x.convert(model, out / "m.gltf", split_clips=True)
+    assert snapshot(out) == before
+    assert not [p for p in out.iterdir() if p.name.startswith(".")]
+    (out / "m.Keyframe.gltf").rmdir()
+    mm3d2x.convert(model, out / "m.gltf", split_clips=True)
+    for folder in ("m_textures", "m.Keyframe_textures"):
+        assert sorted(p.name for p in (out / folder).iterdir()) == ["Bird_Skin.png"]

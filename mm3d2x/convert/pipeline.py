@@ -21,7 +21,7 @@ from ..options import Options, ReadOptions, WriteOptions
 from ..outputs import check_outputs, scene_inputs
 from ..report import FormatError, InputError, MM3DError, Report, UsageError
 from ..scene import Scene, scaled
-from ..split import write_with_clip_files
+from ..split import clip_paths, write_with_clip_files
 from .checks import check_scene
 from .transforms import apply_transforms
 
@@ -136,18 +136,24 @@ def prepare_scene(scene: Scene, options: Options, report: Report) -> Scene:
 
 
 def write_scene(scene: Scene, path: str | os.PathLike[str], *, options: Options,
-                report: Report) -> None:
+                report: Report, report_path: str | os.PathLike[str] | None = None) -> None:
     """Transform, check and write ``scene``; the format follows the extension. With
     ``split_clips`` each clip also gets a file of its own beside it, in the same
-    all-or-nothing step. An output (or side file) that would replace a file the scene
-    was read from is a usage error before anything is written; the limits hold while
-    writing."""
+    all-or-nothing step. An output, side file or clip file that would replace a file
+    the scene was read from, or ``report_path`` (where the caller writes the report)
+    being one of those or one of the files written, is a usage error before anything is
+    written; the limits hold while writing."""
     target = Path(path)
     backend = backend_for(target, role="output")
-    check_outputs([target], scene_inputs(scene))
+    inputs = scene_inputs(scene)
+    report_file = Path(report_path) if report_path is not None else None
+    check_outputs([target], inputs, report=report_file)
     declared = scene.meters_per_unit
     with limits.applied(options.limits), library_warnings(report):
         prepared = prepare_scene(scene, options, report)
+        if options.split_clips:  # the clip files follow the clip selection
+            check_outputs([target], inputs, report=report_file,
+                          clip_files=clip_paths(target, prepared))
         limits.check_scene(prepared, options.limits, file=str(target))
         report_loop_mode(prepared, report, legacy_loop=options.legacy_loop,
                          keeps_loop_bits=target.suffix.lower() == ".mm3d")

@@ -19,6 +19,7 @@ from pathlib import Path
 
 from ...anim.retime import classic_scene
 from ...atomic import staged_output
+from ...outputs import side_file_names
 from ...report import OutputError, Report
 from ...scene import Scene
 from ...textures import resolve_texture
@@ -93,7 +94,7 @@ def write_mm3d(scene: Scene, path: Path | str, report: Report | None = None) -> 
     images = carried_images(ctx, scene, target)
     data = encode_mm3d(with_image_paths(scene, images), report, base_dir=target.parent,
                        file=str(target))
-    with staged_output(target) as staging:
+    with staged_output(target, replaces=side_file_names(target)) as staging:
         try:
             staging.write_bytes(target.name, data)
             for image in images:

@@ -200,14 +200,14 @@ def write_layer(
 def write_scene(scene: Scene, path: Path, *, options: WriteOptions, report: Report) -> None:
     """Write ``scene`` as .usda / .usdc / .usd (with textures beside it) or .usdz."""
     from ...atomic import staged_output
-    from ...outputs import texture_folder_name
+    from ...outputs import side_file_names, texture_folder_name
     from .usdz import write_usdz
 
     path = Path(path)
     if path.suffix.lower() == ".usdz":
         write_usdz(scene, path, options=options, report=report)
         return
-    with staged_output(path) as staging:
+    with staged_output(path, replaces=side_file_names(path)) as staging:
         try:
             write_layer(scene, staging.folder, path.name, options=options, report=report,
                         texture_folder=texture_folder_name(path))
