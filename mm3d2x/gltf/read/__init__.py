@@ -1,1 +1,2 @@
-"""glTF → scene: the reader's passes (document, nodes, skeleton, materials, geometry, clips)."""
+"""glTF → scene: a read context (document, options, report) and the passes that
+translate it, each returning a value (materials, rig, geometry, points, clips)."""

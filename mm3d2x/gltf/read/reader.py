@@ -9,9 +9,12 @@ from ...confine import policy_for
 from ...options import ReadOptions
 from ...report import MM3DError, Report
 from ...scene import Scene, SourceInfo
-from .clips import ClipsPart
+from .clips import read_clips
+from .context import ReadContext
 from .document import GltfFormatError, decoded_extensions, parse_gltf
-from .materials import MaterialsPart
+from .geometry import read_geometry
+from .materials import read_materials
+from .skeleton import Rig, read_points, read_rig
 
 __all__ = ["read_gltf"]
 
@@ -25,7 +28,7 @@ def read_gltf(source: Path | bytes, *, options: ReadOptions, report: Report,
     try:
         doc = parse_gltf(source, base_dir, policy_for(base_dir, options))
         name = doc.name
-        return _SceneReader(doc, options, report).read()
+        return _read_scene(ReadContext.of(doc, options, report))
     except MM3DError:
         raise
     except (KeyError, IndexError, TypeError, ValueError, AttributeError, OverflowError,
@@ -36,49 +39,48 @@ def read_gltf(source: Path | bytes, *, options: ReadOptions, report: Report,
                               file=name) from exc
 
 
-class _SceneReader(MaterialsPart, ClipsPart):
-    """Translates one parsed asset."""
+def _read_scene(ctx: ReadContext) -> Scene:
+    """The passes in order, each taking what earlier ones returned: textures and
+    materials, the rig (joints and skin), geometry, points, clips."""
+    scene = Scene(name=ctx.model_name())
+    scene.meters_per_unit = 1.0  # glTF lengths are metres
+    scene.source = SourceInfo(format="gltf", version=str(ctx.tree["asset"].get("version")),
+                              path=None if ctx.doc.name == "<bytes>" else Path(ctx.doc.name),
+                              referenced=list(ctx.doc.files))
+    materials = read_materials(ctx)
+    rig = read_rig(ctx)
+    geometry = read_geometry(ctx, rig, materials)
+    points = read_points(ctx, rig)
+    clips = read_clips(ctx, rig, geometry, points)
+    scene.metadata = ctx.metadata()
+    _report_unsupported(ctx, rig)
 
-    def read(self) -> Scene:
-        """The whole scene: textures, materials, joints, geometry, points, clips, metadata."""
-        scene = Scene(name=self._model_name())
-        scene.meters_per_unit = 1.0  # glTF lengths are metres
-        scene.source = SourceInfo(format="gltf", version=str(self.tree["asset"].get("version")),
-                                  path=None if self.doc.name == "<bytes>" else Path(self.doc.name),
-                                  referenced=list(self.doc.files))
-        scene.textures, texture_of_image = self._textures()
-        scene.materials, default_materials, material_map = self._materials(texture_of_image)
-        for index, stored in self.texture_paths.items():
-            scene.textures[index].path = stored
-        self.skin_index = self._chosen_skin()
-        self.joint_nodes = self._joint_nodes()
-        scene.joints = self._joints()
-        geo = self._geometry(scene, material_map, default_materials)
-        scene.positions, scene.triangles, scene.uvs = geo.positions, geo.triangles, geo.uvs
-        scene.groups = geo.groups
-        scene.vertex_influences = geo.influences
-        self.point_nodes = self._point_nodes()
-        scene.points, scene.point_influences = self._points(len(scene.joints))
-        self._clips(scene, geo)
-        scene.metadata = self._metadata()
-        self._report_unsupported()
-        return scene
+    scene.textures, scene.materials = materials.textures, materials.materials
+    scene.joints = rig.joints
+    scene.positions, scene.triangles, scene.uvs = (geometry.positions, geometry.triangles,
+                                                   geometry.uvs)
+    scene.groups = geometry.groups
+    scene.vertex_influences = geometry.influences
+    scene.points, scene.point_influences = points.points, points.influences
+    scene.skeletal_clips, scene.frame_clips = clips.skeletal, clips.frame
+    return scene
 
-    def _report_unsupported(self) -> None:
-        for kind in ("cameras",):
-            if self.tree.get(kind):
-                self.report.info("content-dropped", f"{len(self.tree[kind])} {kind} dropped")
-        used = sorted(set(self.tree.get("extensionsUsed", [])) - decoded_extensions())
-        if used:
-            self.report.info("extensions-ignored",
-                             "extensions not interpreted: " + ", ".join(sorted(used)))
-        meshes = self.doc.items("meshes")
-        weighted = [i for i, n in enumerate(self.nodes) if "mesh" in n and self.reachable[i]
-                    and any(float(w) != 0 for w in (n.get("weights")
-                                                    or meshes[int(n["mesh"])].get("weights")
-                                                    or []))]
-        if weighted and not self.own:
-            self.report.info("morph-weights-ignored",
-                             "node morph weights of the rest pose ignored (base shape used)")
-        if self.doc.items("skins") and len(self.doc.items("skins")) > 1 and self.skin_index is None:
-            self.report.warn("skeleton-extra-dropped", "skins without skinned meshes ignored")
+
+def _report_unsupported(ctx: ReadContext, rig: Rig) -> None:
+    for kind in ("cameras",):
+        if ctx.tree.get(kind):
+            ctx.report.info("content-dropped", f"{len(ctx.tree[kind])} {kind} dropped")
+    used = sorted(set(ctx.tree.get("extensionsUsed", [])) - decoded_extensions())
+    if used:
+        ctx.report.info("extensions-ignored",
+                        "extensions not interpreted: " + ", ".join(sorted(used)))
+    meshes = ctx.doc.items("meshes")
+    weighted = [i for i, n in enumerate(ctx.nodes) if "mesh" in n and ctx.reachable[i]
+                and any(float(w) != 0 for w in (n.get("weights")
+                                                or meshes[int(n["mesh"])].get("weights")
+                                                or []))]
+    if weighted and not ctx.own:
+        ctx.report.info("morph-weights-ignored",
+                        "node morph weights of the rest pose ignored (base shape used)")
+    if ctx.doc.items("skins") and len(ctx.doc.items("skins")) > 1 and rig.skin_index is None:
+        ctx.report.warn("skeleton-extra-dropped", "skins without skinned meshes ignored")
