@@ -33,6 +33,8 @@ EXIT_OK, EXIT_INPUT, EXIT_USAGE = 0, 1, 2  # an OutputError exits 3 (its exit_co
 class StrictError(MM3DError):
     """Warnings under ``--strict``: the output is written, the run fails."""
 
+    code = "strict"
+
 
 class _Parser(argparse.ArgumentParser):
     def error(self, message: str) -> None:  # type: ignore[override]
@@ -236,6 +238,7 @@ def _print_report(report: Report, *, quiet: bool, verbose: bool) -> None:
 def error_object(error: MM3DError) -> dict[str, object]:
     """The JSON form of an error (``--report``, ``info --json``)."""
     return {
+        "code": error.code,
         "type": type(error).__name__,
         "message": str(error),
         "file": error.file,

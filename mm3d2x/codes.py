@@ -395,6 +395,40 @@ _declare(
 )
 
 
+#: The area of the codes that say why an input failed: the ``code`` of the error object
+#: (``--report``, ``info --json``) and of a batch report's ``error``. Each
+#: :class:`~mm3d2x.report.MM3DError` class names its own as ``code``.
+FAILURE = "why an input failed (the error object's code)"
+
+_declare(
+    FAILURE,
+    ("bad-magic", "error", "the file does not start with its format's signature"),
+    ("unsupported-version", "error", "a format version or variant this reader cannot decode"),
+    ("truncated", "error", "data runs past the end of the file or of its section"),
+    ("corrupt-data", "error", "values that cannot be interpreted (offsets, indices, sizes)"),
+    ("bad-format", "error", "the file is not a valid file of its format"),
+    ("bad-image", "error", "a texture image that cannot be decoded"),
+    ("unreadable-input", "error", "the input cannot be read (missing, permissions, limits)"),
+    ("bad-input", "error", "the input was refused for another reason the message gives"),
+    ("usage", "error", "an option does not fit this input (an unknown clip, for example)"),
+    ("unwritable-output", "error", "an output file cannot be written"),
+    ("output-collision", "error",
+     "an output file another input of the batch wrote; not replaced"),
+    ("time-limit", "error",
+     "the conversion took longer than its time limit; its worker was replaced"),
+    ("memory-limit", "error", "the conversion needed more memory than its limit"),
+    ("worker-crashed", "error", "the worker process died (a crash in native code, typically)"),
+    ("worker-lost", "error", "the worker (or Dask) gave up on the task"),
+    ("strict", "error", "the conversion gave warnings and --strict counts them as failures"),
+    ("internal", "error", "an unexpected error in mm3d2x itself (please report it)"),
+)
+
+
+def failure_codes() -> frozenset[str]:
+    """The codes an error object (single-file or batch) can carry."""
+    return frozenset(c.name for c in REGISTRY.values() if c.area == FAILURE)
+
+
 #: Warnings that never fail a ``--strict`` run: they say an option does nothing for an
 #: output, which is no defect of the model.
 NOT_STRICT: frozenset[str] = frozenset({"option-not-applicable"})
@@ -410,6 +444,7 @@ def markdown() -> str:
     lines = ["# Report codes", "",
              "Generated from `mm3d2x/codes.py` (`python -m mm3d2x.codes > docs/report-codes.md`).",
              "Every entry of a report carries one of these codes; the severity is fixed per code.",
+             "The last area's codes are those of the error object: why an input failed.",
              ""]
     areas = list(dict.fromkeys(code.area for code in REGISTRY.values()))
     for area in areas:

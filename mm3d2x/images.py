@@ -27,6 +27,8 @@ _JPEG_MAGIC = b"\xff\xd8\xff"
 class ImageError(FormatError):
     """A texture image that cannot be read or converted."""
 
+    code = "bad-image"
+
 
 @dataclass(frozen=True)
 class ExportImage:

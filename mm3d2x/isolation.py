@@ -53,17 +53,25 @@ _STDERR_TAIL = 2000
 class ChildFailedError(MM3DError):
     """The child process did not return: killed by a signal, too slow or out of memory."""
 
+    code = "worker-lost"
+
 
 class ChildCrashedError(ChildFailedError):
     """The child process was killed by a signal (a crash in native code, typically)."""
+
+    code = "worker-crashed"
 
 
 class ChildTimeoutError(ChildFailedError):
     """The call took longer than its time limit; the child was killed."""
 
+    code = "time-limit"
+
 
 class ChildMemoryError(ChildFailedError):
     """The child ran out of memory under its cap."""
+
+    code = "memory-limit"
 
 
 def _callable_name(func: str | Callable[..., Any]) -> str:

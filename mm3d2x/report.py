@@ -20,6 +20,9 @@ class MM3DError(Exception):
     """
 
     exit_code = 1
+    #: Why the input failed, as the error object and a batch report name it (one of
+    #: :func:`mm3d2x.codes.failure_codes`); a subclass without its own inherits its base's.
+    code = "bad-input"
 
     def __init__(
         self,
@@ -56,37 +59,51 @@ class MM3DError(Exception):
 class FormatError(MM3DError):
     """The input is not a valid file of its format (bad magic, corrupt data...)."""
 
+    code = "bad-format"
+
 
 class BadMagicError(FormatError):
     """The file does not start with a known MM3D magic."""
+
+    code = "bad-magic"
 
 
 class UnsupportedVersionError(FormatError):
     """A major version (or a format variant) this reader cannot decode."""
 
+    code = "unsupported-version"
+
 
 class TruncatedError(FormatError):
     """Data runs past the end of the file or of its section."""
+
+    code = "truncated"
 
 
 class CorruptDataError(FormatError):
     """Values that cannot be interpreted (bad offsets, indices, sizes)."""
 
+    code = "corrupt-data"
+
 
 class InputError(MM3DError):
     """The input cannot be read at all (missing file, permissions)."""
+
+    code = "unreadable-input"
 
 
 class UsageError(MM3DError):
     """Bad options or arguments from the caller."""
 
     exit_code = 2
+    code = "usage"
 
 
 class OutputError(MM3DError):
     """The output cannot be written (folder missing, permissions, disk full)."""
 
     exit_code = 3
+    code = "unwritable-output"
 
 
 @dataclass(frozen=True)

@@ -68,6 +68,31 @@ def by_name(doc: dict) -> dict[str, dict]:
     return {item["name"]: item for item in doc["inputs"]}
 
 
+def test_a_failure_has_the_same_code_in_batch_and_single_file_reports(tmp_path: Path) -> None:
+    """The batch report's error and the single-file ``--report`` error object name the
+    same failure with the same code (the error class's own)."""
+    broken = tmp_path / "in"
+    truncated_file(broken / "truncated.mm3d")
+    random_bytes_file(broken / "noise.mm3d")
+    batch_report = tmp_path / "batch.json"
+    assert main(["batch", str(broken), "-o", str(tmp_path / "out"), "--to", "glb",
+                 "--executor", "inline", "--report", str(batch_report), "-q"]) == 1
+    batch_errors = {item["name"]: item["error"]
+                    for item in json.loads(batch_report.read_text())["inputs"]}
+    single_errors = {}
+    for name in ("truncated.mm3d", "noise.mm3d"):
+        report = tmp_path / f"{name}.json"
+        assert main([str(broken / name), str(tmp_path / f"{name}.glb"),
+                     "--report", str(report)]) == 1
+        single_errors[name] = json.loads(report.read_text())["error"]
+    assert {n: e["code"] for n, e in batch_errors.items()} \
+        == {n: e["code"] for n, e in single_errors.items()} \
+        == {"truncated.mm3d": "truncated", "noise.mm3d": "bad-magic"}
+    for name, error in single_errors.items():
+        assert error["type"] == batch_errors[name]["type"]
+        assert error["offset"] == batch_errors[name]["offset"]
+
+
 @pytest.mark.slow
 def test_good_files_converted_bad_ones_reported(first_run: tuple[int, Path, dict],
                                                 library: Path) -> None:

@@ -4,13 +4,14 @@ mm3d2x/codes.py, with the severity it is emitted with, and documented."""
 from __future__ import annotations
 
 import ast
+import importlib
 import re
 
 import pytest
 from conftest import ROOT
 
 from mm3d2x import codes
-from mm3d2x.report import Report
+from mm3d2x.report import MM3DError, Report
 
 PACKAGE = ROOT / "mm3d2x"
 SEVERITY_OF_METHOD = {"warn": "warning", "info": "info", "error": "error"}
@@ -58,6 +59,78 @@ def _emit_sites() -> tuple[list[tuple[str, str, str]], list[str]]:
     return sites, bad
 
 
+def _failure_sites() -> tuple[list[tuple[str, str]], list[str]]:
+    """(place, code) of every failure code the package names: a ``code = "..."`` class
+    attribute (the MM3DError family) or a literal first argument of ``failure(...)``
+    (the batch's records); and the ``failure(...)`` calls passing something else than
+    a literal or a pass-through parameter named ``code``."""
+    sites: list[tuple[str, str]] = []
+    bad: list[str] = []
+    for path in sorted(PACKAGE.rglob("*.py")):
+        tree = ast.parse(path.read_text(encoding="utf-8"))
+        for node in ast.walk(tree):
+            place = f"{path.relative_to(ROOT)}:{getattr(node, 'lineno', 0)}"
+            if isinstance(node, ast.ClassDef):
+                for stmt in node.body:
+                    if isinstance(stmt, ast.Assign) and any(
+                            isinstance(t, ast.Name) and t.id == "code" for t in stmt.targets):
+                        value = stmt.value
+                        if isinstance(value, ast.Constant) and isinstance(value.value, str):
+                            sites.append((place, value.value))
+                        else:
+                            bad.append(f"{place}: {ast.unparse(value)}")
+            elif isinstance(node, ast.Call) and isinstance(node.func, ast.Name) \
+                    and node.func.id == "failure" and node.args:
+                arg = node.args[0]
+                if isinstance(arg, ast.Constant) and isinstance(arg.value, str):
+                    sites.append((place, arg.value))
+                elif isinstance(arg, ast.Call) and isinstance(arg.func, ast.Name) \
+                        and arg.func.id == "exception_code":
+                    continue  # the exception's own class attribute, checked above
+                elif not (isinstance(arg, ast.Name) and arg.id == "code"):
+                    bad.append(f"{place}: {ast.unparse(arg)}")
+    return sites, bad
+
+
+def _error_classes() -> list[type[MM3DError]]:
+    """Every MM3DError subclass the package defines (its modules imported)."""
+    for path in sorted(PACKAGE.rglob("*.py")):
+        source = path.read_text(encoding="utf-8")
+        if re.search(r"^class \w+\(\w*Error\)", source, re.MULTILINE):
+            module = ".".join(path.relative_to(ROOT).with_suffix("").parts)
+            importlib.import_module(module.removesuffix(".__init__"))
+    found: list[type[MM3DError]] = []
+    todo: list[type[MM3DError]] = [MM3DError]
+    while todo:
+        cls = todo.pop()
+        found.append(cls)
+        todo += [sub for sub in cls.__subclasses__() if sub.__module__.startswith("mm3d2x")]
+    return found
+
+
+def test_every_failure_code_is_declared_as_an_error() -> None:
+    sites, bad = _failure_sites()
+    assert not bad, "name a failure code as a string literal: " + ", ".join(bad)
+    failure_codes = codes.failure_codes()
+    assert len(sites) >= len(failure_codes)  # the scan sees the classes and the batch
+    wrong = [f"{p}: {c}" for p, c in sites if c not in failure_codes]
+    assert not wrong, "undeclared failure codes (declare them in mm3d2x/codes.py's " \
+        f"{codes.FAILURE!r} area): " + ", ".join(wrong)
+    assert {codes.REGISTRY[c].severity for c in failure_codes} == {"error"}
+    # A failure code names why an input failed; it is never a report entry's code.
+    emitted = {c for _, c, _ in _emit_sites()[0]}
+    assert sorted(emitted & failure_codes) == []
+
+
+def test_every_error_class_carries_a_declared_code() -> None:
+    classes = _error_classes()
+    names = {cls.__name__ for cls in classes}
+    assert {"TruncatedError", "ImageError", "ChildTimeoutError", "StrictError"} <= names
+    wrong = [f"{cls.__module__}.{cls.__name__}: {cls.code!r}" for cls in classes
+             if cls.code not in codes.failure_codes()]
+    assert not wrong, ", ".join(wrong)
+
+
 def test_every_emitted_code_is_declared_with_its_severity() -> None:
     sites, bad = _emit_sites()
     assert len(sites) > 100  # the scan sees the package's emit calls
@@ -71,7 +144,9 @@ def test_every_emitted_code_is_declared_with_its_severity() -> None:
 
 
 def test_every_declared_code_is_emitted() -> None:
-    emitted = {c for _, c, _ in _emit_sites()[0]}
+    """A report code is emitted somewhere; a failure code is an error class's ``code``
+    or a batch ``failure(...)``'s."""
+    emitted = {c for _, c, _ in _emit_sites()[0]} | {c for _, c in _failure_sites()[0]}
     assert sorted(set(codes.REGISTRY) - emitted) == []
 
 

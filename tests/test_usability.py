@@ -30,12 +30,15 @@ def test_info_json_prints_an_error_object_on_failure(tmp_path: Path,
     assert doc["ok"] is False and doc["schema"] == 1
     error = doc["error"]
     assert error["type"] == "TruncatedError" and error["exit_code"] == 1
+    assert error["code"] == "truncated"
     assert error["file"].endswith("broken.mm3d")
     assert error["section"] and isinstance(error["offset"], int)
     assert error["message"] in err
 
     code, out, _ = run_cli("info", str(tmp_path / "missing.mm3d"), "--json", capsys=capsys)
-    assert code == 1 and json.loads(out)["error"]["type"] == "InputError"
+    missing = json.loads(out)["error"]
+    assert code == 1 and missing["type"] == "InputError"
+    assert missing["code"] == "unreadable-input"
 
     code, out, _ = run_cli("info", str(shared_sample("ms3d_bird")), "--json", capsys=capsys)
     assert code == 0 and json.loads(out)["ok"] is True
@@ -50,6 +53,7 @@ def test_report_holds_the_error_object_for_usage_errors(tmp_path: Path,
     doc = json.loads(report.read_text())
     assert doc["ok"] is False
     assert doc["error"]["type"] == "UsageError" and doc["error"]["exit_code"] == 2
+    assert doc["error"]["code"] == "usage"
     assert "nosuch" in doc["error"]["message"]
 
 

@@ -13,10 +13,12 @@ from .failures import failure
 from .task import Task, TaskResult, run_task
 
 
-def lost_task(task: Task, why: str, code: str = "worker-lost") -> TaskResult:
-    """The result of a task whose worker died without answering."""
-    return TaskResult(task.name, ok=False,
-                      error=failure(code, why, type="WorkerError", file=task.source))
+def lost_task(task: Task, why: str, code: str | None = None) -> TaskResult:
+    """The result of a task whose worker died without answering (``code`` when the
+    death has a more precise one, such as ``time-limit``)."""
+    error = (failure("worker-lost", why, type="WorkerError", file=task.source) if code is None
+             else failure(code, why, type="WorkerError", file=task.source))
+    return TaskResult(task.name, ok=False, error=error)
 
 
 @runtime_checkable

@@ -1,65 +1,29 @@
-"""Why a batch input failed: every failure code of the batch report, declared once.
+"""Why a batch input failed: the failure record of its report entry.
 
-These name the *failure* of an input (the error field of its report entry); the
-diagnostics a conversion records along the way are report codes (:mod:`mm3d2x.codes`).
+The codes are declared in the report-code registry (:mod:`mm3d2x.codes`, the area
+:data:`~mm3d2x.codes.FAILURE`); an :class:`~mm3d2x.report.MM3DError` names its own
+as its class's ``code``, so a batch records the code a single-file error object carries.
 """
 
 from __future__ import annotations
 
 from typing import Any
 
-#: Failure code → what it means.
-FAILURE_CODES: dict[str, str] = {
-    "bad-magic": "the file does not start with its format's signature",
-    "unsupported-version": "a format version or variant this reader cannot decode",
-    "truncated": "data runs past the end of the file or of its section",
-    "corrupt-data": "values that cannot be interpreted (offsets, indices, sizes)",
-    "bad-format": "the file is not a valid file of its format",
-    "bad-image": "a texture image that cannot be decoded",
-    "unreadable-input": "the input cannot be read (missing, permissions, limits)",
-    "bad-input": "the input was refused for another reason the message gives",
-    "usage": "an option does not fit this input (an unknown clip, for example)",
-    "unwritable-output": "an output file cannot be written",
-    "output-collision": "an output file another input of the batch wrote; not replaced",
-    "time-limit": "the conversion took longer than --timeout; its worker was replaced",
-    "memory-limit": "the conversion needed more memory than --max-memory",
-    "worker-crashed": "the worker process died (a crash in native code, typically)",
-    "worker-lost": "the worker (or Dask) gave up on the task",
-    "strict": "the conversion gave warnings and --strict counts them as failures",
-    "internal": "an unexpected error in mm3d2x itself (please report it)",
-}
-
-#: Exception class name → failure code (the nearest base class decides).
-EXCEPTION_CODES: dict[str, str] = {
-    "BadMagicError": "bad-magic",
-    "UnsupportedVersionError": "unsupported-version",
-    "TruncatedError": "truncated",
-    "CorruptDataError": "corrupt-data",
-    "ImageError": "bad-image",
-    "FormatError": "bad-format",
-    "InputError": "unreadable-input",
-    "UsageError": "usage",
-    "OutputError": "unwritable-output",
-    "ChildTimeoutError": "time-limit",
-    "ChildMemoryError": "memory-limit",
-    "ChildCrashedError": "worker-crashed",
-    "MM3DError": "bad-input",
-}
+from ..codes import failure_codes
+from ..report import MM3DError
 
 
 def failure(code: str, message: str, *, type: str = "MM3DError", file: str | None = None,
             section: str | None = None, offset: int | None = None) -> dict[str, Any]:
     """A failure record (``code``, ``type``, ``message``, ``file``, ``section``,
-    ``offset``); ``code`` must be one of :data:`FAILURE_CODES`."""
-    if code not in FAILURE_CODES:
+    ``offset``); ``code`` must be one of :func:`mm3d2x.codes.failure_codes`."""
+    if code not in failure_codes():
         raise ValueError(f"undeclared batch failure code {code!r}")
     return {"code": code, "type": type, "message": message, "file": file,
             "section": section, "offset": offset}
 
 
 def exception_code(exc: BaseException) -> str:
-    """The failure code of an exception: its own class's, else its nearest base's."""
-    for cls in type(exc).__mro__:
-        if cls.__name__ in EXCEPTION_CODES:
-            return EXCEPTION_CODES[cls.__name__]
-    return "internal"
+    """The failure code of an exception: its MM3DError class's ``code``, else
+    ``internal`` (an exception outside the family is a defect of mm3d2x)."""
+    return exc.code if isinstance(exc, MM3DError) else "internal"
