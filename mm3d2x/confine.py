@@ -164,7 +164,7 @@ class Confinement:
             root = Path(target.anchor)
         current = root
         for part in target.relative_to(root).parts:
-            found = _case_insensitive_child(current, part)
+            found = case_insensitive_child(current, part)
             if found is None:
                 return None, None
             current = found
@@ -219,7 +219,9 @@ def read_regular_file(path: str | os.PathLike[str], max_size: int = DEFAULT_MAX_
         os.close(fd)
 
 
-def _case_insensitive_child(folder: Path, name: str) -> Path | None:
+def case_insensitive_child(folder: Path, name: str) -> Path | None:
+    """``folder / name``, or the entry of ``folder`` whose name matches ``name`` ignoring
+    case (the first in sorted order); None when there is none."""
     exact = folder / name
     if os.path.lexists(exact):
         return exact

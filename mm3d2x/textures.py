@@ -3,12 +3,11 @@ start with ``./`` or ``../``, and their case may not match the file on disk."""
 
 from __future__ import annotations
 
-import os
 from collections.abc import Iterable
 from dataclasses import dataclass
 from pathlib import Path, PureWindowsPath
 
-from .confine import Confinement, RefusedError, is_url
+from .confine import Confinement, RefusedError, case_insensitive_child, is_url
 
 
 def split_stored_path(stored: str) -> list[str]:
@@ -17,26 +16,13 @@ def split_stored_path(stored: str) -> list[str]:
     return [part for part in text.split("/") if part not in ("", ".")]
 
 
-def _case_insensitive_child(folder: Path, name: str) -> Path | None:
-    exact = folder / name
-    if exact.exists():
-        return exact
-    try:
-        entries = os.listdir(folder)
-    except OSError:
-        return None
-    lowered = name.casefold()
-    matches = sorted(e for e in entries if e.casefold() == lowered)
-    return folder / matches[0] if matches else None
-
-
 def _walk(base: Path, parts: list[str]) -> Path | None:
     current = base
     for part in parts:
         if part == "..":
             current = current.parent
             continue
-        found = _case_insensitive_child(current, part)
+        found = case_insensitive_child(current, part)
         if found is None:
             return None
         current = found
@@ -64,7 +50,7 @@ def resolve_texture(
             return absolute
     name = parts[-1]
     for folder in ([Path(base_dir)] if base_dir is not None else []) + [Path(d) for d in extra_dirs]:
-        found = _case_insensitive_child(folder, name)
+        found = case_insensitive_child(folder, name)
         if found is not None and found.is_file():
             return found
     return None
