@@ -24,6 +24,7 @@ CI_SEED = 20261215
 CI_CASES = 120
 
 
+@pytest.mark.slow
 def test_fixed_campaign_finds_nothing() -> None:
     results = campaign(CI_SEED, CI_CASES)
     assert set(results) == set(FORMATS)

@@ -329,6 +329,7 @@ def test_draco_counts_must_match_their_accessors(tmp_path) -> None:  # type: ign
     assert prim["extensions"]["KHR_draco_mesh_compression"]["attributes"]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("options", [{"quantize": True}, {"compress": "draco"},
                                      {"quantize": True, "compress": "meshopt"}],
                          ids=["quantize", "draco", "quantize-meshopt"])

@@ -532,6 +532,7 @@ def test_every_truncation_of_a_fork_file_is_clean() -> None:
         outcome(data[:cut])  # a deliberate error (or a readable file), never a crash
 
 
+@pytest.mark.slow
 @settings(max_examples=200, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(st.lists(st.tuples(st.integers(5092, 15749), st.integers(0, 255)), min_size=1,
                 max_size=8))
