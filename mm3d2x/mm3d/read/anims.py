@@ -19,18 +19,24 @@ _FPS_FRAMES = struct.Struct("<fI")
 _POINT_POSE_BUDGET = 256 * 1024 * 1024
 
 
+def read_animation_head(ctx: ReadContext, span: Span) -> tuple[int, str, float, int]:
+    """Flags, name, fps and frame count that open an animation record; a frame count
+    the record's remaining bytes cannot hold (4 bytes a frame at least) is a truncation."""
+    flags = span.u16("animation flags")
+    name = span.asciiz("animation name")
+    fps, frame_count = span.unpack(_FPS_FRAMES, "fps and frame count")
+    if frame_count > span.remaining // 4:
+        raise ctx.truncated(f"animation {name!r} claims {frame_count} frames, more "
+                            f"than its {span.remaining} remaining bytes can hold", span.pos - 4)
+    return flags, name, fps, frame_count
+
+
 def read_skeletal(ctx: ReadContext, entry: Entry, joint_count: int) -> list[SkeletalClip]:
     """Skeletal clips: keys per joint, sorted by frame; the last of repeated keys wins."""
     clips = []
     for el in Elements(ctx, entry):
         span = el.span
-        flags = span.u16("animation flags")
-        name = span.asciiz("animation name")
-        fps, frame_count = span.unpack(_FPS_FRAMES, "fps and frame count")
-        count_at = span.pos - 4
-        if frame_count > span.remaining // 4:
-            raise ctx.truncated(f"animation {name!r} claims {frame_count} frames, more "
-                                f"than its {span.remaining} remaining bytes can hold", count_at)
+        flags, name, fps, frame_count = read_animation_head(ctx, span)
         frame_keys, chunks = _keyframe_blocks(ctx, span, frame_count)
         el.done()
         clip = SkeletalClip(name=name, fps=float(fps), frame_count=frame_count,

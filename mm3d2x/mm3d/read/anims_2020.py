@@ -26,6 +26,7 @@ from ...scene import (
     SkeletalClip,
 )
 from .. import layout as L
+from .anims import read_animation_head
 from .records import Element, Elements
 from .stream import ReadContext, Span
 from .table import Entry
@@ -321,13 +322,7 @@ def read_animations_2021(ctx: ReadContext, entry: Entry, base: np.ndarray, joint
     vertex_count = int(base.shape[0])
     for el in Elements(ctx, entry):
         span = el.span
-        flags = span.u16("animation flags")
-        name = span.asciiz("animation name")
-        fps, frame_count = span.unpack(_FPS_FRAMES, "fps and frame count")
-        count_at = span.pos - 4
-        if frame_count > span.remaining // 4:
-            raise ctx.truncated(f"animation {name!r} claims {frame_count} frames, more "
-                                f"than its {span.remaining} remaining bytes hold", count_at)
+        flags, name, fps, frame_count = read_animation_head(ctx, span)
         times, length = _timing(ctx, span, frame_count, name)
         mask = span.u32("animation content mask")
         kind = flags & L.ANIM_TYPE_MASK
