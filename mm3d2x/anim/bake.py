@@ -36,9 +36,9 @@ from .pose import (
     skeletal_world_matrices,
 )
 from .rotations import compose_matrix, quat_slerp, rigid_inverse, sign_continuous
-from .skeleton import compose_hierarchy, joint_parents, rest_scales, rest_world_matrices
+from .skeleton import compose_hierarchy, joint_parents, rest_world_matrices
 from .skinning import pose_points, rest_point_matrices
-from .subframe import chain_levers, interval_bounds, joint_radii, rotation_gaps, sample_gaps
+from .subframe import JUMP_INTERVAL_FRAMES, joint_boxes, refine_between_samples
 
 #: Jump samples sit this fraction of a frame before a non-looping track's first key.
 JUMP_FRACTION = 1e-3
@@ -47,12 +47,8 @@ _MAX_REFINE_PASSES = 100_000
 #: Between frames, how far (× rest bbox diagonal, bounded via the bbox corners) a
 #: player's interpolation may stray from the program's motion before samples are added.
 SUBFRAME_TOLERANCE = 1e-3
-#: Sub-frame refinement: at most this many rounds of splitting a frame interval.
-_MAX_SUBFRAME_PASSES = 16
-#: Per-sample rotation steps (radians) too small to need sub-frame samples.
-_SMALL_TURN = 0.01
 #: Sample intervals shorter than this many frames are first-key jumps.
-_JUMP_INTERVAL_FRAMES = 0.01
+_JUMP_INTERVAL_FRAMES = JUMP_INTERVAL_FRAMES
 
 
 @dataclass
@@ -174,10 +170,11 @@ def bake_skeletal(
                                  fps, tolerance)
         candidates = candidates[keep]
         pose = LocalPose(pose.translations[keep], pose.rotations[keep])
-    elif count > 0 and scene.joints and subframe_tolerance is not None:
-        candidates, pose = _refine_between_samples(scene, clip, candidates, pose, fps,
-                                                   subframe_tolerance, legacy_loop, segments)
     world = local_to_world(scene, pose)
+    if not sparse and count > 0 and scene.joints and subframe_tolerance is not None:
+        candidates, pose, world = refine_between_samples(
+            scene, clip, candidates, pose, world, segments, fps, subframe_tolerance,
+            legacy_loop)
     joints = animated_joints(scene)
     return SkeletalBake(
         **header,
@@ -291,7 +288,7 @@ class _PoseError:
         self.parents = joint_parents(scene)
         rest = rest_world_matrices(scene)
         self.inv_bind = rigid_inverse(rest)
-        self.corners = _joint_boxes(scene, rest[:, :3, 3])  # (J, 4, 8)
+        self.corners = joint_boxes(scene, rest[:, :3, 3])  # (J, 4, 8)
 
     def skinning(self, pose: LocalPose) -> np.ndarray:
         local = compose_matrix(pose.translations, pose.rotations)
@@ -301,96 +298,6 @@ class _PoseError:
         """(n,) errors of (n, J, 4, 4) skinning matrices against exact ones."""
         moved = (played - exact)[..., :3, :] @ self.corners  # (n, J, 3, 8)
         return np.sqrt(np.einsum("njac,njac->njc", moved, moved)).max(axis=(1, 2))
-
-
-def _joint_boxes(scene: Scene, joint_positions: np.ndarray) -> np.ndarray:
-    """(J, 4, 8) homogeneous corners of the box around each joint's rest position and
-    the rest positions of the vertices and points it influences."""
-    count = joint_positions.shape[0]
-    lo, hi = joint_positions.copy(), joint_positions.copy()
-    for influences, where in ((scene.vertex_influences, np.asarray(scene.positions)),
-                              (scene.point_influences, rest_point_matrices(scene)[:, :3, 3])):
-        joints = np.asarray(influences.joints, dtype=np.int64)
-        if joints.shape[0] != where.shape[0] or joints.size == 0:
-            continue
-        valid = (joints >= 0) & (joints < count)
-        rows = np.nonzero(valid)[0]
-        np.minimum.at(lo, joints[valid], where[rows])
-        np.maximum.at(hi, joints[valid], where[rows])
-    sel = (np.arange(8)[:, None] >> np.arange(3)[None, :]) & 1  # (8, 3)
-    corners = np.where(sel[None] == 1, hi[:, None, :], lo[:, None, :])  # (J, 8, 3)
-    return np.concatenate([corners, np.ones((count, 8, 1))], axis=2).transpose(0, 2, 1)
-
-
-def _refine_between_samples(
-    scene: Scene,
-    clip: SkeletalClip,
-    times: np.ndarray,
-    pose: LocalPose,
-    fps: float,
-    tolerance: float,
-    legacy_loop: bool,
-    segments: dict[str, tuple[PackedTracks, TrackSegments]] | None = None,
-) -> tuple[np.ndarray, LocalPose]:
-    """Add samples inside frame intervals where players' slerp between per-frame samples
-    strays from the program's NLERP between keys (fast turns over keys several frames
-    apart). Intervals the analytic bound (mm3d2x.anim.subframe) keeps within the
-    tolerance are done; the others are checked at a quarter, half and three quarters;
-    the worst failing point of an interval becomes a sample, and the halves are
-    checked again (until none fails: the four rounds there used to be could leave
-    fast turns outside the tolerance)."""
-    fractions = np.array([0.25, 0.5, 0.75])
-    # Intervals shorter than this are the first-key jumps: steps, not motion.
-    min_span = _JUMP_INTERVAL_FRAMES / fps
-    # Translations are linear in both; only rotation steps can bend differently. A step
-    # below _SMALL_TURN radians on every joint strays by far less than any tolerance
-    # (the gap between the two curves shrinks with the square of the step).
-    cos_half = np.abs(np.sum(pose.rotations[1:] * pose.rotations[:-1], axis=-1)).min(axis=1)
-    check = cos_half < math.cos(_SMALL_TURN / 2)
-    if not check.any():
-        return times, pose
-    limit = tolerance * rest_bbox_diagonal(scene)
-    parents = joint_parents(scene)
-    # Sample translations bound every lever: they move linearly between samples.
-    reach = np.sqrt(np.einsum("njc,njc->nj", pose.translations, pose.translations)).max(axis=0)
-    levers = chain_levers(parents, joint_radii(scene, rest_world_matrices(scene)[:, :3, 3]),
-                          reach)
-    err: _PoseError | None = None
-    # The bound's levers are rigid distances: scaled joints are measured instead.
-    rigid = pose.scales is None and rest_scales(scene) is None
-    first = True
-    for _ in range(_MAX_SUBFRAME_PASSES):
-        span = np.diff(times)
-        rows = np.flatnonzero(check & (span > min_span))
-        if rows.size and rigid:  # what the analytic bound settles needs no measuring
-            if first and segments:  # the samples' own key segments, already found
-                gaps = sample_gaps(scene, segments, pose, rows)
-            else:
-                gaps = rotation_gaps(scene, clip, times, pose, fps, legacy_loop, rows)
-            rows = rows[interval_bounds(gaps, levers) > limit]
-        first = False
-        if rows.size == 0:
-            break
-        err = err or _PoseError(scene, tolerance)
-        at = (times[rows, None] + span[rows, None] * fractions).ravel()
-        exact = err.skinning(skeletal_local_pose(scene, clip, at, legacy_loop=legacy_loop))
-        played = err.skinning(interpolate_samples(times, pose, at))
-        error = err.between(exact, played).reshape(rows.size, fractions.size)
-        bad = error.max(axis=1) > err.limit
-        if not bad.any():
-            break
-        new_times = at.reshape(rows.size, fractions.size)[bad, error[bad].argmax(axis=1)]
-        new_pose = skeletal_local_pose(scene, clip, new_times, legacy_loop=legacy_loop)
-        order = np.argsort(np.concatenate([times, new_times]), kind="stable")
-        is_new = order >= times.shape[0]
-        times = np.concatenate([times, new_times])[order]
-        pose = LocalPose(
-            np.concatenate([pose.translations, new_pose.translations])[order],
-            np.concatenate([pose.rotations, new_pose.rotations])[order],
-        )
-        # Only the two halves of each split interval need another look.
-        check = is_new[1:] | is_new[:-1]
-    return times, pose
 
 
 def _sparse_selection(

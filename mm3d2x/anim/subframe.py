@@ -19,6 +19,8 @@ add nothing.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from ..scene import Scene, SkeletalClip
@@ -28,12 +30,22 @@ from .pose import (
     PackedTracks,
     TrackSegments,
     clip_frames_at,
+    local_to_world,
     pack_tracks,
     rest_local_trs,
+    skeletal_local_pose,
     track_segments,
 )
-from .rotations import quat_multiply, quat_nlerp
-from .skeleton import depth_levels
+from .rotations import (
+    compose_matrix,
+    euler_to_matrix,
+    quat_multiply,
+    quat_nlerp,
+    quat_slerp,
+    rigid_inverse,
+    rigid_matrix,
+)
+from .skeleton import depth_levels, joint_parents
 from .skinning import rest_point_matrices
 
 #: Key parameters may overshoot a segment by float rounding this much.
@@ -57,14 +69,15 @@ def joint_radii(scene: Scene, joint_positions: np.ndarray) -> np.ndarray:
     return radii
 
 
-def chain_levers(parents: np.ndarray, radii: np.ndarray, reach: np.ndarray) -> np.ndarray:
+def chain_levers(parents: np.ndarray, radii: np.ndarray, reach: np.ndarray,
+                 levels: list[np.ndarray] | None = None) -> np.ndarray:
     """(J, J) lever[a, j]: how far a point skinned to joint j can lie from joint a
     (j's ``radii`` plus the ``reach`` — largest local offset length — of every joint on
     the chain below a down to j); 0 where a is not j or one of its ancestors."""
     count = parents.shape[0]
     path = np.zeros((count, count))
     on_chain = np.eye(count, dtype=bool)
-    for level in depth_levels(parents)[1:]:
+    for level in (depth_levels(parents) if levels is None else levels)[1:]:
         up = parents[level]
         path[:, level] = path[:, up] + reach[level][None, :]
         on_chain[:, level] |= on_chain[:, up]
@@ -211,12 +224,471 @@ def _held_at_ends(values: np.ndarray, joints: np.ndarray) -> np.ndarray:
     return np.asarray(np.all(a == b, axis=-1))
 
 
+def joint_bounds(gaps: np.ndarray, levers: np.ndarray) -> np.ndarray:
+    """(k, J) bound on how far a vertex or point skinned to each joint strays inside
+    each interval: Σ_a gap_a · lever[a, j] (inf for a whole interval the bound does
+    not apply to)."""
+    finite = np.isfinite(gaps).all(axis=1)
+    if finite.all():
+        return np.asarray(gaps @ levers)
+    out = np.full(gaps.shape, np.inf)
+    out[finite] = gaps[finite] @ levers
+    return out
+
+
 def interval_bounds(gaps: np.ndarray, levers: np.ndarray) -> np.ndarray:
     """(k,) bound on how far any skinned vertex or point strays inside each
     interval: max over joints j of Σ_a gap_a · lever[a, j]."""
     if gaps.shape[1] == 0:
         return np.zeros(gaps.shape[0])
-    finite = np.isfinite(gaps).all(axis=1)
-    out = np.full(gaps.shape[0], np.inf)
-    out[finite] = (gaps[finite] @ levers).max(axis=1)
-    return out
+    return np.asarray(joint_bounds(gaps, levers).max(axis=1))
+
+
+#: Sub-frame refinement: at most this many rounds of splitting a frame interval.
+MAX_SUBFRAME_PASSES = 16
+#: Per-sample rotation steps (radians) too small to need sub-frame samples.
+SMALL_TURN = 0.01
+#: Sample intervals shorter than this many frames are first-key jumps.
+JUMP_INTERVAL_FRAMES = 0.01
+#: Where an interval is measured (fractions of it); the worst failing one becomes a sample.
+_PROBES = np.array([0.25, 0.5, 0.75])
+
+Segments = dict[str, tuple[PackedTracks, TrackSegments]]
+
+
+def joint_boxes(scene: Scene, joint_positions: np.ndarray) -> np.ndarray:
+    """(J, 4, 8) homogeneous corners of the box around each joint's rest position and
+    the rest positions of the vertices and points it influences."""
+    count = joint_positions.shape[0]
+    lo, hi = joint_positions.copy(), joint_positions.copy()
+    for influences, where in ((scene.vertex_influences, np.asarray(scene.positions)),
+                              (scene.point_influences, rest_point_matrices(scene)[:, :3, 3])):
+        joints = np.asarray(influences.joints, dtype=np.int64)
+        if joints.shape[0] != where.shape[0] or joints.size == 0:
+            continue
+        valid = (joints >= 0) & (joints < count)
+        rows = np.nonzero(valid)[0]
+        np.minimum.at(lo, joints[valid], where[rows])
+        np.maximum.at(hi, joints[valid], where[rows])
+    sel = (np.arange(8)[:, None] >> np.arange(3)[None, :]) & 1  # (8, 3)
+    corners = np.where(sel[None] == 1, hi[:, None, :], lo[:, None, :])  # (J, 8, 3)
+    return np.concatenate([corners, np.ones((count, 8, 1))], axis=2).transpose(0, 2, 1)
+
+
+def _compose(parents: np.ndarray, levels: list[np.ndarray], local: np.ndarray) -> np.ndarray:
+    """Joint-major (J, ..., 4, 4) model-space transforms from local ones, level by
+    level (a one-joint level, as along a chain, is composed in place)."""
+    world = local.copy()
+    for level in levels[1:]:
+        if level.shape[0] == 1:
+            j = int(level[0])
+            np.matmul(world[int(parents[j])], local[j], out=world[j])
+        else:
+            world[level] = world[parents[level]] @ local[level]
+    return world
+
+
+def _rest_local(scene: Scene) -> tuple[np.ndarray, bool]:
+    """(J, 4, 4) rest local transforms (as :func:`~mm3d2x.anim.skeleton.rest_local_matrices`)
+    and whether some joint has a rest scale other than 1."""
+    joints = scene.joints
+    rot = np.array([j.rotation for j in joints], dtype=np.float64).reshape(-1, 3)
+    trans = np.array([j.translation for j in joints], dtype=np.float64).reshape(-1, 3)
+    local = rigid_matrix(euler_to_matrix(rot), trans)
+    scales = np.array([getattr(j, "scale", (1.0, 1.0, 1.0)) for j in joints],
+                      dtype=np.float64).reshape(-1, 3)
+    scaled = not bool((scales == 1.0).all())
+    if scaled:
+        local[:, :3, :3] = local[:, :3, :3] * scales[:, None, :]
+    return local, scaled
+
+
+def _compose_rest(parents: np.ndarray, local: np.ndarray
+                  ) -> tuple[np.ndarray, list[tuple[np.ndarray, np.ndarray]]] | None:
+    """(J, 4, 4) model-space transforms by pointer doubling — each round multiplies in
+    the product held by the joint's current ancestor pointer and jumps it twice as far
+    up (log₂ depth rounds rather than one per depth level) — and each round's (joints,
+    ancestors) pairs, to sum along the chains the same way; None on a parent cycle."""
+    world = local.copy()
+    up = parents.copy()
+    rounds = []
+    for _ in range(max(parents.shape[0], 1).bit_length() + 1):
+        below = np.flatnonzero(up >= 0)
+        if below.size == 0:
+            return world, rounds
+        above = up[below]
+        world[below] = world[above] @ world[below]
+        up[below] = up[above]
+        rounds.append((below, above))
+    return None
+
+
+def _valid_parents(scene: Scene) -> np.ndarray | None:
+    """The stored parents when every one is -1 or another joint's index (a cycle shows
+    when composing), else None (:func:`~mm3d2x.anim.skeleton.joint_parents` repairs)."""
+    count = len(scene.joints)
+    parents = np.fromiter((j.parent for j in scene.joints), dtype=np.int64, count=count)
+    if parents.size and (parents.min() < -1 or parents.max() >= count
+                         or np.any(parents == np.arange(count))):
+        return None
+    return parents
+
+
+def _ancestors(parents: np.ndarray) -> np.ndarray:
+    """(J, J) 1.0 where joint a (row) is joint j (column) or one of its ancestors, by
+    squaring the parent relation until it is closed."""
+    count = parents.shape[0]
+    rel = np.eye(count)
+    child = np.flatnonzero(parents >= 0)
+    rel[parents[child], child] = 1.0
+    while True:
+        closed = ((rel @ rel) > 0.0).astype(np.float64)
+        if np.array_equal(closed, rel):
+            return rel
+        rel = closed
+
+
+def _box_diagonal(parts: list[np.ndarray]) -> float:
+    """Diagonal of the box around (n, 3) point sets (0 when there are none)."""
+    lo, hi = [], []
+    for part in parts:
+        if part.shape[0]:
+            columns = np.ascontiguousarray(part.T)  # reductions along rows are slow
+            lo.append(columns.min(axis=1))
+            hi.append(columns.max(axis=1))
+    if not lo:
+        return 0.0
+    d = np.max(hi, axis=0) - np.min(lo, axis=0)
+    return math.sqrt(float(d @ d))
+
+
+class _Rig:
+    """What the check needs of the rest skeleton, computed once per bake: parents,
+    rest (= bind) transforms, the error limit (tolerance × the rest diagonal of
+    :func:`~mm3d2x.anim.bake.rest_bbox_diagonal`) and the reach (largest local offset
+    over the samples) summed from the root down to each joint; the chain levers,
+    depth levels and bind-frame boxes when first needed."""
+
+    def __init__(self, scene: Scene, tolerance: float, translations: np.ndarray) -> None:
+        self._scene = scene
+        local, self.scaled = _rest_local(scene)
+        stored = _valid_parents(scene)
+        composed = None if stored is None else _compose_rest(stored, local)
+        if composed is None or stored is None:
+            stored = joint_parents(scene)
+            composed = _compose_rest(stored, local)
+            assert composed is not None  # repaired parents have no cycle
+        self.parents = stored
+        self.rest, self._rounds = composed
+        self.joint_positions = np.ascontiguousarray(self.rest[:, :3, 3])
+        self._points = rest_point_matrices(scene)[:, :3, 3]
+        diagonal = _box_diagonal([np.asarray(scene.positions, dtype=np.float64).reshape(-1, 3),
+                                  self.joint_positions, self._points])
+        # a hair inside: the rest joints here are composed in another order
+        self.limit = tolerance * (diagonal if diagonal > 0.0 else 1.0) * (1.0 - 1e-12)
+        # Sample translations bound every lever: they move linearly between samples.
+        self.reach = np.sqrt(np.einsum("njc,njc->nj", translations, translations)).max(axis=0)
+        self.reach_sum = self.down_chain(self.reach)
+        self._levers: np.ndarray | None = None
+        self._levels: list[np.ndarray] | None = None
+        self._corners: np.ndarray | None = None
+        self._distances: list[tuple[np.ndarray, np.ndarray]] | None = None
+
+    def down_chain(self, values: np.ndarray) -> np.ndarray:
+        """(J, ...) sums of ``values`` over each joint and its ancestors."""
+        out = np.array(values, dtype=np.float64, copy=True)
+        for below, above in self._rounds:
+            out[below] += out[above]
+        return out
+
+    def moved_bound(self, joint_gap: np.ndarray) -> float:
+        """Bound on how far any skinned vertex or point strays when each joint's local
+        rotation is off by at most ``joint_gap`` (radians): for a point p skinned to
+        joint j, Σ_a gap_a · (|p − j| + the chain's reach from a down to j) over j and
+        its ancestors a, largest over every influence of every vertex and point."""
+        sums = self.down_chain(np.stack([joint_gap, joint_gap * self.reach_sum], axis=1))
+        turned = sums[:, 0]  # Σ of the gaps from the root down to j
+        chain = self.reach_sum * turned - sums[:, 1]
+        worst = float(chain.max(initial=0.0))
+        for joint, distance in self._influence_distances():
+            worst = max(worst, float((distance * turned[joint] + chain[joint]).max(initial=0.0)))
+        return worst * (1.0 + 1e-9)
+
+    def _influence_distances(self) -> list[tuple[np.ndarray, np.ndarray]]:
+        """(joint, distance from its rest position) of every influence of a vertex or
+        point on a joint."""
+        if self._distances is not None:
+            return self._distances
+        scene, count = self._scene, self.parents.shape[0]
+        self._distances = []
+        for influences, where in ((scene.vertex_influences, scene.positions),
+                                  (scene.point_influences, self._points)):
+            joints = np.asarray(influences.joints, dtype=np.int64)
+            where = np.asarray(where, dtype=np.float64)
+            if joints.shape[0] != where.shape[0] or joints.size == 0:
+                continue
+            row, slot = np.nonzero((joints >= 0) & (joints < count))
+            joint = joints[row, slot]
+            offset = where[row] - self.joint_positions[joint]
+            self._distances.append((joint, np.sqrt(np.einsum("ic,ic->i", offset, offset))))
+        return self._distances
+
+    @property
+    def levers(self) -> np.ndarray:
+        """(J, J) :func:`chain_levers` of the rig."""
+        if self._levers is None:
+            radii = joint_radii(self._scene, self.joint_positions)
+            path = self.reach_sum[None, :] - self.reach_sum[:, None]
+            self._levers = np.where(_ancestors(self.parents) > 0.0, path + radii[None, :], 0.0)
+        return self._levers
+
+    @property
+    def levels(self) -> list[np.ndarray]:
+        if self._levels is None:
+            self._levels = depth_levels(self.parents)
+        return self._levels
+
+    @property
+    def corners(self) -> np.ndarray:
+        """(J, 4, 8) each joint's box corners in its bind frame (built when measuring)."""
+        if self._corners is None:
+            inv_bind = rigid_inverse(self.rest)
+            self._corners = inv_bind @ joint_boxes(self._scene, self.rest[:, :3, 3])
+        return self._corners
+
+
+def refine_between_samples(
+    scene: Scene, clip: SkeletalClip, times: np.ndarray, pose: LocalPose, world: np.ndarray,
+    segments: Segments, fps: float, tolerance: float, legacy_loop: bool,
+) -> tuple[np.ndarray, LocalPose, np.ndarray]:
+    """Add samples inside frame intervals where players' slerp between per-frame
+    samples strays from the program's NLERP between keys by more than ``tolerance`` ×
+    the rest diagonal (fast turns over keys several frames apart). ``segments``: where
+    the samples ``times`` (with their ``pose`` and model-space ``world``) sit between
+    keys (:func:`~mm3d2x.anim.pose.skeletal_local_pose`).
+
+    Intervals the analytic bound keeps within the tolerance are done; the others are
+    measured at a quarter, half and three quarters — the skinning matrices of the
+    joints the bound does not settle, at the corners of the box around what each
+    moves; the worst failing point of an interval becomes a sample (its pose and
+    world from the measurement), and the halves are checked again, until none fails.
+    Returns the times, local pose and world transforms with the new samples."""
+    min_span = JUMP_INTERVAL_FRAMES / fps  # shorter intervals are the first-key jumps
+    # Translations are linear in both; only rotation steps can bend differently. A step
+    # below SMALL_TURN radians on every joint strays by far less than any tolerance
+    # (the gap between the two curves shrinks with the square of the step).
+    dots = np.abs(np.einsum("njc,njc->nj", pose.rotations[1:], pose.rotations[:-1]))
+    check = dots.min(axis=1) < math.cos(SMALL_TURN / 2)
+    if not check.any():
+        return times, pose, world
+    rig = _Rig(scene, tolerance, pose.translations)
+    # The bound's levers are rigid distances: scaled joints are measured instead.
+    rigid = pose.scales is None and not rig.scaled and "rotation" in segments
+    if rigid and settled_by_key_segments(segments, rig, int(clip.frame_count),
+                                         effective_loop(scene, clip, legacy_loop=legacy_loop),
+                                         times.shape[0] == int(clip.frame_count) + 1):
+        return times, pose, world
+    added_times: list[np.ndarray] = []
+    added_world: list[np.ndarray] = []
+    base_times = times
+    for _ in range(MAX_SUBFRAME_PASSES):
+        rows = np.flatnonzero(check & (np.diff(times) > min_span))
+        if rows.size == 0:
+            break
+        if rigid:  # what the analytic bound settles needs no measuring
+            bound = joint_bounds(sample_gaps(scene, segments, pose, rows), rig.levers)
+            keep = bound.max(axis=1) > rig.limit
+            rows, bound = rows[keep], bound[keep]
+            if rows.size == 0:
+                break
+            analytic = np.isfinite(bound).all(axis=1)
+        else:
+            bound = np.full((rows.size, len(scene.joints)), np.inf)
+            analytic = np.zeros(rows.size, dtype=bool)
+        probe = _measure(scene, clip, rig, times, pose, segments, rows, analytic, bound,
+                         legacy_loop)
+        bad = probe.error.max(axis=1) > rig.limit
+        if not bad.any():
+            break
+        pick = np.flatnonzero(bad) * _PROBES.size + probe.error[bad].argmax(axis=1)
+        new_times = probe.times[pick]
+        new_pose = LocalPose(probe.translations[pick], probe.rotations[pick],
+                             None if probe.scales is None else probe.scales[pick])
+        added_times.append(new_times)
+        added_world.append(probe.world[:, pick].swapaxes(0, 1) if rigid else
+                           local_to_world(scene, new_pose))
+        new_segments = {kind: (tracks, TrackSegments(*(f[pick] for f in (
+            seg.cur, seg.nxt, seg.s, seg.span, seg.valid))))
+            for kind, (tracks, seg) in probe.segments.items()}
+        order = np.argsort(np.concatenate([times, new_times]), kind="stable")
+        is_new = order >= times.shape[0]
+        times = np.concatenate([times, new_times])[order]
+        pose = _merged_pose(pose, new_pose, order)
+        segments = {kind: (tracks, TrackSegments(*(np.concatenate([a, b])[order] for a, b in zip(
+            (seg.cur, seg.nxt, seg.s, seg.span, seg.valid),
+            (new.cur, new.nxt, new.s, new.span, new.valid), strict=True))))
+            for kind, (tracks, seg) in segments.items()
+            for new in (new_segments[kind][1],)}
+        # Only the two halves of each split interval need another look.
+        check = is_new[1:] | is_new[:-1]
+    if not added_times:
+        return times, pose, world
+    order = np.argsort(np.concatenate([base_times, *added_times]), kind="stable")
+    return times, pose, np.concatenate([world, *added_world])[order]
+
+
+def settled_by_key_segments(segments: Segments, rig: _Rig, frame_count: int, loop: bool,
+                            frames_only: bool) -> bool:
+    """Whether the bound settles every frame interval at once, from the keys alone.
+
+    With every key on a whole frame in [0, N), strictly after the one before, each
+    interval between frame samples lies in one key segment of every track (or the
+    track holds), so its rotation gap is at most that of one frame's window anywhere
+    in the segment: Ω the segment's arc and S its frames, the chord of θ over a window
+    of width 1/S strays at most (1/S)²/8 · max|θ''| = (1/S)² sin Ω (1 − cos Ω) /
+    (1 + cos Ω)² (|θ''| = 2 sin Ω (1 − cos Ω) |1 − 2s| / |v|⁴, |v|² ≥ (1 + cos Ω)/2),
+    and where the window is the whole segment (S = 1, ``frames_only``: no jump samples
+    split it) exactly :func:`_pace_gap` over [0, 1]."""
+    tracks = segments["rotation"][0]
+    if tracks.quats is None or tracks.joints.size == 0:
+        return True
+    kinds = [t for t, _ in segments.values()]
+    frames = np.concatenate([t.frames for t in kinds]) if len(kinds) > 1 else tracks.frames
+    steps = np.diff(frames)
+    offset = 0
+    for t in kinds:  # a track's first key follows no key
+        steps[offset + t.starts[int(offset == 0):] - 1] = 1.0
+        offset += t.frames.shape[0]
+    if not (frames.min() >= 0.0 and frames.max() < frame_count and steps.min() > 0.0
+            and np.array_equal(frames, np.floor(frames))):
+        return False
+    # Each key's segment runs to the next key of its track; a track's last key closes
+    # the loop back to its first, or holds.
+    last = tracks.starts + tracks.counts - 1
+    quats, frames = tracks.quats, tracks.frames
+    span = np.empty_like(frames)
+    span[:-1] = frames[1:] - frames[:-1]
+    dot = np.empty_like(frames)
+    dot[:-1] = np.einsum("kc,kc->k", quats[:-1], quats[1:])
+    if loop:
+        span[last] = frames[tracks.starts] + frame_count - frames[last]
+        dot[last] = np.einsum("kc,kc->k", quats[last], quats[tracks.starts])
+    else:
+        span[last] = 0.0
+        dot[last] = 1.0
+    cos = np.where(dot < -1e-5, -dot, dot).clip(-1.0, 1.0)
+    sin = np.sqrt(1.0 - cos * cos)
+    moving = span > 0.0
+    width = 1.0 / np.where(moving, span, 1.0)
+    gap = np.where(moving, 2.0 * width * width * sin * (1.0 - cos) / ((1.0 + cos) ** 2), 0.0)
+    joint_gap = np.zeros(rig.parents.shape[0])
+    for attempt in range(2):
+        joint_gap[tracks.joints] = np.maximum.reduceat(gap, tracks.starts)
+        if rig.moved_bound(joint_gap) <= rig.limit:
+            return True
+        whole = moving & (span == 1.0)
+        if attempt or not frames_only or not whole.any():
+            return False
+        exact = 2.0 * _pace_gap(cos, sin, np.zeros_like(cos), np.ones_like(cos))
+        gap = np.where(whole, exact, gap)
+    return False
+
+
+def _merged_pose(pose: LocalPose, new: LocalPose, order: np.ndarray) -> LocalPose:
+    scales = None
+    if pose.scales is not None and new.scales is not None:
+        scales = np.concatenate([pose.scales, new.scales])[order]
+    return LocalPose(np.concatenate([pose.translations, new.translations])[order],
+                     np.concatenate([pose.rotations, new.rotations])[order], scales)
+
+
+class _Probes:
+    """Measured points inside intervals (``_PROBES`` of each, interval-major): times,
+    the program's local pose, model-space transforms (joint-major, rigid rigs only),
+    where they sit between keys, and (k, 3) errors."""
+
+    def __init__(self, times: np.ndarray, translations: np.ndarray, rotations: np.ndarray,
+                 scales: np.ndarray | None, world: np.ndarray, segments: Segments,
+                 error: np.ndarray) -> None:
+        self.times, self.translations, self.rotations = times, translations, rotations
+        self.scales, self.world, self.segments, self.error = scales, world, segments, error
+
+
+def _measure(
+    scene: Scene, clip: SkeletalClip, rig: _Rig, times: np.ndarray, pose: LocalPose,
+    segments: Segments, rows: np.ndarray, analytic: np.ndarray, bound: np.ndarray,
+    legacy_loop: bool,
+) -> _Probes:
+    """The error at ``_PROBES`` of each interval ``rows``: how far the box corners of
+    each joint move between the program's skinning matrix and the one slerp/lerp of the
+    samples gives. ``analytic`` intervals lie in one key segment of every track (or it
+    holds), so the program's pose there is NLERP of the segment's keys; the others are
+    evaluated from the keys. Only joints whose ``bound`` exceeds the limit somewhere
+    can fail, so only they are measured."""
+    count = rows.size
+    frac = np.broadcast_to(_PROBES, (count, _PROBES.size))
+    start, end = rows[:, None], rows[:, None] + 1
+    at = (times[start] + (times[end] - times[start]) * frac).ravel()
+    # Players: lerp translations, slerp rotations between the two samples.
+    f = frac.reshape(-1, 1, 1)
+    t0, t1 = pose.translations[rows], pose.translations[rows + 1]
+    played_t = (np.repeat(t0, _PROBES.size, axis=0)
+                + f * np.repeat(t1 - t0, _PROBES.size, axis=0))
+    played_r = quat_slerp(np.repeat(pose.rotations[rows], _PROBES.size, axis=0),
+                          np.repeat(pose.rotations[rows + 1], _PROBES.size, axis=0),
+                          np.broadcast_to(frac.reshape(-1, 1), played_t.shape[:2]))
+    exact_t, exact_r = played_t.copy(), played_r.copy()
+    scales = None if pose.scales is None else np.repeat(pose.scales[rows], _PROBES.size, axis=0)
+    probe_segments: Segments = {}
+    one = np.repeat(analytic, _PROBES.size)
+    if one.any():
+        # Inside one segment translations are linear in both: only rotations differ.
+        tracks, seg = segments["rotation"]
+        sub = rows[analytic]
+        _, _, s0, s1 = _one_segment(seg, sub)
+        s = (np.repeat(s0, _PROBES.size, axis=0) + frac[analytic].reshape(-1, 1)
+             * np.repeat(s1 - s0, _PROBES.size, axis=0))
+        cur = np.repeat(seg.cur[sub], _PROBES.size, axis=0)
+        nxt = np.repeat(seg.nxt[sub], _PROBES.size, axis=0)
+        moving = np.repeat(seg.valid[sub] & (seg.span[sub] > 0.0), _PROBES.size, axis=0)
+        q_rest = rest_local_trs(scene)[1][tracks.joints]
+        turned = quat_multiply(q_rest[None], quat_nlerp(tracks.quats[cur], tracks.quats[nxt], s))
+        start_r = np.repeat(pose.rotations[sub][:, tracks.joints], _PROBES.size, axis=0)
+        exact_r[np.ix_(np.flatnonzero(one), tracks.joints)] = np.where(
+            moving[..., None], turned, start_r)
+        for kind, (k_tracks, k_seg) in segments.items():
+            fields = [np.repeat(x[sub], _PROBES.size, axis=0) for x in (
+                k_seg.cur, k_seg.nxt, k_seg.s, k_seg.span, k_seg.valid)]
+            if kind == "rotation":
+                fields[2] = s
+            else:  # only the segment is needed later (translations move linearly in it)
+                _, _, ts0, ts1 = _one_segment(k_seg, sub)
+                fields[2] = (np.repeat(ts0, _PROBES.size, axis=0) + frac[analytic].reshape(-1, 1)
+                             * np.repeat(ts1 - ts0, _PROBES.size, axis=0))
+            probe_segments[kind] = (k_tracks, TrackSegments(*fields))
+    if not one.all():
+        other: Segments = {}
+        exact = skeletal_local_pose(scene, clip, at[~one], legacy_loop=legacy_loop,
+                                    segments=other)
+        exact_t[~one], exact_r[~one] = exact.translations, exact.rotations
+        if scales is not None and exact.scales is not None:
+            scales[~one] = exact.scales
+        for kind, (k_tracks, k_seg) in other.items():
+            if kind not in probe_segments:
+                probe_segments[kind] = (k_tracks, TrackSegments(
+                    *(np.zeros((at.size,) + x.shape[1:], x.dtype) for x in (
+                        k_seg.cur, k_seg.nxt, k_seg.s, k_seg.span, k_seg.valid))))
+            target = probe_segments[kind][1]
+            for name in ("cur", "nxt", "s", "span", "valid"):
+                getattr(target, name)[~one] = getattr(k_seg, name)
+    # Exact and played composed together, joint-major: (J, 2·probes, 4, 4).
+    local = compose_matrix(np.concatenate([exact_t, played_t]),
+                           np.concatenate([exact_r, played_r])).swapaxes(0, 1)
+    world = _compose(rig.parents, rig.levels, np.ascontiguousarray(local))
+    joints = np.flatnonzero((bound > rig.limit).any(axis=0))
+    probes = at.size
+    moved = (world[joints, probes:, :3, :] - world[joints, :probes, :3, :]) \
+        @ rig.corners[joints][:, None]  # (j, probes, 3, 8)
+    error = np.sqrt(np.einsum("jpac,jpac->jpc", moved, moved)).max(axis=(0, 2))
+    return _Probes(at, exact_t, exact_r, scales, world[:, :probes], probe_segments,
+                   error.reshape(count, _PROBES.size))
