@@ -37,7 +37,6 @@ from .pose import (
     track_segments,
 )
 from .rotations import (
-    compose_matrix,
     euler_to_matrix,
     quat_multiply,
     quat_nlerp,
@@ -75,13 +74,13 @@ def chain_levers(parents: np.ndarray, radii: np.ndarray, reach: np.ndarray,
     (j's ``radii`` plus the ``reach`` — largest local offset length — of every joint on
     the chain below a down to j); 0 where a is not j or one of its ancestors."""
     count = parents.shape[0]
-    path = np.zeros((count, count))
+    down = np.array(reach, dtype=np.float64, copy=True)  # reach summed from the root
     on_chain = np.eye(count, dtype=bool)
     for level in (depth_levels(parents) if levels is None else levels)[1:]:
         up = parents[level]
-        path[:, level] = path[:, up] + reach[level][None, :]
+        down[level] += down[up]
         on_chain[:, level] |= on_chain[:, up]
-    return np.where(on_chain, path + radii[None, :], 0.0)
+    return np.where(on_chain, down[None, :] - down[:, None] + radii[None, :], 0.0)
 
 
 def rotation_gaps(
@@ -129,31 +128,62 @@ def rotation_gaps(
 
 def sample_gaps(
     scene: Scene, segments: dict[str, tuple[PackedTracks, TrackSegments]], pose: LocalPose,
-    rows: np.ndarray,
+    rows: np.ndarray, *, turns: np.ndarray | None = None, key_cos: np.ndarray | None = None,
 ) -> np.ndarray:
     """As :func:`rotation_gaps`, from where the samples themselves sit between keys
     (``segments`` of :func:`~mm3d2x.anim.pose.skeletal_local_pose` at the sample
     times, ``pose`` the samples): an interval whose two ends lie in one key segment,
-    or whose end is that segment's closing key, needs nothing evaluated again."""
+    or whose end is that segment's closing key, needs nothing evaluated again.
+    ``turns``: (k, J) |dot| of each interval's two sample rotations, ``key_cos``: cos
+    of the arc from each packed rotation key to the next (:func:`key_arcs`), when
+    the caller has them."""
     gaps = np.zeros((rows.shape[0], len(scene.joints)))
     for kind in ("rotation", "translation"):
         if kind not in segments:
             continue
         tracks, seg = segments[kind]
         one, same, s0, s1 = _one_segment(seg, rows)
-        values = pose.rotations if kind == "rotation" else pose.translations
-        ends = np.stack([values[rows], values[rows + 1]])
         moving = seg.valid[rows] & (seg.span[rows] > 0.0)
-        held = ~moving & _held_at_ends(ends, tracks.joints)
+        if kind == "rotation" and turns is not None:
+            held = ~moving & (turns[:, tracks.joints] >= _SAME_ROTATION)
+        else:
+            values = pose.rotations if kind == "rotation" else pose.translations
+            held = ~moving & _held_at_ends(np.stack([values[rows], values[rows + 1]]),
+                                           tracks.joints)
         if kind == "translation" or tracks.quats is None:
             gaps[~np.where(moving, one, held).all(axis=1)] = np.inf
             continue
-        qa, qb = tracks.quats[seg.cur[rows]], tracks.quats[seg.nxt[rows]]
-        dot = np.sum(qa * qb, axis=-1)
-        cos = np.where(dot < -1e-5, -dot, dot).clip(-1.0, 1.0)
+        if key_cos is None:
+            dot = np.sum(tracks.quats[seg.cur[rows]] * tracks.quats[seg.nxt[rows]], axis=-1)
+            cos = np.where(dot < -1e-5, -dot, dot).clip(-1.0, 1.0)
+        else:  # a moving track's segment runs from its key to the next
+            cos = key_cos[seg.cur[rows]]
         gap = 2.0 * _pace_gap(cos, np.sqrt(1.0 - cos * cos), s0, s1)
         gaps[:, tracks.joints] = np.where(moving & one, gap, np.where(held, 0.0, np.inf))
     return gaps
+
+
+def key_arcs(tracks: PackedTracks, frame_count: int, loop: bool
+             ) -> tuple[np.ndarray, np.ndarray]:
+    """(K,) frames from each packed rotation key to the next key of its track (a
+    track's last key closes the loop back to its first, or holds: 0) and the cos of
+    the arc NLERP runs between them (the far way round for a dot in (−1e-5, 0), as
+    the program blends)."""
+    quats, frames = tracks.quats, tracks.frames
+    assert quats is not None
+    last = tracks.starts + tracks.counts - 1
+    span = np.empty_like(frames)
+    dot = np.empty_like(frames)
+    if frames.size:
+        span[:-1] = frames[1:] - frames[:-1]
+        dot[:-1] = np.einsum("kc,kc->k", quats[:-1], quats[1:])
+    if loop:
+        span[last] = frames[tracks.starts] + frame_count - frames[last]
+        dot[last] = np.einsum("kc,kc->k", quats[last], quats[tracks.starts])
+    else:
+        span[last] = 0.0
+        dot[last] = 1.0
+    return span, np.where(dot < -1e-5, -dot, dot).clip(-1.0, 1.0)
 
 
 def _one_segment(seg: TrackSegments, rows: np.ndarray
@@ -273,6 +303,31 @@ def joint_boxes(scene: Scene, joint_positions: np.ndarray) -> np.ndarray:
     sel = (np.arange(8)[:, None] >> np.arange(3)[None, :]) & 1  # (8, 3)
     corners = np.where(sel[None] == 1, hi[:, None, :], lo[:, None, :])  # (J, 8, 3)
     return np.concatenate([corners, np.ones((count, 8, 1))], axis=2).transpose(0, 2, 1)
+
+
+def _local_matrices(translations: np.ndarray, rotations: np.ndarray) -> np.ndarray:
+    """Joint-major (J, n, 4, 4) ``T · R`` of (n, J, 3) translations and (n, J, 4)
+    quaternions (as :func:`~mm3d2x.anim.rotations.compose_matrix`, which normalises)."""
+    x, y, z, w = np.ascontiguousarray(np.moveaxis(rotations, (0, 1, 2), (2, 1, 0)))
+    scale = 2.0 / np.maximum(x * x + y * y + z * z + w * w, 1e-300)
+    out = np.empty(x.shape + (4, 4))
+    xs, ys, zs = x * scale, y * scale, z * scale
+    xx, yy, zz = x * xs, y * ys, z * zs
+    xy, xz, yz = x * ys, x * zs, y * zs
+    wx, wy, wz = w * xs, w * ys, w * zs
+    out[..., 0, 0] = 1.0 - (yy + zz)
+    out[..., 0, 1] = xy - wz
+    out[..., 0, 2] = xz + wy
+    out[..., 1, 0] = xy + wz
+    out[..., 1, 1] = 1.0 - (xx + zz)
+    out[..., 1, 2] = yz - wx
+    out[..., 2, 0] = xz - wy
+    out[..., 2, 1] = yz + wx
+    out[..., 2, 2] = 1.0 - (xx + yy)
+    out[..., :3, 3] = translations.swapaxes(0, 1)
+    out[..., 3, :3] = 0.0
+    out[..., 3, 3] = 1.0
+    return out
 
 
 def _compose(parents: np.ndarray, levels: list[np.ndarray], local: np.ndarray) -> np.ndarray:
@@ -484,10 +539,14 @@ def refine_between_samples(
     rig = _Rig(scene, tolerance, pose.translations)
     # The bound's levers are rigid distances: scaled joints are measured instead.
     rigid = pose.scales is None and not rig.scaled and "rotation" in segments
-    if rigid and settled_by_key_segments(segments, rig, int(clip.frame_count),
-                                         effective_loop(scene, clip, legacy_loop=legacy_loop),
-                                         times.shape[0] == int(clip.frame_count) + 1):
-        return times, pose, world
+    arcs = None
+    if rigid:
+        arcs = key_arcs(segments["rotation"][0], int(clip.frame_count),
+                        effective_loop(scene, clip, legacy_loop=legacy_loop))
+        if settled_by_key_segments(segments, rig, int(clip.frame_count), arcs,
+                                   times.shape[0] == int(clip.frame_count) + 1):
+            return times, pose, world
+    first = True
     added_times: list[np.ndarray] = []
     added_world: list[np.ndarray] = []
     base_times = times
@@ -495,8 +554,11 @@ def refine_between_samples(
         rows = np.flatnonzero(check & (np.diff(times) > min_span))
         if rows.size == 0:
             break
-        if rigid:  # what the analytic bound settles needs no measuring
-            bound = joint_bounds(sample_gaps(scene, segments, pose, rows), rig.levers)
+        if rigid and arcs is not None:  # what the analytic bound settles needs no measuring
+            turns = dots[rows] if first else np.abs(np.einsum(
+                "njc,njc->nj", pose.rotations[rows], pose.rotations[rows + 1]))
+            bound = joint_bounds(sample_gaps(scene, segments, pose, rows, turns=turns,
+                                             key_cos=arcs[1]), rig.levers)
             keep = bound.max(axis=1) > rig.limit
             rows, bound = rows[keep], bound[keep]
             if rows.size == 0:
@@ -505,6 +567,7 @@ def refine_between_samples(
         else:
             bound = np.full((rows.size, len(scene.joints)), np.inf)
             analytic = np.zeros(rows.size, dtype=bool)
+        first = False
         probe = _measure(scene, clip, rig, times, pose, segments, rows, analytic, bound,
                          legacy_loop)
         bad = probe.error.max(axis=1) > rig.limit
@@ -537,8 +600,8 @@ def refine_between_samples(
     return times, pose, np.concatenate([world, *added_world])[order]
 
 
-def settled_by_key_segments(segments: Segments, rig: _Rig, frame_count: int, loop: bool,
-                            frames_only: bool) -> bool:
+def settled_by_key_segments(segments: Segments, rig: _Rig, frame_count: int,
+                            arcs: tuple[np.ndarray, np.ndarray], frames_only: bool) -> bool:
     """Whether the bound settles every frame interval at once, from the keys alone.
 
     With every key on a whole frame in [0, N), strictly after the one before, each
@@ -548,7 +611,7 @@ def settled_by_key_segments(segments: Segments, rig: _Rig, frame_count: int, loo
     of width 1/S strays at most (1/S)²/8 · max|θ''| = (1/S)² sin Ω (1 − cos Ω) /
     (1 + cos Ω)² (|θ''| = 2 sin Ω (1 − cos Ω) |1 − 2s| / |v|⁴, |v|² ≥ (1 + cos Ω)/2),
     and where the window is the whole segment (S = 1, ``frames_only``: no jump samples
-    split it) exactly :func:`_pace_gap` over [0, 1]."""
+    split it) exactly :func:`_pace_gap` over [0, 1]. ``arcs``: :func:`key_arcs`."""
     tracks = segments["rotation"][0]
     if tracks.quats is None or tracks.joints.size == 0:
         return True
@@ -562,21 +625,7 @@ def settled_by_key_segments(segments: Segments, rig: _Rig, frame_count: int, loo
     if not (frames.min() >= 0.0 and frames.max() < frame_count and steps.min() > 0.0
             and np.array_equal(frames, np.floor(frames))):
         return False
-    # Each key's segment runs to the next key of its track; a track's last key closes
-    # the loop back to its first, or holds.
-    last = tracks.starts + tracks.counts - 1
-    quats, frames = tracks.quats, tracks.frames
-    span = np.empty_like(frames)
-    span[:-1] = frames[1:] - frames[:-1]
-    dot = np.empty_like(frames)
-    dot[:-1] = np.einsum("kc,kc->k", quats[:-1], quats[1:])
-    if loop:
-        span[last] = frames[tracks.starts] + frame_count - frames[last]
-        dot[last] = np.einsum("kc,kc->k", quats[last], quats[tracks.starts])
-    else:
-        span[last] = 0.0
-        dot[last] = 1.0
-    cos = np.where(dot < -1e-5, -dot, dot).clip(-1.0, 1.0)
+    span, cos = arcs
     sin = np.sqrt(1.0 - cos * cos)
     moving = span > 0.0
     width = 1.0 / np.where(moving, span, 1.0)
@@ -584,10 +633,12 @@ def settled_by_key_segments(segments: Segments, rig: _Rig, frame_count: int, loo
     joint_gap = np.zeros(rig.parents.shape[0])
     for attempt in range(2):
         joint_gap[tracks.joints] = np.maximum.reduceat(gap, tracks.starts)
-        if rig.moved_bound(joint_gap) <= rig.limit:
+        bound = rig.moved_bound(joint_gap)
+        if bound <= rig.limit:
             return True
         whole = moving & (span == 1.0)
-        if attempt or not frames_only or not whole.any():
+        # The exact gap of a whole segment is about an eighth of the parabola's.
+        if attempt or not frames_only or not whole.any() or bound > 16.0 * rig.limit:
             return False
         exact = 2.0 * _pace_gap(cos, sin, np.zeros_like(cos), np.ones_like(cos))
         gap = np.where(whole, exact, gap)
@@ -682,9 +733,9 @@ def _measure(
             for name in ("cur", "nxt", "s", "span", "valid"):
                 getattr(target, name)[~one] = getattr(k_seg, name)
     # Exact and played composed together, joint-major: (J, 2·probes, 4, 4).
-    local = compose_matrix(np.concatenate([exact_t, played_t]),
-                           np.concatenate([exact_r, played_r])).swapaxes(0, 1)
-    world = _compose(rig.parents, rig.levels, np.ascontiguousarray(local))
+    local = _local_matrices(np.concatenate([exact_t, played_t]),
+                            np.concatenate([exact_r, played_r]))
+    world = _compose(rig.parents, rig.levels, local)
     joints = np.flatnonzero((bound > rig.limit).any(axis=0))
     probes = at.size
     moved = (world[joints, probes:, :3, :] - world[joints, :probes, :3, :]) \
