@@ -42,7 +42,6 @@ from .rotations import (
     quat_nlerp,
     quat_slerp,
     rigid_inverse,
-    rigid_matrix,
 )
 from .skeleton import depth_levels, joint_parents
 from .skinning import rest_point_matrices
@@ -348,8 +347,10 @@ def _rest_local(scene: Scene) -> tuple[np.ndarray, bool]:
     and whether some joint has a rest scale other than 1."""
     joints = scene.joints
     rot = np.array([j.rotation for j in joints], dtype=np.float64).reshape(-1, 3)
-    trans = np.array([j.translation for j in joints], dtype=np.float64).reshape(-1, 3)
-    local = rigid_matrix(euler_to_matrix(rot), trans)
+    local = np.zeros((rot.shape[0], 4, 4))
+    local[:, :3, :3] = euler_to_matrix(rot)
+    local[:, :3, 3] = np.array([j.translation for j in joints], dtype=np.float64).reshape(-1, 3)
+    local[:, 3, 3] = 1.0
     scales = np.array([getattr(j, "scale", (1.0, 1.0, 1.0)) for j in joints],
                       dtype=np.float64).reshape(-1, 3)
     scaled = not bool((scales == 1.0).all())
@@ -366,15 +367,16 @@ def _compose_rest(parents: np.ndarray, local: np.ndarray
     ancestors) pairs, to sum along the chains the same way; None on a parent cycle."""
     world = local.copy()
     up = parents.copy()
+    below = np.flatnonzero(up >= 0)
     rounds = []
     for _ in range(max(parents.shape[0], 1).bit_length() + 1):
-        below = np.flatnonzero(up >= 0)
         if below.size == 0:
             return world, rounds
         above = up[below]
         world[below] = world[above] @ world[below]
         up[below] = up[above]
         rounds.append((below, above))
+        below = below[up[below] >= 0]
     return None
 
 
@@ -382,9 +384,8 @@ def _valid_parents(scene: Scene) -> np.ndarray | None:
     """The stored parents when every one is -1 or another joint's index (a cycle shows
     when composing), else None (:func:`~mm3d2x.anim.skeleton.joint_parents` repairs)."""
     count = len(scene.joints)
-    parents = np.fromiter((j.parent for j in scene.joints), dtype=np.int64, count=count)
-    if parents.size and (parents.min() < -1 or parents.max() >= count
-                         or np.any(parents == np.arange(count))):
+    parents = np.array([j.parent for j in scene.joints], dtype=np.int64)
+    if count and ((parents < -1) | (parents >= count) | (parents == np.arange(count))).any():
         return None
     return parents
 
@@ -405,15 +406,10 @@ def _ancestors(parents: np.ndarray) -> np.ndarray:
 
 def _box_diagonal(parts: list[np.ndarray]) -> float:
     """Diagonal of the box around (n, 3) point sets (0 when there are none)."""
-    lo, hi = [], []
-    for part in parts:
-        if part.shape[0]:
-            columns = np.ascontiguousarray(part.T)  # reductions along rows are slow
-            lo.append(columns.min(axis=1))
-            hi.append(columns.max(axis=1))
-    if not lo:
+    columns = np.concatenate([part.T for part in parts], axis=1)  # rows reduce slowly
+    if columns.shape[1] == 0:
         return 0.0
-    d = np.max(hi, axis=0) - np.min(lo, axis=0)
+    d = columns.max(axis=1) - columns.min(axis=1)
     return math.sqrt(float(d @ d))
 
 
@@ -442,7 +438,7 @@ class _Rig:
         # a hair inside: the rest joints here are composed in another order
         self.limit = tolerance * (diagonal if diagonal > 0.0 else 1.0) * (1.0 - 1e-12)
         # Sample translations bound every lever: they move linearly between samples.
-        self.reach = np.sqrt(np.einsum("njc,njc->nj", translations, translations)).max(axis=0)
+        self.reach = np.sqrt(np.einsum("njc,njc->jn", translations, translations).max(axis=1))
         self.reach_sum = self.down_chain(self.reach)
         self._levers: np.ndarray | None = None
         self._levels: list[np.ndarray] | None = None
@@ -456,22 +452,27 @@ class _Rig:
             out[below] += out[above]
         return out
 
-    def moved_bound(self, joint_gap: np.ndarray) -> float:
-        """Bound on how far any skinned vertex or point strays when each joint's local
-        rotation is off by at most ``joint_gap`` (radians): for a point p skinned to
-        joint j, Σ_a gap_a · (|p − j| + the chain's reach from a down to j) over j and
-        its ancestors a, largest over every influence of every vertex and point."""
-        sums = self.down_chain(np.stack([joint_gap, joint_gap * self.reach_sum], axis=1))
-        turned = sums[:, 0]  # Σ of the gaps from the root down to j
-        chain = self.reach_sum * turned - sums[:, 1]
-        worst = float(chain.max(initial=0.0))
-        for joint, distance in self._influence_distances():
-            worst = max(worst, float((distance * turned[joint] + chain[joint]).max(initial=0.0)))
-        return worst * (1.0 + 1e-9)
+    def settles(self, joint_gap: np.ndarray) -> bool:
+        """Whether no skinned vertex or point strays past the limit when each joint's
+        local rotation is off by at most ``joint_gap`` (radians): a point p skinned to
+        joint j strays at most Σ_a gap_a · (|p − j| + the chain's reach from a down to
+        j) over j and its ancestors a, = |p − j| · turned_j + chain_j; checked for
+        every influence of every vertex and point as |p − j|² ≤ ((limit − chain_j) /
+        turned_j)²."""
+        turned = self.down_chain(joint_gap)  # Σ of the gaps from the root down to j
+        chain = (self.reach_sum * turned - self.down_chain(joint_gap * self.reach_sum)) \
+            * (1.0 + 1e-9)
+        turned *= 1.0 + 1e-9
+        room = self.limit - chain
+        if room.min(initial=0.0) < 0.0:
+            return False
+        reach2 = np.divide(room, turned, out=np.full_like(room, np.inf), where=turned > 0.0) ** 2
+        return all(bool(np.all(distance2 <= np.take(reach2, joint)))
+                   for joint, distance2 in self._influence_distances())
 
     def _influence_distances(self) -> list[tuple[np.ndarray, np.ndarray]]:
-        """(joint, distance from its rest position) of every influence of a vertex or
-        point on a joint."""
+        """(joint, squared distance from its rest position) of every influence of a
+        vertex or point on a joint."""
         if self._distances is not None:
             return self._distances
         scene, count = self._scene, self.parents.shape[0]
@@ -482,10 +483,11 @@ class _Rig:
             where = np.asarray(where, dtype=np.float64)
             if joints.shape[0] != where.shape[0] or joints.size == 0:
                 continue
-            row, slot = np.nonzero((joints >= 0) & (joints < count))
-            joint = joints[row, slot]
-            offset = where[row] - self.joint_positions[joint]
-            self._distances.append((joint, np.sqrt(np.einsum("ic,ic->i", offset, offset))))
+            valid = (joints >= 0) & (joints < count)
+            joint = joints[valid]
+            offset = (np.take(where, np.nonzero(valid)[0], axis=0)
+                      - np.take(self.joint_positions, joint, axis=0))
+            self._distances.append((joint, np.einsum("ic,ic->i", offset, offset)))
         return self._distances
 
     @property
@@ -529,13 +531,6 @@ def refine_between_samples(
     world from the measurement), and the halves are checked again, until none fails.
     Returns the times, local pose and world transforms with the new samples."""
     min_span = JUMP_INTERVAL_FRAMES / fps  # shorter intervals are the first-key jumps
-    # Translations are linear in both; only rotation steps can bend differently. A step
-    # below SMALL_TURN radians on every joint strays by far less than any tolerance
-    # (the gap between the two curves shrinks with the square of the step).
-    dots = np.abs(np.einsum("njc,njc->nj", pose.rotations[1:], pose.rotations[:-1]))
-    check = dots.min(axis=1) < math.cos(SMALL_TURN / 2)
-    if not check.any():
-        return times, pose, world
     rig = _Rig(scene, tolerance, pose.translations)
     # The bound's levers are rigid distances: scaled joints are measured instead.
     rigid = pose.scales is None and not rig.scaled and "rotation" in segments
@@ -546,6 +541,13 @@ def refine_between_samples(
         if settled_by_key_segments(segments, rig, int(clip.frame_count), arcs,
                                    times.shape[0] == int(clip.frame_count) + 1):
             return times, pose, world
+    # Translations are linear in both; only rotation steps can bend differently. A step
+    # below SMALL_TURN radians on every joint strays by far less than any tolerance
+    # (the gap between the two curves shrinks with the square of the step).
+    dots = np.abs(np.einsum("njc,njc->nj", pose.rotations[1:], pose.rotations[:-1]))
+    check = dots.min(axis=1) < math.cos(SMALL_TURN / 2)
+    if not check.any():
+        return times, pose, world
     first = True
     added_times: list[np.ndarray] = []
     added_world: list[np.ndarray] = []
@@ -622,7 +624,7 @@ def settled_by_key_segments(segments: Segments, rig: _Rig, frame_count: int,
     for t in kinds:  # a track's first key follows no key
         steps[offset + t.starts[int(offset == 0):] - 1] = 1.0
         offset += t.frames.shape[0]
-    if not (frames.min() >= 0.0 and frames.max() < frame_count and steps.min() > 0.0
+    if not (frames.min() >= 0.0 and frames.max() < frame_count and steps.min(initial=1.0) > 0.0
             and np.array_equal(frames, np.floor(frames))):
         return False
     span, cos = arcs
@@ -633,12 +635,11 @@ def settled_by_key_segments(segments: Segments, rig: _Rig, frame_count: int,
     joint_gap = np.zeros(rig.parents.shape[0])
     for attempt in range(2):
         joint_gap[tracks.joints] = np.maximum.reduceat(gap, tracks.starts)
-        bound = rig.moved_bound(joint_gap)
-        if bound <= rig.limit:
+        if rig.settles(joint_gap):
             return True
         whole = moving & (span == 1.0)
         # The exact gap of a whole segment is about an eighth of the parabola's.
-        if attempt or not frames_only or not whole.any() or bound > 16.0 * rig.limit:
+        if attempt or not frames_only or not whole.any() or not rig.settles(joint_gap / 16.0):
             return False
         exact = 2.0 * _pace_gap(cos, sin, np.zeros_like(cos), np.ones_like(cos))
         gap = np.where(whole, exact, gap)
