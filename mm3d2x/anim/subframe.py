@@ -368,7 +368,7 @@ def _compose_rest(parents: np.ndarray, local: np.ndarray
     world = local.copy()
     up = parents.copy()
     below = np.flatnonzero(up >= 0)
-    rounds = []
+    rounds: list[tuple[np.ndarray, np.ndarray]] = []
     for _ in range(max(parents.shape[0], 1).bit_length() + 1):
         if below.size == 0:
             return world, rounds
@@ -704,7 +704,9 @@ def _measure(
         nxt = np.repeat(seg.nxt[sub], _PROBES.size, axis=0)
         moving = np.repeat(seg.valid[sub] & (seg.span[sub] > 0.0), _PROBES.size, axis=0)
         q_rest = rest_local_trs(scene)[1][tracks.joints]
-        turned = quat_multiply(q_rest[None], quat_nlerp(tracks.quats[cur], tracks.quats[nxt], s))
+        quats = tracks.quats
+        assert quats is not None  # rotation tracks carry quaternions
+        turned = quat_multiply(q_rest[None], quat_nlerp(quats[cur], quats[nxt], s))
         start_r = np.repeat(pose.rotations[sub][:, tracks.joints], _PROBES.size, axis=0)
         exact_r[np.ix_(np.flatnonzero(one), tracks.joints)] = np.where(
             moving[..., None], turned, start_r)
