@@ -124,14 +124,17 @@ def collect() -> list[Row]:
     rows: list[Row] = []
     work = Path(tempfile.mkdtemp(prefix="mm3d2x-bench-batch-"))
     try:
-        files = corpus(work / "lib", COPIES)
-        n = len(files)
         lib = j1 = j2 = 0.0
         for round_ in range(ROUNDS):  # interleaved, best of each: load hits all alike
+            files = corpus(work / f"lib-{round_}", COPIES)
+            n = len(files)
             lib = max(lib, library_loop(files, work / f"loop{round_}"))
-            j1 = max(j1, batch(work / "lib", work / f"j1-{round_}", n, jobs=1))
-            j2 = max(j2, batch(work / "lib", work / f"j2-{round_}", n, jobs=2))
-        dask, dask_note = dask_cluster(work / "lib", work / "dask", n)
+            corpus(work / f"in-j1-{round_}", COPIES)
+            j1 = max(j1, batch(work / f"in-j1-{round_}", work / f"j1-{round_}", n, jobs=1))
+            corpus(work / f"in-j2-{round_}", COPIES)
+            j2 = max(j2, batch(work / f"in-j2-{round_}", work / f"j2-{round_}", n, jobs=2))
+        corpus(work / "in-dask", COPIES)
+        dask, dask_note = dask_cluster(work / "in-dask", work / "dask", n)
         few = corpus(work / "few", PROCESS_COPIES)
         (work / "proc").mkdir()
         procs = process_loop([[str(EXE), str(src), str(work / "proc" / f"{i}.glb"), "-q"]

@@ -1,7 +1,12 @@
 """The local worker pool: ``jobs`` child processes (:class:`mm3d2x.isolation.ChildRunner`)
 that import the package once and convert many files, each file under the per-file time
 limit and memory cap. A file that crashes its child, runs out of time or of memory costs
-one failed entry; the runner replaces the child for the next file."""
+one failed entry; the runner replaces the child for the next file.
+
+Where this process may fork (see :func:`mm3d2x.isolation.fork_is_safe`), the pool first
+forks a :class:`~mm3d2x.isolation.ForkServer` that imports what the workers need while
+the batch plans, and the workers (and their replacements) are forked from it in
+milliseconds; elsewhere each worker starts a fresh interpreter."""
 
 from __future__ import annotations
 
@@ -15,6 +20,7 @@ from ..isolation import (
     DEFAULT_MEMORY_LIMIT,
     ChildFailedError,
     ChildRunner,
+    ForkServer,
 )
 from .executors import lost_task
 from .failures import exception_code
@@ -48,23 +54,31 @@ def call_in(runner: ChildRunner, task: Task, timeout: float | None) -> TaskResul
 
 
 class ProcessPoolExecutor:
-    """``jobs`` worker processes (default: the CPU count), one file at a time each."""
+    """``jobs`` worker processes (default: the CPU count), one file at a time each.
+
+    ``start`` is how workers start: ``"auto"`` forks them from a fork server where that
+    is safe and execs them elsewhere, ``"exec"`` always execs."""
 
     shared_filesystem = True
 
     def __init__(self, jobs: int | None = None, *, timeout: float | None = None,
-                 max_memory: int | None = None, preload: Sequence[str] = ()) -> None:
+                 max_memory: int | None = None, preload: Sequence[str] = (),
+                 start: str = "auto") -> None:
+        if start not in ("auto", "exec"):
+            raise ValueError(f"start must be 'auto' or 'exec', not {start!r}")
         self.jobs = max(1, jobs if jobs is not None else (os.cpu_count() or 1))
         self.timeout = timeout
         self.max_memory = max_memory
         self.preload = PRELOAD + tuple(m for m in preload if m not in PRELOAD)
         self._runners: list[ChildRunner] = []
+        # Now, while this thread may be the only one: the pool's own threads come later.
+        self.fork_server = ForkServer.start(self.preload) if start == "auto" else None
 
     def _runner(self, index: int) -> ChildRunner:
         while len(self._runners) <= index:
             self._runners.append(ChildRunner(
                 memory_limit=self.max_memory if self.max_memory is not None
-                else DEFAULT_MEMORY_LIMIT, preload=self.preload))
+                else DEFAULT_MEMORY_LIMIT, preload=self.preload, fork_server=self.fork_server))
         return self._runners[index]
 
     def warm_up(self, count: int) -> None:
@@ -128,6 +142,8 @@ class ProcessPoolExecutor:
     def close(self) -> None:
         for runner in self._runners:
             runner.close()
+        if self.fork_server is not None:
+            self.fork_server.close()
 
 
 def ready() -> bool:
