@@ -36,6 +36,7 @@ from .frames import (
     frame_index,
     frame_indices,
     frame_point_matrices,
+    frame_range_vertex_normals,
     frame_vertex_normals,
 )
 from .inverse import keys_from_local, keys_from_world, resample_grid
@@ -102,6 +103,7 @@ __all__ = [
     "frame_times_of",
     "frame_indices",
     "frame_point_matrices",
+    "frame_range_vertex_normals",
     "frame_vertex_normals",
     "interpolate_samples",
     "joint_order",

@@ -24,7 +24,7 @@ import numpy as np
 from ..report import Report
 from ..scene import FrameClip, Interpolation, Playback, Scene, SkeletalClip
 from .clips import animated_joints, clip_duration, clip_fps, effective_loop
-from .frames import frame_point_matrices, per_key_point_matrices
+from .frames import frames_point_matrices, per_key_point_matrices
 from .keyed import clip_length, frame_times_of
 from .pose import (
     LocalPose,
@@ -461,7 +461,7 @@ def bake_frame_clip(
         points = rest_point_matrices(scene)[None]
     else:
         frames = np.append(np.arange(count, dtype=np.int64), 0 if loop else count - 1)
-        points = np.stack([frame_point_matrices(scene, clip, int(f)) for f in frames])
+        points = frames_point_matrices(scene, clip, frames)
     return FrameBake(
         **header,
         times=times,

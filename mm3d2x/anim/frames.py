@@ -56,18 +56,38 @@ def frame_vertex_normals(scene: Scene, clip: FrameClip, frame: int) -> np.ndarra
     return normals_of(frame_positions(clip, frame), np.asarray(scene.triangles, dtype=np.int64))
 
 
+def frame_range_vertex_normals(scene: Scene, clip: FrameClip, start: int,
+                               stop: int) -> np.ndarray:
+    """(stop − start, V, 3) :func:`frame_vertex_normals` of the frames start … stop−1,
+    computed together (the same values, frame by frame)."""
+    count = int(np.shape(clip.positions)[0])
+    if not 0 <= int(start) <= int(stop) <= count:
+        raise UsageError(f"frames {start}…{stop - 1} are outside frame clip {clip.name!r} "
+                         f"({count} frames stored)")
+    frames = np.asarray(clip.positions[int(start):int(stop)], dtype=np.float64)
+    return normals_of(frames, np.asarray(scene.triangles, dtype=np.int64))
+
+
 def frame_point_matrices(scene: Scene, clip: FrameClip, frame: int) -> np.ndarray:
     """(P, 4, 4) point transforms stored for one frame (points without stored data for
     that frame keep their rest pose)."""
+    return frames_point_matrices(scene, clip, np.array([int(frame)]))[0]
+
+
+def frames_point_matrices(scene: Scene, clip: FrameClip, frames: np.ndarray) -> np.ndarray:
+    """(n, P, 4, 4) :func:`frame_point_matrices` of n frames at once."""
+    shown = np.asarray(frames, dtype=np.int64).reshape(-1)
     rest = rest_point_matrices(scene)
+    out = np.repeat(rest[None], shown.shape[0], axis=0)
     rot = np.asarray(clip.point_rotations, dtype=np.float64)
     pos = np.asarray(clip.point_positions, dtype=np.float64)
-    p = rest.shape[0]
-    if not (rot.ndim == 3 and pos.shape == rot.shape and 0 <= frame < rot.shape[0]):
-        return rest
-    stored = min(p, rot.shape[1])
-    out = rest.copy()
-    out[:stored] = euler_matrix4(rot[frame, :stored], pos[frame, :stored])
+    if not (rot.ndim == 3 and pos.shape == rot.shape):
+        return out
+    stored = min(rest.shape[0], rot.shape[1])
+    have = np.flatnonzero((shown >= 0) & (shown < rot.shape[0]))
+    if stored and have.size:
+        f = shown[have]
+        out[have, :stored] = euler_matrix4(rot[f, :stored], pos[f, :stored])
     return out
 
 

@@ -11,6 +11,7 @@ of such a conversion), so the model costs far more than the 10 % it may.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
@@ -122,6 +123,59 @@ class GltfBuilder:
             acc["min"] = _json_numbers(flat.min(axis=0), flat.dtype)
             acc["max"] = _json_numbers(flat.max(axis=0), flat.dtype)
         return _append(self.json["accessors"], acc)
+
+    def add_accessor_runs(self, rows: np.ndarray, counts: Sequence[int], min_max: Sequence[bool],
+                          *, target: int | None = None) -> list[int]:
+        """Append one accessor per run of ``counts`` consecutive rows of ``rows`` (R, k),
+        each over its own bufferView, laid out as one :meth:`add_accessor` call per
+        run would lay them out (rows must be a multiple of 4 bytes, so no padding falls
+        between runs), from one write of the data and one bound reduction per side."""
+        flat = np.ascontiguousarray(rows)
+        if flat.dtype.byteorder == ">":
+            flat = flat.astype(flat.dtype.newbyteorder("<"))
+        width = int(flat.shape[1])
+        row_bytes = flat.dtype.itemsize * width
+        if row_bytes % 4:
+            raise ValueError("accessor runs must be 4-byte aligned")
+        count_array = np.asarray(counts, np.int64)
+        if int(count_array.sum()) != flat.shape[0]:
+            raise ValueError("run lengths do not cover the rows")
+        starts = np.cumsum(count_array) - count_array
+        wanted = np.flatnonzero(np.asarray(min_max, bool) & (count_array > 0))
+        lows = highs = None
+        if wanted.size:
+            # reduceat over the runs that need bounds only (each is non-empty).
+            cuts = np.empty(2 * wanted.size, np.int64)
+            cuts[0::2], cuts[1::2] = starts[wanted], starts[wanted] + count_array[wanted]
+            cuts = cuts[cuts < flat.shape[0]]
+            lows = np.minimum.reduceat(flat, cuts, axis=0)[0::2].tolist()
+            highs = np.maximum.reduceat(flat, cuts, axis=0)[0::2].tolist()
+        pad = (-self._length) % 4
+        if pad:
+            self._chunks.append(b"\x00" * pad)
+            self._length += pad
+        offset = self._length
+        self._chunks.append(flat.tobytes())
+        self._length += flat.nbytes
+        views, accessors = self.json["bufferViews"], self.json["accessors"]
+        component, gl_type = COMPONENT_OF_DTYPE[flat.dtype], TYPE_OF_WIDTH[width]
+        bounds = dict(zip(wanted.tolist(), range(wanted.size), strict=True))
+        out = []
+        for i, (start, count) in enumerate(zip(starts.tolist(), count_array.tolist(),
+                                               strict=True)):
+            view: dict[str, Any] = {"buffer": 0, "byteOffset": offset + start * row_bytes,
+                                    "byteLength": count * row_bytes}
+            if target is not None:
+                view["target"] = target
+            views.append(view)
+            acc: dict[str, Any] = {"bufferView": len(views) - 1, "componentType": component,
+                                   "count": count, "type": gl_type}
+            k = bounds.get(i)
+            if k is not None and lows is not None and highs is not None:
+                acc["min"], acc["max"] = lows[k], highs[k]
+            accessors.append(acc)
+            out.append(len(accessors) - 1)
+        return out
 
     def add_sparse_accessor(self, dense: np.ndarray, *, type_: str = "SCALAR") -> int:
         """Append a float accessor whose non-zero entries are stored sparsely (no

@@ -20,6 +20,8 @@ from .vertex_storage import PlainStorage, PrimitiveData
 #: reader can rebuild shared vertices exactly (application-specific: leading "_").
 VERTEX_ID_ATTRIBUTE = "_MM3D_VERTEX"
 #: Attributes may not be UNSIGNED_INT: the index is stored as uint16 (low, high).
+#: Frame values (frames × vertices × 3) turned into morph targets at once.
+_FRAME_BUDGET = 1 << 21
 
 
 def encode_vertex_ids(ids: np.ndarray) -> np.ndarray:
@@ -81,22 +83,88 @@ def mesh_json(b: GltfBuilder, scene: Scene, welded: WeldedMesh, material_index: 
 def _add_targets(b: GltfBuilder, scene: Scene, welded: WeldedMesh, plans: list[MorphPlan],
                  options: WriteOptions, primitives: list[dict[str, Any]], storage: PlainStorage,
                  bases: list[np.ndarray]) -> None:
-    """POSITION (and NORMAL) deltas from the stored base, one frame at a time."""
+    """POSITION (and NORMAL) deltas from the stored base: every frame of a run of
+    frames at once where the storage allows it, else one frame at a time."""
+    if not plans:
+        return
     base_normals = welded.normals.astype(np.float64)
+    base = np.concatenate(bases) if bases else np.zeros((0, 3))
+    spans = [(prim.start, prim.stop) for prim in welded.primitives]
+    targets: list[list[dict[str, int]]] = [[] for _ in primitives]
+    for run in _frame_runs(plans, welded.source_vertex.shape[0]):
+        used = welded.source_vertex
+        # Gathered in the stored type (np.take: faster than fancy indexing), then widened.
+        frames = np.concatenate([np.take(np.asarray(plan.clip.positions[f0:f1]), used, axis=1)
+                                 for plan, f0, f1 in run]).astype(np.float64, copy=False)
+        ndelta = None
+        if options.morph_normals:
+            n = np.concatenate([anim.frame_range_vertex_normals(scene, plan.clip, f0, f1)[:, used]
+                                for plan, f0, f1 in run])
+            ndelta = (np.nan_to_num(n) - base_normals).astype(np.float32)
+        deltas = storage.target_deltas(base, frames)
+        if deltas is None:
+            _targets_one_by_one(b, storage, bases, spans, frames, ndelta, targets)
+        else:
+            _targets_at_once(b, spans, deltas, ndelta, targets)
+    for out, prim_targets in zip(primitives, targets, strict=True):
+        out["targets"] = prim_targets
+
+
+def _frame_runs(plans: list[MorphPlan], vertices: int
+                ) -> list[list[tuple[MorphPlan, int, int]]]:
+    """The exported frames in target order, as runs of (plan, first, end) pieces of
+    about :data:`_FRAME_BUDGET` values each."""
+    step = max(1, _FRAME_BUDGET // max(1, 3 * vertices))
+    runs: list[list[tuple[MorphPlan, int, int]]] = [[]]
+    room = step
     for plan in plans:
-        for f in range(plan.count):
-            frame = np.asarray(plan.clip.positions[f], np.float64)[welded.source_vertex]
-            ndelta = None
-            if options.morph_normals:
-                n = anim.frame_vertex_normals(scene, plan.clip, f)[welded.source_vertex]
-                ndelta = (np.nan_to_num(np.asarray(n, np.float64)) - base_normals
-                          ).astype(np.float32)
-            for prim, out, base in zip(welded.primitives, primitives, bases, strict=True):
-                sl = slice(prim.start, prim.stop)
-                target = {"POSITION": storage.target(b, base, frame[sl])}
-                if ndelta is not None:
-                    target["NORMAL"] = b.add_accessor(ndelta[sl], target=ARRAY_BUFFER)
-                out.setdefault("targets", []).append(target)
+        f0 = 0
+        while f0 < plan.count:
+            if room == 0:
+                runs.append([])
+                room = step
+            f1 = min(plan.count, f0 + room)
+            runs[-1].append((plan, f0, f1))
+            room -= f1 - f0
+            f0 = f1
+    return [run for run in runs if run]
+
+
+def _targets_one_by_one(b: GltfBuilder, storage: PlainStorage, bases: list[np.ndarray],
+                        spans: list[tuple[int, int]], frames: np.ndarray,
+                        ndelta: np.ndarray | None, targets: list[list[dict[str, int]]]) -> None:
+    for f in range(frames.shape[0]):
+        for (start, stop), base, out in zip(spans, bases, targets, strict=True):
+            target = {"POSITION": storage.target(b, base, frames[f, start:stop])}
+            if ndelta is not None:
+                target["NORMAL"] = b.add_accessor(ndelta[f, start:stop], target=ARRAY_BUFFER)
+            out.append(target)
+
+
+def _targets_at_once(b: GltfBuilder, spans: list[tuple[int, int]], deltas: np.ndarray,
+                     ndelta: np.ndarray | None, targets: list[list[dict[str, int]]]) -> None:
+    """(n, N, 3) float32 deltas of n frames as one write, laid out frame by frame,
+    primitive by primitive, POSITION then NORMAL (as the one-by-one order)."""
+    n = deltas.shape[0]
+    sizes = [stop - start for start, stop in spans]
+    if ndelta is None:
+        rows, per_frame, bounds = deltas, sizes, [True] * len(spans)
+    else:
+        parts = [part for start, stop in spans
+                 for part in (deltas[:, start:stop], ndelta[:, start:stop])]
+        rows = np.concatenate(parts, axis=1)
+        per_frame = [size for size in sizes for _ in (0, 1)]
+        bounds = [True, False] * len(spans)
+    ids = b.add_accessor_runs(rows.reshape(-1, 3), per_frame * n, bounds * n,
+                              target=ARRAY_BUFFER)
+    per = len(per_frame)
+    for f in range(n):
+        row = ids[f * per:(f + 1) * per]
+        for p, out in enumerate(targets):
+            if ndelta is None:
+                out.append({"POSITION": row[p]})
+            else:
+                out.append({"POSITION": row[2 * p], "NORMAL": row[2 * p + 1]})
 
 
 def group_extras(scene: Scene) -> list[dict[str, Any]]:

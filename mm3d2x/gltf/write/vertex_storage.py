@@ -71,6 +71,12 @@ class PlainStorage:
         delta = (np.asarray(frame, np.float64) - base).astype(np.float32)
         return b.add_accessor(delta, target=ARRAY_BUFFER, min_max=True)
 
+    def target_deltas(self, base: np.ndarray, frames: np.ndarray) -> np.ndarray | None:
+        """The float32 POSITION deltas (n, N, 3) of n frames of model positions (n, N, 3)
+        from ``base`` (N, 3), all at once, as :meth:`target` stores them one by one;
+        None when targets must be stored one by one."""
+        return np.subtract(frames, base[None], dtype=np.float64).astype(np.float32)
+
     def node_transform(self, skinned: bool) -> dict[str, list[float]]:
         """TRS the mesh node needs for its stored values to mean model units."""
         return {}
@@ -108,6 +114,9 @@ class QuantizedStorage(PlainStorage):
         if _quantize.fits_int16(delta):
             return add_rows(b, delta.astype(np.int16), min_max=True)
         return b.add_accessor(delta.astype(np.float32), target=ARRAY_BUFFER, min_max=True)
+
+    def target_deltas(self, base: np.ndarray, frames: np.ndarray) -> np.ndarray | None:
+        return None  # each target picks int16 or float32 for itself
 
     def node_transform(self, skinned: bool) -> dict[str, list[float]]:
         # glTF ignores a skinned mesh node's transform: the skin carries it instead.
