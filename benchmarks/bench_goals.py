@@ -221,9 +221,21 @@ def _cli() -> list[str]:
     return [str(script)] if script.is_file() else [sys.executable, "-m", "mm3d2x"]
 
 
+def _compile_bytecode() -> None:
+    """Write the package's bytecode, as ``pip install .`` does for an installed package
+    (and has for numpy): an editable checkout under ``PYTHONDONTWRITEBYTECODE`` would
+    otherwise compile every module from source on every run, which no user pays."""
+    import compileall
+
+    import mm3d2x
+
+    compileall.compile_dir(Path(mm3d2x.__file__).parent, quiet=1)
+
+
 def cli_versus_numpy(models: list[tuple[str, Path]], work: Path, rows: list[Row]) -> None:
     out = work / "cli"
     out.mkdir(exist_ok=True)
+    _compile_bytecode()
     floor_cmd = [sys.executable, "-c", "import numpy"]
     for label, mm3d in models:
         ours, floor = interleaved_medians([

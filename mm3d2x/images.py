@@ -8,7 +8,6 @@ inside itself, its bytes (:func:`export_image_from_bytes`).
 
 from __future__ import annotations
 
-import hashlib
 import io
 import threading
 import warnings
@@ -82,6 +81,8 @@ def export_image_from_bytes(data: bytes, name: str) -> ExportImage:
 
     Raises :class:`ImageError` when the bytes cannot be decoded.
     """
+    import hashlib
+
     raw = bytes(data)
     key = hashlib.sha256(raw).hexdigest()
     with _cache_lock:
@@ -117,10 +118,10 @@ def _convert(raw: bytes, name: str) -> ExportImage:
     from PIL import Image, UnidentifiedImageError
 
     try:
-        # Image.open reads the header only; pixels are decoded only when the header
+        # Opening reads the header only; pixels are decoded only when the header
         # says the image can hold alpha (to find out whether some pixel is < 255) or
         # when it must be re-encoded.
-        with warnings.catch_warnings(), Image.open(io.BytesIO(raw)) as img:
+        with warnings.catch_warnings(), _open_image(raw, name) as img:
             # The header's size decides before any decoding (Pillow's own check only
             # warns below twice its limit; ours is the user's --max-image-pixels).
             warnings.simplefilter("ignore", Image.DecompressionBombWarning)
@@ -144,6 +145,29 @@ def _convert(raw: bytes, name: str) -> ExportImage:
     except limits.LimitError as exc:
         raise ImageError(exc.reason, file=name) from None
     return ExportImage(data, "image/png", ".png", has_channel, transparent, width, height)
+
+
+def _open_image(raw: bytes, name: str):  # type: ignore[no-untyped-def]
+    """Pillow's lazy image over ``raw``, through the one plugin its signature (or, for
+    TGA, which has none, its name) points to: ``Image.open`` would first import the
+    common plugins and, for any other format, all of them (tens of milliseconds)."""
+    from PIL import Image, ImageFile
+
+    plugin: type[ImageFile.ImageFile]
+    if raw.startswith(_PNG_MAGIC):
+        from PIL.PngImagePlugin import PngImageFile as plugin
+    elif raw.startswith(_JPEG_MAGIC):
+        from PIL.JpegImagePlugin import JpegImageFile as plugin
+    elif raw.startswith(b"BM"):
+        from PIL.BmpImagePlugin import BmpImageFile as plugin
+    elif name.lower().endswith(".tga"):
+        from PIL.TgaImagePlugin import TgaImageFile as plugin
+    else:
+        return Image.open(io.BytesIO(raw))
+    try:
+        return plugin(io.BytesIO(raw))
+    except SyntaxError:  # not that format after all: let Pillow try every plugin
+        return Image.open(io.BytesIO(raw))
 
 
 def _check_intact(img, raw: bytes) -> None:  # type: ignore[no-untyped-def]

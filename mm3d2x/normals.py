@@ -18,6 +18,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from . import limits
+from .arrays import sorted_unique
 from .scene import Scene
 
 #: The program's value of π (used for the degree → radian conversion of limits).
@@ -140,7 +141,7 @@ def _smoothed_sums(
     cum = np.cumsum(k_sorted)
     marks = np.arange(1, int(cum[-1]) // _PAIR_BUDGET + 1) * _PAIR_BUDGET
     cuts = np.searchsorted(cum, marks, side="right")
-    bounds = np.unique(np.concatenate([[0], cuts, [corners]]))
+    bounds = sorted_unique(np.concatenate([[0], cuts, [corners]]))
     for i0, i1 in zip(bounds[:-1], bounds[1:], strict=True):
         kt = k_sorted[i0:i1]
         total = int(kt.sum())

@@ -55,6 +55,56 @@ def test_reading_gltf_imports_pygltflib(tmp_path: Path) -> None:
     assert got["pygltflib"] and not got["pxr"]
 
 
+_CLI_PROBE = """
+import json, sys
+from mm3d2x.cli import main
+code = main(sys.argv[1:])
+print(json.dumps({"exit": code, "modules": sorted(sys.modules)}))
+"""
+
+#: What the single-file command line to .glb never needs: the other backends and
+#: subcommands, the batch runner's libraries, and standard modules it has no use for.
+_NEVER_FOR_GLB = ("pxr", "pygltflib", "rich", "dask", "moderngl", "DracoPy", "meshopt",
+                  "mm3d2x.usd", "mm3d2x.gltf.read", "mm3d2x.mm3d.write", "mm3d2x.batch",
+                  "mm3d2x.preview", "mm3d2x.info", "mm3d2x.isolation", "numpy.ma",
+                  "hashlib", "multiprocessing", "concurrent", "importlib.metadata")
+
+
+def _cli_modules(src: Path, dst: Path) -> set[str]:
+    done = subprocess.run([sys.executable, "-c", _CLI_PROBE, str(src), str(dst), "-q"],
+                          capture_output=True, text=True, check=True)
+    got = json.loads(done.stdout.strip().splitlines()[-1])
+    assert got["exit"] == 0 and dst.is_file()
+    return set(got["modules"])
+
+
+def _loaded(modules: set[str], names: tuple[str, ...]) -> list[str]:
+    return sorted(m for m in modules for n in names if m == n or m.startswith(n + "."))
+
+
+def test_cli_glb_of_untextured_model_imports_only_what_it_needs(tmp_path: Path) -> None:
+    modules = _cli_modules(shared_sample("mm3d_model_hidden_test"), tmp_path / "hidden.glb")
+    assert _loaded(modules, _NEVER_FOR_GLB + ("PIL",)) == []
+    assert {"mm3d2x.mm3d.read.reader", "mm3d2x.gltf.write.writer"} <= modules
+
+
+def test_cli_glb_of_png_textured_model_opens_it_with_the_png_plugin_alone(tmp_path: Path
+                                                                         ) -> None:
+    modules = _cli_modules(shared_sample("ms3d_bird"), tmp_path / "bird.glb")
+    assert _loaded(modules, _NEVER_FOR_GLB) == []
+    plugins = {m for m in modules if m.startswith("PIL.") and m.endswith("ImagePlugin")}
+    assert plugins == {"PIL.PngImagePlugin"}
+
+
+def test_cli_glb_of_tga_textured_model_does_not_load_every_image_plugin(tmp_path: Path
+                                                                       ) -> None:
+    # A TGA has no signature: Pillow's own search would import all its plugins.
+    modules = _cli_modules(shared_sample("md3_teleporter"), tmp_path / "teleporter.glb")
+    assert _loaded(modules, _NEVER_FOR_GLB) == []
+    assert "PIL.TgaImagePlugin" in modules
+    assert not modules & {"PIL.PdfImagePlugin", "PIL.TiffImagePlugin", "PIL.WebPImagePlugin"}
+
+
 @pytest.fixture
 def decodes(monkeypatch: pytest.MonkeyPatch) -> list[str]:
     """Records the mode of every image whose pixels get decoded."""

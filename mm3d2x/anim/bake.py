@@ -21,6 +21,7 @@ from typing import Any
 
 import numpy as np
 
+from ..arrays import sorted_unique
 from ..report import Report
 from ..scene import FrameClip, Interpolation, Playback, Scene, SkeletalClip
 from .clips import animated_joints, clip_duration, clip_fps, effective_loop
@@ -133,7 +134,7 @@ def jump_times(scene: Scene, clip: SkeletalClip, fps: float) -> np.ndarray:
     for kind in ("rotation", "translation"):
         f = pack_tracks(scene, clip, kind).first_frames
         firsts.append(f[(f > 0) & (f < int(clip.frame_count))])
-    k = np.unique(np.concatenate(firsts)) if firsts else np.zeros(0)
+    k = sorted_unique(np.concatenate(firsts)) if firsts else np.zeros(0)
     return (k - JUMP_FRACTION) / fps
 
 
@@ -165,7 +166,7 @@ def bake_skeletal(
     fps, count, loop = header["fps"], header["frame_count"], header["loop"]
     dense = frame_times(count, fps)
     extra = np.zeros(0) if loop else jump_times(scene, clip, fps)
-    candidates = np.unique(np.concatenate([dense, extra]))
+    candidates = sorted_unique(np.concatenate([dense, extra]))
     segments: dict[str, tuple[PackedTracks, TrackSegments]] = {}
     pose = skeletal_local_pose(scene, clip, candidates, legacy_loop=legacy_loop,
                                segments=segments)
@@ -200,7 +201,7 @@ def per_key_sample_times(times: np.ndarray, key_frames: list[np.ndarray],
     jumps = steps[steps > JUMP_FRACTION] - JUMP_FRACTION
     frames = np.concatenate([[0.0, length], keys, jumps, whole])
     frames = frames[(frames >= 0.0) & (frames <= length)]
-    return np.unique(frames) / fps
+    return sorted_unique(frames) / fps
 
 
 def _bake_per_key(scene: Scene, clip: SkeletalClip, header: dict[str, Any],
@@ -413,7 +414,7 @@ def _sparse_selection(
     for kind in ("rotation", "translation"):
         f = pack_tracks(scene, clip, kind).frames
         key_frames.append(f[(f >= 0) & (f <= int(clip.frame_count))])
-    key_times = np.unique(np.concatenate(key_frames)) / fps
+    key_times = sorted_unique(np.concatenate(key_frames)) / fps
     wanted = np.concatenate([[candidates[0], candidates[-1]], key_times, extra])
     keep = np.isin(candidates, wanted)
     keep |= np.isclose(candidates[:, None], wanted[None, :], rtol=0, atol=1e-12).any(axis=1)

@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from ... import anim
+from ...arrays import sorted_unique
 from ...dropped import report_not_kept
 from ...report import Report
 from ...scene import Scene
@@ -59,7 +60,7 @@ def _report_approximations(scene: Scene, report: Report) -> None:
         counts = np.zeros(scene.triangle_count, np.int64)
         for g in scene.groups:
             t = g.triangles[(g.triangles >= 0) & (g.triangles < scene.triangle_count)]
-            np.add.at(counts, np.unique(t), 1)
+            np.add.at(counts, sorted_unique(t), 1)
         if np.any(counts > 1):
             report.info("group-overlap-written-once",
                         f"{int((counts > 1).sum())} triangle(s) in several groups: written "

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import hashlib
 import math
 import urllib.parse
 from dataclasses import dataclass, field
@@ -183,4 +182,6 @@ class MaterialWriter:
 def _image_key(resolved: Path | None, image: ExportImage) -> str:
     if resolved is not None and Path(resolved).is_file():
         return "file:" + str(Path(resolved).resolve())
+    import hashlib  # embedded images only
+
     return "data:" + hashlib.sha256(image.data).hexdigest()
