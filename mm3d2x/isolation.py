@@ -42,7 +42,7 @@ import tempfile
 import threading
 import time
 import traceback
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Generator, Sequence
 from pathlib import Path
 from typing import Any, NoReturn, Protocol
 
@@ -54,6 +54,10 @@ DEFAULT_MEMORY_LIMIT = 4 << 30
 START_TIMEOUT = 120.0
 #: Modules a child imports before its first call, so each call pays for them once.
 DEFAULT_PRELOAD: tuple[str, ...] = ("mm3d2x.api",)
+
+#: Largest request :meth:`ChildRunner.call_each` queues in a busy child (more could
+#: fill the pipe and block this process past the running call's time limit).
+QUEUE_AHEAD_MAX = 16 << 10
 
 _HEADER = struct.Struct("!Q")
 _STDERR_TAIL = 2000
@@ -134,6 +138,10 @@ def _unpack_mm3d_error(state: tuple[str, str, str, str | None, str | None, int |
     return err
 
 
+def _deadline(limit: float | None) -> float | None:
+    return None if limit is None else time.monotonic() + limit
+
+
 def _read_exact(fd: int, size: int, deadline: float | None) -> bytes | None:
     """``size`` bytes from ``fd``; None at end of file; TimeoutError past ``deadline``."""
     chunks: list[bytes] = []
@@ -169,8 +177,19 @@ def _read_frame(fd: int, deadline: float | None) -> bytes | None:
     return _read_exact(fd, size, deadline)
 
 
+_in_child = False
+
+
+def in_child() -> bool:
+    """Whether this process is a runner's child (a process of its own, for one call at
+    a time: what it measures or resets about itself concerns nobody else)."""
+    return _in_child
+
+
 def _serve(read_fd: int, write_fd: int, memory_limit: int | None, preload: Sequence[str]) -> None:
     """The child's loop: apply the cap, import, then answer requests until end of input."""
+    global _in_child
+    _in_child = True
     if memory_limit is not None:
         import resource
 
@@ -707,39 +726,127 @@ class ChildRunner:
         request = pickle.dumps((name, args, kwargs), protocol=pickle.HIGHEST_PROTOCOL)
         with self._lock:
             self.start()
-            deadline = None if limit is None else time.monotonic() + limit
             try:
                 _write_frame(self._to_child, request)
-                frame = _read_frame(self._from_child, deadline)
-            except TimeoutError:
-                self._collect_stderr()
-                self._discard()
-                raise ChildTimeoutError(
-                    f"{_short(name)} took longer than its time limit of {limit:g} s; "
-                    "stopped") from None
             except BrokenPipeError:
-                frame = None
-            except BaseException:  # interrupted mid-call: the child's state is unknown
+                pass  # the child is gone: reading says how
+            except BaseException:
                 self._discard()
                 raise
+            kind, value = self._receive(name, limit, _deadline(limit))
+        return self._outcome(name, kind, value)
+
+    def call_each(
+        self,
+        func: str | Callable[..., Any],
+        next_args: Callable[[], tuple[Any, ...] | None],
+        *,
+        time_limit: float | None = None,
+    ) -> Generator[tuple[tuple[Any, ...], Any, BaseException | None], None, None]:
+        """Call ``func(*args)`` for every ``args`` that ``next_args()`` gives until it
+        gives None, yielding ``(args, result, None)`` or ``(args, None, error)`` in order
+        (``error`` is what :meth:`call` would raise).
+
+        The next call is sent while the child still works on the current one, so the
+        child never waits for this process between calls; each call's time limit runs
+        from when the child could start it. A call whose child died (crash, time limit,
+        memory) costs only that call: the one queued behind it is sent to a fresh child.
+        Arguments that pickle to more than :data:`QUEUE_AHEAD_MAX` bytes wait their turn.
+        """
+        name = _callable_name(func)
+        limit = self.time_limit if time_limit is None else time_limit
+
+        def request(args: tuple[Any, ...]) -> bytes:
+            return pickle.dumps((name, args, {}), protocol=pickle.HIGHEST_PROTOCOL)
+
+        with self._lock:
+            current = next_args()
+            #: Whether the live child has ``current``'s request (it runs it next).
+            sent = False
+            deadline: float | None = None
+            try:
+                while current is not None:
+                    if not sent:  # the first call, or the one after a child died
+                        try:
+                            self.start()
+                        except (ChildFailedError, OSError) as exc:
+                            args, current = current, next_args()
+                            yield args, None, exc
+                            continue
+                        deadline = _deadline(limit)
+                        self._send(request(current))
+                        sent = True
+                    after = next_args()
+                    ahead = request(after) if after is not None else b""
+                    queued = bool(ahead) and len(ahead) <= QUEUE_AHEAD_MAX
+                    if queued:
+                        self._send(ahead)
+                    result, error = None, None  # type: Any, BaseException | None
+                    try:
+                        kind, value = self._receive(name, limit, deadline)
+                        deadline = _deadline(limit)  # the child goes on with ``after``
+                    except Exception as exc:  # ChildFailedError mostly
+                        error = exc
+                    if error is None:
+                        try:
+                            result = self._outcome(name, kind, value)
+                        except BaseException as exc:  # what func raised, in the child
+                            error = exc
+                    args, current = current, after
+                    sent = queued and self._process is not None
+                    if current is not None and not sent and self._process is not None:
+                        deadline = _deadline(limit)  # too large to queue: sent now
+                        self._send(ahead)
+                        sent = True
+                    yield args, result, error
+            finally:
+                if sent and current is not None:
+                    # Interrupted or closed with a call sent: the child is converting
+                    # what nobody will collect.
+                    self._discard()
+
+    def _send(self, request: bytes) -> None:
+        try:
+            _write_frame(self._to_child, request)
+        except BrokenPipeError:
+            pass  # the child is gone: reading says how
+        except BaseException:
+            self._discard()
+            raise
+
+    def _receive(self, name: str, limit: float | None, deadline: float | None
+                 ) -> tuple[str, Any]:
+        """The child's reply to the oldest call sent; a dead child is discarded and its
+        death raised as a :class:`ChildFailedError`."""
+        try:
+            frame = _read_frame(self._from_child, deadline)
+        except TimeoutError:
             self._collect_stderr()
-            if frame is None:
-                raise self._death(name)
-            kind, value = pickle.loads(frame)
+            self._discard()
+            raise ChildTimeoutError(
+                f"{_short(name)} took longer than its time limit of {limit:g} s; "
+                "stopped") from None
+        except BaseException:  # interrupted mid-call: the child's state is unknown
+            self._discard()
+            raise
+        self._collect_stderr()
+        if frame is None:
+            raise self._death(name)
+        reply: tuple[str, Any] = pickle.loads(frame)
+        if reply[0] == "memory":  # the child may be in no state to go on
+            self._discard()
+        return reply
+
+    def _outcome(self, name: str, kind: str, value: Any) -> Any:
         if kind == "ok":
             return value
         if kind == "mm3d_error":
             raise _unpack_mm3d_error(value)
         if kind == "memory":
-            self._replace()
             raise ChildMemoryError(f"{_short(name)} ran out of memory{self._cap_text()}")
         exc, text = value
         exc.add_note(f"in the child process:\n{text}")
         raise exc
-
-    def _replace(self) -> None:
-        with self._lock:
-            self._discard()
 
     def _cap_text(self) -> str:
         if self.memory_limit is None:

@@ -127,3 +127,63 @@ def test_close_ends_the_child() -> None:
 def test_lambdas_are_refused_before_anything_runs(runner: ChildRunner) -> None:
     with pytest.raises(ValueError, match="module-level"):
         runner.call(lambda: 1)
+
+
+def _feed(calls: list[tuple]):  # type: ignore[no-untyped-def,type-arg]
+    pending = list(calls)
+    return lambda: pending.pop(0) if pending else None
+
+
+def test_call_each_keeps_order_and_one_child_and_errors_stay_with_their_call(
+        runner: ChildRunner) -> None:
+    bad = b"NOT AN MM3D FILE" + bytes(40)
+    out = list(runner.call_each("builtins:len", _feed([("ab",), ("abc",), (5,), ("",)])))
+    assert [args for args, _, _ in out] == [("ab",), ("abc",), (5,), ("",)]
+    assert [result for _, result, _ in out] == [2, 3, None, 0]
+    assert isinstance(out[2][2], TypeError) and out[0][2] is None
+    read = list(runner.call_each("mm3d2x.api:read", _feed([(bad,)])))
+    assert isinstance(read[0][2], BadMagicError)
+    pids = [r for _, r, _ in runner.call_each("os:getpid", _feed([()] * 6))]
+    assert set(pids) == {runner.pid}
+
+
+def test_call_each_a_crash_costs_one_call_and_the_next_runs_in_a_fresh_child() -> None:
+    with ChildRunner(memory_limit=None) as runner:
+        first = runner.call("os:getpid")
+        out = list(runner.call_each("ctypes:string_at", _feed([(0,), (b"ok",)])))
+        assert isinstance(out[0][2], ChildCrashedError) and "SIGSEGV" in str(out[0][2])
+        assert out[1][1:] == (b"ok", None) and not _alive(first) and runner.starts == 2
+
+
+def test_call_each_memory_exhaustion_costs_one_call() -> None:
+    with ChildRunner(memory_limit=512 << 20) as runner:
+        out = list(runner.call_each("builtins:bytearray", _feed([(2 << 30,), (3,)])))
+        assert isinstance(out[0][2], ChildMemoryError)
+        assert out[1][1:] == (bytearray(3), None)
+
+
+@pytest.mark.slow
+def test_call_each_time_limit_is_per_call() -> None:
+    with ChildRunner(memory_limit=None) as runner:
+        calls = [(0.4,), (0.4,), (30,), (0.01,)]  # together over the limit, each within
+        started = time.monotonic()
+        out = list(runner.call_each("time:sleep", _feed(calls), time_limit=1.5))
+        assert time.monotonic() - started < 15
+        assert [type(e).__name__ if e else None for _, _, e in out] == [
+            None, None, "ChildTimeoutError", None]
+        assert runner.starts == 2
+
+
+def test_call_each_large_arguments_wait_their_turn(runner: ChildRunner) -> None:
+    big = b"x" * (4 << 20)  # more than a pipe holds
+    out = list(runner.call_each("builtins:len", _feed([(big,), (big + b"y",), ("z",)])))
+    assert [r for _, r, _ in out] == [len(big), len(big) + 1, 1]
+
+
+def test_call_each_closed_early_leaves_no_stale_reply() -> None:
+    with ChildRunner(memory_limit=None) as runner:
+        calls = runner.call_each("time:sleep", _feed([(0.01,), (0.5,), (0.5,)]))
+        next(calls)  # the second call is queued in the child now
+        calls.close()
+        assert runner.call("builtins:len", "abcd") == 4
+        assert runner.call("builtins:len", "ab") == 2

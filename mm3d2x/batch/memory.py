@@ -1,4 +1,4 @@
-"""Peak memory of the running process, sampled while a conversion runs."""
+"""Peak memory of the running process while a conversion runs."""
 
 from __future__ import annotations
 
@@ -21,13 +21,43 @@ def resident_bytes() -> int:
         return int(peak) * (1 if sys.platform == "darwin" else 1024)
 
 
-class PeakMemory:
-    """Context manager sampling the resident set every ``interval`` seconds; ``peak``
-    is the largest sample (taken at entry and exit too)."""
+def reset_peak() -> bool:
+    """Reset the kernel's high-water mark of this process's resident set to its current
+    size (Linux); False where that cannot be done."""
+    try:
+        with open("/proc/self/clear_refs", "w") as f:
+            f.write("5")
+        return True
+    except OSError:
+        return False
 
-    def __init__(self, interval: float = 0.01) -> None:
+
+def peak_since_reset() -> int | None:
+    """The kernel's high-water mark of the resident set (``VmHWM``), in bytes."""
+    try:
+        with open("/proc/self/status", "rb") as f:
+            for line in f:
+                if line.startswith(b"VmHWM:"):
+                    return int(line.split()[1]) * 1024
+    except (OSError, ValueError, IndexError):
+        pass
+    return None
+
+
+class PeakMemory:
+    """Context manager measuring the largest resident set while it is entered.
+
+    With ``exact`` (for a process of its own: the high-water mark that ``getrusage``
+    reports is reset) the kernel's own high-water mark is reset at entry and read at
+    exit, so no peak is missed; otherwise, or where the kernel cannot do that, the
+    resident set is sampled every ``interval`` seconds (and at entry and exit).
+    """
+
+    def __init__(self, interval: float = 0.01, *, exact: bool = False) -> None:
         self.interval = interval
+        self.exact = exact
         self.peak = 0
+        self._kernel = False
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
 
@@ -40,8 +70,11 @@ class PeakMemory:
 
     def __enter__(self) -> PeakMemory:
         self._sample()
-        self._thread = threading.Thread(target=self._run, name="mm3d2x-memory", daemon=True)
-        self._thread.start()
+        self._kernel = self.exact and reset_peak() and peak_since_reset() is not None
+        if not self._kernel:
+            self._thread = threading.Thread(target=self._run, name="mm3d2x-memory",
+                                            daemon=True)
+            self._thread.start()
         return self
 
     def __exit__(self, exc_type: type[BaseException] | None, exc: BaseException | None,
@@ -50,3 +83,5 @@ class PeakMemory:
         if self._thread is not None:
             self._thread.join()
         self._sample()
+        if self._kernel:
+            self.peak = max(self.peak, peak_since_reset() or 0)

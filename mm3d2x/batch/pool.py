@@ -96,18 +96,31 @@ class ProcessPoolExecutor:
         done: queue.Queue[TaskResult] = queue.Queue()
         stop = threading.Event()
 
+        def next_task() -> tuple[Task] | None:
+            if stop.is_set():
+                return None
+            try:
+                return (todo.get_nowait(),)
+            except queue.Empty:
+                return None
+
         def work(runner: ChildRunner) -> None:
-            while not stop.is_set():
-                try:
-                    task = todo.get_nowait()
-                except queue.Empty:
-                    return
-                try:
-                    done.put(call_in(runner, task, self.timeout))
-                except BaseException as exc:  # stopped under us (Ctrl-C): say so, end
-                    if not stop.is_set():
-                        done.put(lost_task(task, f"{type(exc).__name__}: {exc}"))
-                    return
+            # Each worker keeps its next file queued, so it never waits for this process.
+            calls = runner.call_each(run_task, next_task, time_limit=self.timeout)
+            try:
+                for args, result, error in calls:
+                    if error is None:
+                        done.put(result)
+                    elif isinstance(error, ChildFailedError):
+                        done.put(lost_task(args[0], error.reason, exception_code(error)))
+                    else:  # the child was interrupted (Ctrl-C): say so, end
+                        if not stop.is_set():
+                            done.put(lost_task(args[0], f"{type(error).__name__}: {error}"))
+                        return
+            except BaseException:  # stopped under us; a task taken and not run is
+                pass  # reported as not run
+            finally:
+                calls.close()
 
         count = min(self.jobs, len(tasks))
         threads = [threading.Thread(target=work, args=(self._runner(i),), daemon=True,

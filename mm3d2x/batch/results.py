@@ -35,7 +35,8 @@ class InputReport:
     #: Why it failed: ``code``, ``type``, ``message``, ``file``, ``section``, ``offset``.
     error: dict[str, Any] | None = None
     seconds: float = 0.0
-    #: Largest resident set sampled in the process that converted it, in bytes.
+    #: Largest resident set of the process that converted it while it did, in bytes
+    #: (the kernel's high-water mark in a worker process; sampled in this one).
     peak_memory: int = 0
 
     @property

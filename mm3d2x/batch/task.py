@@ -20,6 +20,7 @@ from dataclasses import dataclass, field
 from pathlib import Path, PurePosixPath
 from typing import Any
 
+from ..isolation import in_child
 from ..report import InputError, MM3DError, OutputError, Report
 from ..scene import Scene
 from .failures import exception_code, failure
@@ -169,7 +170,7 @@ def run_task(task: Task) -> TaskResult:
     base.mkdir(parents=True, exist_ok=True)
     folder = Path(tempfile.mkdtemp(prefix=f"task-{uuid.uuid4().hex[:8]}-", dir=base))
     keep = False
-    sampler = PeakMemory()
+    sampler = PeakMemory(exact=in_child())
     report = Report(file=task.source or (task.bundle.input if task.bundle else task.name))
     try:
         with sampler:
