@@ -186,6 +186,25 @@ def in_child() -> bool:
     return _in_child
 
 
+def import_preloads(names: Sequence[str]) -> None:
+    """Import each of ``names``: a module, ``package.*`` (the package and every module
+    in it), or ``module:function`` (the module, then ``function()``, such as a plugin
+    registry's own loader)."""
+    for name in names:
+        module_name, _, function = name.partition(":")
+        if module_name.endswith(".*"):
+            import pkgutil
+
+            package = importlib.import_module(module_name[:-2])
+            for info in pkgutil.walk_packages(getattr(package, "__path__", []),
+                                              package.__name__ + "."):
+                importlib.import_module(info.name)
+            continue
+        module = importlib.import_module(module_name)
+        if function:
+            getattr(module, function)()
+
+
 def _serve(read_fd: int, write_fd: int, memory_limit: int | None, preload: Sequence[str]) -> None:
     """The child's loop: apply the cap, import, then answer requests until end of input."""
     global _in_child
@@ -196,8 +215,7 @@ def _serve(read_fd: int, write_fd: int, memory_limit: int | None, preload: Seque
         _, hard = resource.getrlimit(resource.RLIMIT_DATA)
         soft = memory_limit if hard == resource.RLIM_INFINITY else min(memory_limit, hard)
         resource.setrlimit(resource.RLIMIT_DATA, (soft, hard))
-    for module in preload:
-        importlib.import_module(module)
+    import_preloads(preload)
     _write_frame(write_fd, b"ready")
     while True:
         frame = _read_frame(read_fd, None)
@@ -374,8 +392,7 @@ def _fork_server_main(sock: socket.socket, preload: Sequence[str]) -> NoReturn:
             os.dup2(devnull, fd)
         _close_fds_except({0, 1, 2, sock.fileno()})
         try:
-            for module in preload:
-                importlib.import_module(module)
+            import_preloads(preload)
         except BaseException as exc:
             sock.send(pickle.dumps(("failed", f"{type(exc).__name__}: {exc}")))
             raise
@@ -558,9 +575,19 @@ class _ForkedProcess:
         self.returncode: int | None = None
 
     def poll(self) -> int | None:
-        if self.returncode is None:
+        if self.returncode is None and not self._running():
             self.returncode = self.server.reap(self.pid, 0.0)
         return self.returncode
+
+    def _running(self) -> bool:
+        """Whether the child still runs, from its state in /proc (no round trip to
+        the server); False when that cannot be read (the server then says)."""
+        try:
+            with open(f"/proc/{self.pid}/stat", "rb") as f:
+                state = f.read().rpartition(b")")[2].split()[0]
+        except (OSError, IndexError):
+            return False
+        return state not in (b"Z", b"X")
 
     def wait(self, timeout: float | None = None) -> int:
         if self.returncode is None:
@@ -583,7 +610,7 @@ class ChildRunner:
 
     ``memory_limit`` caps the child's data (bytes; None for no cap). ``time_limit`` is
     the default per-call limit in seconds (None for none). ``preload`` names modules the
-    child imports once at start. With a ``fork_server`` children are forked by it where
+    child imports once at start (see :func:`import_preloads`). With a ``fork_server`` children are forked by it where
     they fit (see :meth:`ForkServer.fits`), else started by exec. The child starts at
     the first call; :meth:`close` (or leaving a ``with`` block) ends it.
     """

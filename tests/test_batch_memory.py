@@ -3,13 +3,7 @@ too short for any sampling, and each task's figure is its own, not an earlier on
 
 from __future__ import annotations
 
-import sys
-
-import pytest
-
 from mm3d2x.batch.memory import PeakMemory, peak_since_reset, reset_peak
-
-pytestmark = pytest.mark.skipif(not sys.platform.startswith("linux"), reason="Linux /proc")
 
 
 def _touch(size: int) -> int:

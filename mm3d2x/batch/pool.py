@@ -32,15 +32,17 @@ PRELOAD = ("mm3d2x.api", "mm3d2x.batch.task")
 
 
 def backend_modules(inputs: Iterable[str], outputs: Iterable[str]) -> tuple[str, ...]:
-    """The backend packages reading the ``inputs`` and writing the ``outputs``
-    extensions (``.mm3d``, ``.glb``…), and the image modules, for workers to preload."""
+    """What workers preload for a batch reading the ``inputs`` and writing the
+    ``outputs`` extensions (``.mm3d``, ``.glb``…): those backends' reader or writer
+    packages whole, the animation evaluator and the image modules with every Pillow
+    plugin (otherwise each worker would import them during its first file)."""
     from ..api import BACKENDS
 
-    names = {"mm3d2x.images", "PIL.Image"}
+    names = {"mm3d2x.images", "PIL.Image:init", "mm3d2x.anim.*"}
     for role, extensions in (("read", inputs), ("write", outputs)):
         for ext in (e.lower() for e in extensions):
             if ext in BACKENDS:
-                names.add(f"mm3d2x{BACKENDS[ext]}.{role}")
+                names.add(f"mm3d2x{BACKENDS[ext]}.{role}.*")
     return tuple(sorted(names))
 
 
