@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import gc
 import json
 import sys
 from collections.abc import Sequence
@@ -19,7 +20,6 @@ from typing import Any
 from . import __version__
 from .api import BACKENDS, backend_for, convert_into, read
 from .atomic import recording_writes, staged_output
-from .codes import NOT_STRICT
 from .confine import DEFAULT_MAX_FILE_SIZE
 from .limits import Limits
 from .options import Options
@@ -301,9 +301,12 @@ def _run_convert(argv: Sequence[str]) -> int:
         with recording_writes() as written:
             convert_into(args.input, args.output, options=options, report=report,
                          report_path=args.report)
-        counted = [e for e in report.warnings if e.code not in NOT_STRICT]
-        if args.strict and counted:
-            raise StrictError(f"{len(counted)} warning(s) under --strict", file=args.input)
+        if args.strict:
+            from .codes import NOT_STRICT  # the code registry: only --strict reads it
+
+            counted = [e for e in report.warnings if e.code not in NOT_STRICT]
+            if counted:
+                raise StrictError(f"{len(counted)} warning(s) under --strict", file=args.input)
     except MM3DError as exc:
         error = exc
         if isinstance(exc, ClobberError) and args.report is not None and \
@@ -346,6 +349,17 @@ def main(argv: Sequence[str] | None = None) -> int:
         return EXIT_INPUT
 
 
+def run() -> int:
+    """The ``mm3d2x`` process (console script, ``python -m mm3d2x``): :func:`main` with
+    the collector told that what exists before and after it (numpy, the package, the
+    backends it loaded) lives until exit, so neither the collections during the run nor
+    the full one at interpreter shutdown walk those objects again (≈ 10 % of a run)."""
+    gc.freeze()
+    code = main()
+    gc.freeze()
+    return code
+
+
 def _silence_stdout() -> None:
     """Point stdout at /dev/null so the interpreter's final flush cannot fail again."""
     import os
@@ -359,4 +373,4 @@ def _silence_stdout() -> None:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    sys.exit(run())

@@ -56,10 +56,10 @@ def test_reading_gltf_imports_pygltflib(tmp_path: Path) -> None:
 
 
 _CLI_PROBE = """
-import json, sys
-from mm3d2x.cli import main
-code = main(sys.argv[1:])
-print(json.dumps({"exit": code, "modules": sorted(sys.modules)}))
+import gc, json, sys
+from mm3d2x.cli import run
+code = run()
+print(json.dumps({"exit": code, "modules": sorted(sys.modules), "gc": gc.isenabled()}))
 """
 
 #: What the single-file command line to .glb never needs: the other backends and
@@ -67,14 +67,15 @@ print(json.dumps({"exit": code, "modules": sorted(sys.modules)}))
 _NEVER_FOR_GLB = ("pxr", "pygltflib", "rich", "dask", "moderngl", "DracoPy", "meshopt",
                   "mm3d2x.usd", "mm3d2x.gltf.read", "mm3d2x.mm3d.write", "mm3d2x.batch",
                   "mm3d2x.preview", "mm3d2x.info", "mm3d2x.isolation", "numpy.ma",
-                  "hashlib", "multiprocessing", "concurrent", "importlib.metadata")
+                  "mm3d2x.codes", "hashlib", "multiprocessing", "concurrent",
+                  "importlib.metadata")
 
 
 def _cli_modules(src: Path, dst: Path) -> set[str]:
     done = subprocess.run([sys.executable, "-c", _CLI_PROBE, str(src), str(dst), "-q"],
                           capture_output=True, text=True, check=True)
     got = json.loads(done.stdout.strip().splitlines()[-1])
-    assert got["exit"] == 0 and dst.is_file()
+    assert got["exit"] == 0 and dst.is_file() and got["gc"]
     return set(got["modules"])
 
 
