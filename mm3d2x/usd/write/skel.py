@@ -19,7 +19,7 @@ from pxr import Sdf, Usd, UsdGeom, UsdSkel, Vt
 from ... import anim
 from ...report import Report
 from ...scene import Scene
-from ...skin import usable_weights
+from .evaluated import SkinInfluences
 from .names import prim_names
 
 #: Joint name of the extra never-animated root.
@@ -93,37 +93,24 @@ def author_skeleton(stage: Usd.Stage, path: Sdf.Path, scene: Scene, rig: Rig) ->
     return skel
 
 
-def skin_arrays(scene: Scene, rig: Rig) -> tuple[np.ndarray, np.ndarray, int]:
-    """(V·k) joint slots and weights with k = the largest influence count (≥ 1);
-    vertices with nothing usable bind to the rest root with weight 1."""
-    skin = usable_weights(scene)
-    joints, weights, used = skin.joints, skin.weights, skin.used
-    per_vertex = used.sum(axis=1)
-    k = max(int(per_vertex.max(initial=0)), 1)
-    # Move used entries to the front of each row, keep the k first.
-    front = np.argsort(~used, axis=1, kind="stable")
-    joints = np.take_along_axis(joints, front, axis=1)[:, :k]
-    weights = np.take_along_axis(np.where(used, weights, 0.0), front, axis=1)[:, :k]
-    valid = weights > 0
-    safe = np.clip(joints, 0, max(len(scene.joints) - 1, 0))
-    slots = np.where(valid, rig.slot_of_joint[safe], 0)
-    weights = np.where(valid, weights, 0.0)
-    totals = weights.sum(axis=1, keepdims=True)
-    weights = np.divide(weights, totals, out=np.zeros_like(weights), where=totals > 0)
-    at_rest = per_vertex == 0
+def skin_arrays(skin: SkinInfluences, rig: Rig) -> tuple[np.ndarray, np.ndarray, int]:
+    """(V·k) joint slots and weights of the influences; vertices with nothing usable
+    bind to the rest root with weight 1."""
+    slots = np.where(skin.valid, rig.slot_of_joint[skin.joints], 0)
+    weights = np.array(skin.weights, copy=True)
+    at_rest = skin.at_rest
     if at_rest.any():
-        slots[at_rest] = 0
-        slots[at_rest, 0] = 0  # slot 0 is the rest root when it exists
+        slots[at_rest] = 0  # slot 0 is the rest root when it exists
         weights[at_rest] = 0.0
         weights[at_rest, 0] = 1.0
-    return slots.reshape(-1), weights.reshape(-1), k
+    return slots.reshape(-1), weights.reshape(-1), skin.k
 
 
-def bind_mesh(mesh: UsdGeom.Mesh, skel: UsdSkel.Skeleton, scene: Scene, rig: Rig) -> None:
+def bind_mesh(mesh: UsdGeom.Mesh, skel: UsdSkel.Skeleton, skin: SkinInfluences, rig: Rig) -> None:
     """Apply SkelBindingAPI on the mesh: skeleton, joint indices/weights, geomBind."""
     binding = UsdSkel.BindingAPI.Apply(mesh.GetPrim())
     binding.CreateSkeletonRel().SetTargets([skel.GetPath()])
-    slots, weights, k = skin_arrays(scene, rig)
+    slots, weights, k = skin_arrays(skin, rig)
     binding.CreateJointIndicesPrimvar(False, k).Set(Vt.IntArray.FromNumpy(slots.astype(np.int32)))
     binding.CreateJointWeightsPrimvar(False, k).Set(Vt.FloatArray.FromNumpy(weights.astype(np.float32)))
     binding.CreateGeomBindTransformAttr().Set(to_usd_matrices(np.eye(4)[None])[0])

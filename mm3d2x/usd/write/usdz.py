@@ -18,11 +18,14 @@ from ...atomic import staged_output
 from ...options import WriteOptions
 from ...report import OutputError, Report
 from ...scene import Scene
+from .evaluated import LayerValues
 from .names import prim_name
 
 
-def write_usdz(scene: Scene, path: Path, *, options: WriteOptions, report: Report) -> None:
-    """Write ``scene`` as a usdz package at ``path`` (all or nothing)."""
+def write_usdz(scene: Scene, path: Path, *, options: WriteOptions, report: Report,
+               values: LayerValues | None = None) -> None:
+    """Write ``scene`` as a usdz package at ``path`` (all or nothing); ``values`` as
+    for :func:`~.writer.write_layer`."""
     from .writer import write_layer
 
     path = Path(path)
@@ -31,7 +34,8 @@ def write_usdz(scene: Scene, path: Path, *, options: WriteOptions, report: Repor
     with staged_output(path) as staging:
         try:
             layer = write_layer(scene, staging.scratch, prim_name(path.stem or "model") + ".usdc",
-                                options=options, report=report, asset_identifier=path.name)
+                                options=options, report=report, asset_identifier=path.name,
+                                values=values)
             out = staging.file(path.name)
             package = (UsdUtils.CreateNewARKitUsdzPackage if options.arkit
                        else UsdUtils.CreateNewUsdzPackage)

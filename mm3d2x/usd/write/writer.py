@@ -29,12 +29,11 @@ from pathlib import Path
 import numpy as np
 from pxr import Sdf, Tf, Usd, UsdGeom, UsdSkel, Vt
 
-from ... import __version__, anim
+from ... import __version__
 from ...dropped import report_not_kept
 from ...options import WriteOptions
 from ...report import OutputError, Report
 from ...scene import Scene, SkeletalClip
-from ...skin import needs_rest_root
 from . import clips as _clips
 from . import materials as _materials
 from . import mesh as _mesh
@@ -42,6 +41,7 @@ from . import points as _points
 from . import skel as _skel
 from . import timeline as _timeline
 from . import uv_animation as _uv
+from .evaluated import LayerValues, evaluate
 from .names import prim_name, prim_names
 
 SKELROOT_NAME = "Rig"
@@ -49,14 +49,6 @@ SKELETON_NAME = "Skeleton"
 ANIMATION_NAME = "Animation"
 MATERIALS_NAME = "Materials"
 RESERVED_CHILDREN = [SKELETON_NAME, ANIMATION_NAME, _mesh.MESH_NAME, MATERIALS_NAME, SKELROOT_NAME]
-
-
-def _corner_normals(scene: Scene, options: WriteOptions) -> np.ndarray:
-    from ...normals import corner_normals
-
-    normals = corner_normals(scene)
-    chosen = normals.vn if options.normals == "vn" else normals.final
-    return np.asarray(chosen, np.float64).reshape(scene.triangle_count, 3, 3)
 
 
 def _report_not_written(scene: Scene, options: WriteOptions, report: Report) -> None:
@@ -79,10 +71,14 @@ def metadata_dictionary(scene: Scene) -> dict[str, Vt.StringArray]:
 def write_layer(
     scene: Scene, folder: Path, layer_name: str, *, options: WriteOptions, report: Report,
     texture_folder: str = _materials.TEXTURE_FOLDER, asset_identifier: str | None = None,
+    values: LayerValues | None = None,
 ) -> Path:
     """Write the layer ``folder/layer_name`` and its textures into
     ``folder/texture_folder``; the model's ``assetInfo`` identifier is
-    ``asset_identifier`` (default: the layer's name)."""
+    ``asset_identifier`` (default: the layer's name). ``values``: the scene's
+    :func:`~.evaluated.evaluate` (computed here when not given)."""
+    if values is None:
+        values = evaluate(scene, options)
     clips = list(scene.clips())
     layer_path = folder / layer_name
     stage = Usd.Stage.CreateNew(str(layer_path))
@@ -121,8 +117,7 @@ def write_layer(
         parent_path = root_path.AppendChild(SKELROOT_NAME)
         skel_root = UsdSkel.Root.Define(stage, parent_path)
         UsdSkel.BindingAPI.Apply(skel_root.GetPrim())
-        rig = _skel.build_rig(scene, needs_rest_root=needs_rest_root(scene),
-                              report=report)
+        rig = _skel.build_rig(scene, needs_rest_root=values.needs_rest_root, report=report)
         skel = _skel.author_skeleton(stage, parent_path.AppendChild(SKELETON_NAME), scene, rig)
 
     # Mesh.
@@ -134,19 +129,17 @@ def write_layer(
         mesh = _mesh.author_mesh(stage, parent_path.AppendChild(_mesh.MESH_NAME), scene,
                                  points=rest_points,
                                  group_materials=materials, default_material=default_material)
-        # Rest normals alone would be wrong during frame clips: without frame-clip
-        # normals the mesh holds none, and consumers compute them from the points.
-        with_frames = any(c.kind == "frame" or getattr(c, "morph", None) is not None
-                          for _cid, c in clips)
-        if options.usd_frame_normals or not with_frames:
+        if values.corner_normals is not None:
+            with_frames = any(c.kind == "frame" or getattr(c, "morph", None) is not None
+                              for _cid, c in clips)
             # Indexed when frames sample them, except where only the plain attribute
             # is honoured: UsdSkel skins `normals`, not `primvars:normals`; ARKit.
             indexed = with_frames and skel is None and not options.arkit
-            mesh_normals = _mesh.MeshNormals(mesh, _corner_normals(scene, options),
+            mesh_normals = _mesh.MeshNormals(mesh, values.corner_normals,
                                              scene.triangles.reshape(-1), indexed=indexed)
         mesh.GetPrim().SetCustomDataByKey("mm3d2x", {"groups": _mesh.group_table(scene)})
-        if skel is not None and rig is not None:
-            _skel.bind_mesh(mesh, skel, scene, rig)
+        if skel is not None and rig is not None and values.skin is not None:
+            _skel.bind_mesh(mesh, skel, values.skin, rig)
 
     point_ops, rest_point_matrices = _points.author_points(
         stage, parent_path, scene, reserved=RESERVED_CHILDREN)
@@ -170,13 +163,8 @@ def write_layer(
                            owner=root.GetPrim(),
                            animation_path=parent_path.AppendChild(ANIMATION_NAME),
                            options=options, report=report)
-    if has_mesh:
-        lo, hi = anim.posed_bounds(scene, [cid for cid, _c in clips],
-                                    legacy_loop=options.legacy_loop)
-        # Rounded outward: a hint must hold the geometry, float32's nearest may not.
-        lo32, hi32 = lo.astype(np.float32), hi.astype(np.float32)
-        lo32 = np.where(lo32 > lo, np.nextafter(lo32, np.float32(-np.inf)), lo32)
-        hi32 = np.where(hi32 < hi, np.nextafter(hi32, np.float32(np.inf)), hi32)
+    if values.extents_hint is not None:
+        lo32, hi32 = values.extents_hint
         model_geom = UsdGeom.ModelAPI(root.GetPrim())
         model_geom.SetExtentsHint(Vt.Vec3fArray.FromNumpy(np.stack([lo32, hi32])))
 
@@ -197,19 +185,21 @@ def write_layer(
     return layer_path
 
 
-def write_scene(scene: Scene, path: Path, *, options: WriteOptions, report: Report) -> None:
-    """Write ``scene`` as .usda / .usdc / .usd (with textures beside it) or .usdz."""
+def write_scene(scene: Scene, path: Path, *, options: WriteOptions, report: Report,
+                values: LayerValues | None = None) -> None:
+    """Write ``scene`` as .usda / .usdc / .usd (with textures beside it) or .usdz;
+    ``values`` as for :func:`write_layer`."""
     from ...atomic import staged_output
     from ...outputs import side_file_names, texture_folder_name
     from .usdz import write_usdz
 
     path = Path(path)
     if path.suffix.lower() == ".usdz":
-        write_usdz(scene, path, options=options, report=report)
+        write_usdz(scene, path, options=options, report=report, values=values)
         return
     with staged_output(path, replaces=side_file_names(path)) as staging:
         try:
             write_layer(scene, staging.folder, path.name, options=options, report=report,
-                        texture_folder=texture_folder_name(path))
+                        texture_folder=texture_folder_name(path), values=values)
         except Tf.ErrorException as exc:
             raise OutputError(f"USD error: {str(exc).strip().splitlines()[-1]}", file=str(path)) from exc
