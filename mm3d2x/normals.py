@@ -32,8 +32,11 @@ MIN_GROUP_ANGLE = 0.5
 _DOT_ONE = np.float32(0.99999)
 #: Grouped faces fall back to the flat normal when the smoothed sum is this short.
 _MIN_SUM = np.float32(1e-4)
-#: Upper bound of (corner, neighbour) pairs processed at once.
-_PAIR_BUDGET = 1 << 20
+#: Upper bound of (corner, neighbour) pairs processed at once (about 110 bytes of
+#: temporaries each).
+_PAIR_BUDGET = 1 << 18
+#: Triangles blended at once (bounds the float64 temporaries of the blend).
+_BLEND_CHUNK = 1 << 15
 _PLUS_Z = np.array([0.0, 0.0, 1.0], dtype=np.float32)
 
 
@@ -202,17 +205,19 @@ def corner_normals(scene: Scene) -> CornerNormals:
 def _blend(scene: Scene, vn: np.ndarray, flat: np.ndarray, tri_group: np.ndarray) -> np.ndarray:
     """``normalise(flat + (vn − flat)·s/255)`` per grouped face, ``flat`` for s = 0."""
     final = vn.copy()
-    grouped = tri_group >= 0
-    if not grouped.any():
+    grouped = np.flatnonzero(tri_group >= 0)
+    if not grouped.size:
         return final
-    smooth = np.array([g.smoothness for g in scene.groups], dtype=np.float64)[tri_group[grouped]]
-    f = flat[grouped][:, None, :]
-    mixed = f + (vn[grouped] - f) * (smooth / 255.0)[:, None, None]
-    length = np.linalg.norm(mixed, axis=-1, keepdims=True)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        mixed = np.where(length > 0, mixed / length, f)
-    mixed = np.where((smooth == 0)[:, None, None], f, mixed)
-    final[grouped] = mixed
+    smoothness = np.array([g.smoothness for g in scene.groups], dtype=np.float64)
+    for start in range(0, grouped.size, _BLEND_CHUNK):
+        faces = grouped[start:start + _BLEND_CHUNK]
+        smooth = smoothness[tri_group[faces]]
+        f = flat[faces][:, None, :]
+        mixed = f + (vn[faces] - f) * (smooth / 255.0)[:, None, None]
+        length = np.linalg.norm(mixed, axis=-1, keepdims=True)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            mixed = np.where(length > 0, mixed / length, f)
+        final[faces] = np.where((smooth == 0)[:, None, None], f, mixed)
     return final
 
 
