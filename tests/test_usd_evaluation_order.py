@@ -1,6 +1,7 @@
 """The USD writer computes its large arrays (corner normals, skin influences, the
 extents hint) before the USD library is loaded, so their temporaries never add to
-pxr's own memory; choosing the USD backend alone does not load it either."""
+pxr's own memory; choosing the USD backend alone does not load it either, and only a
+.usdz loads the packager (UsdUtils)."""
 
 from __future__ import annotations
 
@@ -28,6 +29,7 @@ backend_for(sys.argv[2], role="output")
 seen["backend chosen"] = "pxr" in sys.modules
 mm3d2x.convert(sys.argv[1], sys.argv[2])
 seen["written"] = "pxr" in sys.modules
+seen["packager loaded"] = "pxr.UsdUtils" in sys.modules
 print(json.dumps(seen))
 """
 
@@ -39,4 +41,5 @@ def test_large_arrays_are_evaluated_before_pxr_loads(tmp_path: Path) -> None:
     assert out.is_file()
     seen = json.loads(done.stdout.strip().splitlines()[-1])
     assert seen == {"backend chosen": False, "skin_influences": False,
-                    "corner_normals32": False, "extents_hint": False, "written": True}
+                    "corner_normals32": False, "extents_hint": False, "written": True,
+                    "packager loaded": False}

@@ -35,9 +35,10 @@ class SkinInfluences:
     k: int
 
 
-@dataclass(frozen=True)
+@dataclass
 class LayerValues:
-    """What :func:`evaluate` computed for one scene and its write options."""
+    """What :func:`evaluate` computed for one scene and its write options. The writer
+    drops the arrays once the layer holds them (:meth:`release`)."""
 
     #: (3T, 3) float32 corner normals as written; None when the mesh holds none.
     corner_normals: np.ndarray | None
@@ -47,6 +48,11 @@ class LayerValues:
     needs_rest_root: bool
     #: float32 (lo, hi) of every pose of every clip, rounded outward; None without a mesh.
     extents_hint: tuple[np.ndarray, np.ndarray] | None
+
+    def release(self) -> None:
+        """Drop the per-corner and per-vertex arrays (written; the layer has copies)."""
+        self.corner_normals = None
+        self.skin = None
 
 
 def writes_normals(scene: Scene, options: WriteOptions) -> bool:

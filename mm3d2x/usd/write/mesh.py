@@ -73,7 +73,8 @@ class MeshNormals:
     def __init__(self, mesh: UsdGeom.Mesh, corner_normals: np.ndarray, corners: np.ndarray,
                  *, indexed: bool) -> None:
         rows = np.ascontiguousarray(corner_normals.reshape(-1, 3), np.float32)
-        self.corners = Vt.IntArray.FromNumpy(np.asarray(corners, np.int32).reshape(-1))
+        self._corner_vertices = corners
+        self._corners: Vt.IntArray | None = None
         self.primvar: UsdGeom.Primvar | None = None
         if indexed:
             values, inverse = np.unique(rows, axis=0, return_inverse=True)
@@ -97,11 +98,19 @@ class MeshNormals:
         if self.primvar is not None:
             self.primvar.SetIndices(self.rest_indices, when)
 
+    @property
+    def corners(self) -> Vt.IntArray:
+        """Each corner's vertex index (made when a frame first needs it)."""
+        if self._corners is None:
+            self._corners = Vt.IntArray.FromNumpy(
+                np.asarray(self._corner_vertices, np.int32).reshape(-1))
+        return self._corners
+
     def set_frame(self, vertex_normals: np.ndarray, code: float) -> None:
         """A frame's per-vertex normals as the sample at ``code``."""
         values = np.ascontiguousarray(vertex_normals, np.float32)
         if self.primvar is None:
-            corner_values = values[np.asarray(self.corners)]
+            corner_values = values[self._corner_vertices]
             self.attr.Set(Vt.Vec3fArray.FromNumpy(np.ascontiguousarray(corner_values)), code)
             return
         self.attr.Set(Vt.Vec3fArray.FromNumpy(values), code)

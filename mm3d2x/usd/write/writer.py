@@ -140,6 +140,7 @@ def write_layer(
         mesh.GetPrim().SetCustomDataByKey("mm3d2x", {"groups": _mesh.group_table(scene)})
         if skel is not None and rig is not None and values.skin is not None:
             _skel.bind_mesh(mesh, skel, values.skin, rig)
+    values.release()  # the layer holds its own copies: not kept alive through the clips
 
     point_ops, rest_point_matrices = _points.author_points(
         stage, parent_path, scene, reserved=RESERVED_CHILDREN)
@@ -191,10 +192,11 @@ def write_scene(scene: Scene, path: Path, *, options: WriteOptions, report: Repo
     ``values`` as for :func:`write_layer`."""
     from ...atomic import staged_output
     from ...outputs import side_file_names, texture_folder_name
-    from .usdz import write_usdz
 
     path = Path(path)
     if path.suffix.lower() == ".usdz":
+        from .usdz import write_usdz  # UsdUtils (the packager) loads only for packages
+
         write_usdz(scene, path, options=options, report=report, values=values)
         return
     with staged_output(path, replaces=side_file_names(path)) as staging:
