@@ -44,6 +44,8 @@ from .timeline import ClipPlacement, Timeline
 HOLD_FRACTION = 1e-3
 #: Name of the variant set of the variant layout.
 VARIANT_SET = "clip"
+#: Frames whose vertex normals are computed together (bounds their memory).
+NORMAL_BATCH = 16
 
 
 @dataclass
@@ -276,6 +278,7 @@ def _author_mesh_samples(
     rest_points = Vt.Vec3fArray.FromNumpy(targets.rest_points.astype(np.float32))
     rest_extent = extent_of(targets.rest_points)
     cache: dict[tuple[int, int], tuple[Vt.Vec3fArray, np.ndarray | None, Vt.Vec3fArray]] = {}
+    batch = _NormalBatch(scene, frames)
     for code in sorted(samples):
         key = samples[code]
         if key[0] < 0:
@@ -287,10 +290,7 @@ def _author_mesh_samples(
         if key not in cache:
             clip = frames[key[0]]
             pos = np.asarray(clip.positions[key[1]], np.float64)
-            nrm_value = None
-            if normals is not None:
-                nrm_value = np.asarray(anim.frame_vertex_normals(scene, clip, key[1]),
-                                       np.float64)
+            nrm_value = batch.normals(*key) if normals is not None else None
             cache.clear()  # one frame at a time bounds memory; samples come in order
             cache[key] = (Vt.Vec3fArray.FromNumpy(pos.astype(np.float32)), nrm_value,
                           extent_of(pos))
@@ -299,6 +299,26 @@ def _author_mesh_samples(
         if normals is not None and nrm is not None:
             normals.set_frame(nrm, code)
         extent_attr.Set(ext, code)
+
+
+class _NormalBatch:
+    """Per-vertex normals of frames, computed :data:`NORMAL_BATCH` consecutive frames
+    at a time (samples visit a clip's frames mostly in order)."""
+
+    def __init__(self, scene: Scene, frames: list[FrameClip]) -> None:
+        self.scene, self.frames = scene, frames
+        self.slot, self.start = -1, 0
+        self.values = np.zeros((0, 0, 3))
+
+    def normals(self, slot: int, frame: int) -> np.ndarray:
+        """(V, 3) normals of ``frame`` of clip ``frames[slot]``."""
+        if slot != self.slot or not 0 <= frame - self.start < len(self.values):
+            clip = self.frames[slot]
+            stop = min(frame + NORMAL_BATCH, int(np.shape(clip.positions)[0]))
+            self.values = np.asarray(anim.frame_range_vertex_normals(
+                self.scene, clip, frame, max(stop, frame + 1)), np.float64)
+            self.slot, self.start = slot, frame
+        return self.values[frame - self.start]
 
 
 def _author_per_prim(stage: Usd.Stage, scene: Scene, timeline: Timeline, targets: Targets, *,
