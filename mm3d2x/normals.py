@@ -34,6 +34,13 @@ _DOT_ONE = np.float32(0.99999)
 _MIN_SUM = np.float32(1e-4)
 #: Upper bound of (corner, neighbour) pairs processed at once.
 _PAIR_BUDGET = 1 << 20
+#: Neighbour ranks added for all corners at once; corners at vertices with more
+#: corners take the rest as pairs.
+_RANK_STEPS = 32
+#: Smallest accepted dot product of every angle limit met so far (a few distinct ones
+#: per model: the group angles and the ungrouped limit).
+_MIN_DOT_OF_LIMIT: dict[int, float] = {}
+_MIN_DOT_CACHE_SIZE = 4096
 _PLUS_Z = np.array([0.0, 0.0, 1.0], dtype=np.float32)
 
 
@@ -117,51 +124,146 @@ def _angle_limits(scene: Scene, tri_group: np.ndarray) -> np.ndarray:
     return limit
 
 
+def _float32_ordinals(values: np.ndarray) -> np.ndarray:
+    """float32 values → int64 ranks in the order of the values (−0 and +0 alike)."""
+    bits = np.asarray(values, np.float32).view(np.int32).astype(np.int64)
+    return np.where(bits >= 0, bits, -(bits & 0x7FFFFFFF))
+
+
+def _float32_of_ordinals(ranks: np.ndarray) -> np.ndarray:
+    """Inverse of :func:`_float32_ordinals`."""
+    ranks = np.asarray(ranks, np.int64)
+    bits = np.where(ranks >= 0, ranks, (-ranks) | 0x80000000)
+    return bits.astype(np.uint32).view(np.float32)
+
+
+def _within_limit(dot: np.ndarray, limit: np.ndarray) -> np.ndarray:
+    """The program's test of a corner pair: the f32 angle ``acos(dot)`` (0 from
+    :data:`_DOT_ONE` up) is at most the face's limit (radians)."""
+    dot = np.asarray(dot, np.float32)
+    angle = np.zeros(dot.shape, np.float32)
+    below = dot < _DOT_ONE
+    with np.errstate(invalid="ignore"):
+        angle[below] = np.abs(np.arccos(dot[below].astype(np.float64))).astype(np.float32)
+    return angle.astype(np.float64) <= limit
+
+
+def _min_dots(limit: np.ndarray) -> np.ndarray:
+    """Per face, the smallest f32 dot product :func:`_within_limit` accepts (+inf when
+    none): the f32 angle of f32 dots never grows with the dot, so a pair is within the
+    limit exactly when its dot is at least this."""
+    limit = np.asarray(limit, np.float64).reshape(-1)
+    values = sorted_unique(limit)
+    keys = values.view(np.int64).tolist()  # by bits: a NaN limit is a key too
+    missing = [i for i, key in enumerate(keys) if key not in _MIN_DOT_OF_LIMIT]
+    if missing:
+        if len(_MIN_DOT_OF_LIMIT) + len(missing) > _MIN_DOT_CACHE_SIZE:
+            _MIN_DOT_OF_LIMIT.clear()
+        found = _bisect_min_dots(values[missing])
+        _MIN_DOT_OF_LIMIT.update(zip([keys[i] for i in missing], found.tolist(), strict=True))
+    firsts = np.array([_MIN_DOT_OF_LIMIT[key] for key in keys], np.float32)
+    return firsts[np.searchsorted(values, limit)]
+
+
+def _bisect_min_dots(values: np.ndarray) -> np.ndarray:
+    """:func:`_min_dots` of distinct limits, by bisection over the f32 values."""
+    bottom = int(_float32_ordinals(np.array(-1.0, np.float32)))
+    top = int(_float32_ordinals(np.array(np.nextafter(_DOT_ONE, np.float32(-np.inf)))))
+    lo = np.full(values.shape, bottom, np.int64)
+    hi = np.full(values.shape, top, np.int64)
+    # The first accepted value lies in [lo, hi], or there is none.
+    while (lo < hi).any():
+        open_ = lo < hi
+        mid = (lo + hi) // 2
+        ok = _within_limit(_float32_of_ordinals(mid), values)
+        hi = np.where(open_ & ok, mid, hi)
+        lo = np.where(open_ & ~ok, mid + 1, lo)
+    first = _float32_of_ordinals(lo)
+    first = np.where(_within_limit(first, values), first, _DOT_ONE)
+    # From _DOT_ONE up the angle is 0: accepted unless the limit is below 0 (or NaN).
+    first = np.where(_within_limit(np.full(values.shape, _DOT_ONE), values), first,
+                     np.float32(np.inf))
+    return first.astype(np.float32)
+
+
 def _smoothed_sums(
     tris: np.ndarray, vertex_count: int, flat: np.ndarray, bad: np.ndarray, limit: np.ndarray
 ) -> np.ndarray:
     """(3T, 3) f32 sums over every corner of the flat normals of the corners sharing
     its vertex whose angle to the corner's own face is within the face's limit,
-    accumulated in the program's order (triangle order)."""
+    accumulated in the program's order (triangle order).
+
+    Every corner's k neighbours (the corners of its vertex, in corner order) are added
+    rank by rank: the r-th neighbour of every corner with more than r at once. Corners
+    at vertices with more than :data:`_RANK_STEPS` corners take their further
+    neighbours as (corner, neighbour) pairs added in order.
+    """
     corner_vertex = tris.ravel()
     corners = corner_vertex.shape[0]
     order = np.argsort(corner_vertex, kind="stable")
     counts = np.bincount(corner_vertex, minlength=vertex_count)
     starts = np.cumsum(counts) - counts
-    k_sorted = counts[corner_vertex[order]]
-    start_sorted = starts[corner_vertex[order]]
-    acc = np.zeros((3, corners), np.float32)
-    fx, fy, fz = (np.ascontiguousarray(flat[:, i]) for i in range(3))
-    contributes = ~bad
+    k = counts[corner_vertex]
+    first = starts[corner_vertex]
     # Every corner is compared with every corner of its vertex: Σ valence² pairs.
-    limits.current().check("max_elements", int(k_sorted.sum()),
+    limits.current().check("max_elements", int(k.sum()),
                            "corner pairs compared by normal smoothing (Σ vertex valence²)",
                            section="triangles")
-    # Chunk the targets so that their (corner, neighbour) pairs stay within budget.
-    cum = np.cumsum(k_sorted)
+    fx, fy, fz = (np.ascontiguousarray(flat[:, i]) for i in range(3))
+    min_dot = _min_dots(limit)
+    contributes = ~bad
+    # Corners by falling neighbour count (radix sort of a small type), so the corners
+    # having an r-th neighbour are a prefix.
+    steps = min(int(k.max()), _RANK_STEPS)
+    by_count = np.argsort(steps - np.minimum(k, steps).astype(np.uint8), kind="stable")
+    active = np.bincount(np.minimum(k, steps), minlength=steps + 1)[::-1].cumsum()[::-1]
+    own = by_count // 3
+    own_x, own_y, own_z, own_min = fx[own], fy[own], fz[own], min_dot[own]
+    neighbour_at = first[by_count]
+    acc = np.zeros((3, corners), np.float32)
+    for r in range(steps):
+        m = int(active[r + 1])
+        nt = order[neighbour_at[:m] + r] // 3
+        x, y, z = fx[nt], fy[nt], fz[nt]
+        dot = own_x[:m] * x + own_y[:m] * y + own_z[:m] * z
+        take = (dot >= own_min[:m]) & contributes[nt]
+        # Adding +0.0 for a pair left out changes nothing: a sum started at +0.0 is
+        # never −0.0.
+        acc[0, :m] += np.where(take, x, np.float32(0))
+        acc[1, :m] += np.where(take, y, np.float32(0))
+        acc[2, :m] += np.where(take, z, np.float32(0))
+    sums = np.empty_like(acc)
+    sums[:, by_count] = acc
+    _add_far_neighbours(sums, k, first, order, fx, fy, fz, min_dot, contributes)
+    return sums.T
+
+
+def _add_far_neighbours(acc: np.ndarray, k: np.ndarray, first: np.ndarray,
+                        order: np.ndarray, fx: np.ndarray, fy: np.ndarray, fz: np.ndarray,
+                        min_dot: np.ndarray, contributes: np.ndarray) -> None:
+    """The neighbours from rank :data:`_RANK_STEPS` on, as pairs (chunked so that they
+    stay within :data:`_PAIR_BUDGET`), added in order."""
+    many = np.flatnonzero(k > _RANK_STEPS)
+    if not many.size:
+        return
+    kt_all = k[many] - _RANK_STEPS
+    cum = np.cumsum(kt_all)
     marks = np.arange(1, int(cum[-1]) // _PAIR_BUDGET + 1) * _PAIR_BUDGET
     cuts = np.searchsorted(cum, marks, side="right")
-    bounds = sorted_unique(np.concatenate([[0], cuts, [corners]]))
+    bounds = sorted_unique(np.concatenate([[0], cuts, [many.size]]))
     for i0, i1 in zip(bounds[:-1], bounds[1:], strict=True):
-        kt = k_sorted[i0:i1]
+        kt = kt_all[i0:i1]
         total = int(kt.sum())
-        first = np.cumsum(kt) - kt
-        rank = np.arange(total) - np.repeat(first, kt)
-        target = order[np.repeat(np.arange(i0, i1), kt)]
-        neighbour = order[np.repeat(start_sorted[i0:i1], kt) + rank]
-        tt, nt = target // 3, neighbour // 3
+        rank = np.arange(total) - np.repeat(np.cumsum(kt) - kt, kt) + _RANK_STEPS
+        target = np.repeat(many[i0:i1], kt)
+        tt, nt = target // 3, order[first[target] + rank] // 3
         dot = fx[tt] * fx[nt] + fy[tt] * fy[nt] + fz[tt] * fz[nt]
-        angle = np.zeros(total, np.float32)
-        below = dot < _DOT_ONE
-        with np.errstate(invalid="ignore"):
-            angle[below] = np.abs(np.arccos(dot[below].astype(np.float64))).astype(np.float32)
-        take = (angle.astype(np.float64) <= limit[tt]) & contributes[nt]
+        take = (dot >= min_dot[tt]) & contributes[nt]
         tgt, src = target[take], nt[take]
         # ufunc.at adds in index order: the program's sequential f32 accumulation.
         np.add.at(acc[0], tgt, fx[src])
         np.add.at(acc[1], tgt, fy[src])
         np.add.at(acc[2], tgt, fz[src])
-    return acc.T
 
 
 def corner_normals(scene: Scene) -> CornerNormals:
@@ -192,7 +294,8 @@ def corner_normals(scene: Scene) -> CornerNormals:
     # Grouped: the program's 1e-4 fallback. Ungrouped: only an empty sum (possible
     # for a zero-area face) needs one; the program would give NaN there.
     fallback = np.where(grouped[:, None], length < _MIN_SUM, ~(length > 0))
-    fallback |= ~np.isfinite(vn32).all(axis=-1)
+    finite = np.isfinite(vn32)
+    fallback |= ~(finite[..., 0] & finite[..., 1] & finite[..., 2])
     vn32 = np.where(fallback[..., None], flat_c, vn32)
     vn = vn32.astype(np.float64)
     final = _blend(scene, vn, flat.astype(np.float64), tri_group)
@@ -201,17 +304,23 @@ def corner_normals(scene: Scene) -> CornerNormals:
 
 def _blend(scene: Scene, vn: np.ndarray, flat: np.ndarray, tri_group: np.ndarray) -> np.ndarray:
     """``normalise(flat + (vn − flat)·s/255)`` per grouped face, ``flat`` for s = 0."""
-    final = vn.copy()
     grouped = tri_group >= 0
     if not grouped.any():
-        return final
-    smooth = np.array([g.smoothness for g in scene.groups], dtype=np.float64)[tri_group[grouped]]
-    f = flat[grouped][:, None, :]
-    mixed = f + (vn[grouped] - f) * (smooth / 255.0)[:, None, None]
-    length = np.linalg.norm(mixed, axis=-1, keepdims=True)
+        return vn.copy()
+    every = bool(grouped.all())
+    rows = slice(None) if every else grouped  # all grouped: no copies of the rows
+    smooth = np.array([g.smoothness for g in scene.groups], dtype=np.float64)[tri_group[rows]]
+    f = flat[rows][:, None, :]
+    mixed = f + (vn[rows] - f) * (smooth / 255.0)[:, None, None]
+    # The Euclidean length summed left to right (as numpy's norm sums three values).
+    mx, my, mz = mixed[..., 0], mixed[..., 1], mixed[..., 2]
+    length = np.sqrt(mx * mx + my * my + mz * mz)[..., None]
     with np.errstate(divide="ignore", invalid="ignore"):
         mixed = np.where(length > 0, mixed / length, f)
     mixed = np.where((smooth == 0)[:, None, None], f, mixed)
+    if every:
+        return mixed
+    final = vn.copy()
     final[grouped] = mixed
     return final
 

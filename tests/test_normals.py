@@ -197,6 +197,40 @@ def test_chunked_pairs_give_the_same_sums(monkeypatch: pytest.MonkeyPatch) -> No
     assert np.allclose(whole[:, 0], [0, 0, 1], atol=1e-5)  # the hub: all faces within 45°, symmetric
 
 
+def _program_accepts(dot: np.ndarray, limit: float) -> np.ndarray:
+    """The program's pair test written out: the f32 angle acos(dot), 0 from 0.99999 up,
+    at most the limit."""
+    dot = np.asarray(dot, np.float32)
+    angle = np.zeros(dot.shape, np.float32)
+    below = dot < np.float32(0.99999)
+    with np.errstate(invalid="ignore"):
+        angle[below] = np.abs(np.arccos(dot[below].astype(np.float64))).astype(np.float32)
+    return angle.astype(np.float64) <= limit
+
+
+def test_smallest_accepted_dot_decides_every_pair_as_the_angle_does() -> None:
+    """Smoothing compares dot products with a per-limit threshold instead of taking
+    acos of every pair: for every group angle and the ungrouped limit, the threshold
+    accepts exactly the dots the angle test accepts (the 4,000 f32 values on either
+    side of it, and random dots over [−1.01, 1.01])."""
+    scene = Scene(positions=np.zeros((3, 3)), triangles=np.zeros((182, 3), int))
+    scene.groups = [Group(f"g{a}", np.array([a]), smooth_angle=a) for a in range(181)]
+    limits = normals_module._angle_limits(scene, scene.triangle_groups())
+    firsts = normals_module._min_dots(limits)
+    assert np.isfinite(firsts).all()
+    steps = [firsts]
+    for direction in (-np.inf, np.inf):
+        value = firsts
+        for _ in range(4000):
+            value = np.nextafter(value, np.float32(direction))
+            steps.append(value)
+    around = np.stack(steps, axis=1)  # (limits, 8001)
+    spread = np.random.default_rng(5).uniform(-1.01, 1.01, 20_000).astype(np.float32)
+    for limit, first, near in zip(limits.tolist(), firsts.tolist(), around, strict=True):
+        for dots in (near, spread):
+            assert np.array_equal(dots >= np.float32(first), _program_accepts(dots, limit)), limit
+
+
 # -- face and frame normals -----------------------------------------------------------
 
 

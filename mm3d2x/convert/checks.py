@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import copy
 import dataclasses
+from collections.abc import Iterator
 
 import numpy as np
 
@@ -135,7 +136,44 @@ def _clean(values: np.ndarray, counter: list[int]) -> np.ndarray:
     return np.where(bad, 0, arr).astype(arr.dtype)
 
 
+def _float_arrays(scene: Scene) -> Iterator[object]:
+    """Every number array :func:`_finite` cleans."""
+    yield scene.positions
+    yield scene.uvs
+    for j in scene.joints:
+        yield j.rotation
+        yield j.translation
+    for p in scene.points:
+        yield p.rotation
+        yield p.position
+    for c in scene.skeletal_clips:
+        for k in c.keys.values():
+            for track in vars(k).values():
+                if isinstance(track, KeyTrack):
+                    yield track.values
+    for f in scene.frame_clips:
+        yield f.positions
+        yield f.point_rotations
+        yield f.point_positions
+    for name in ("vertex_influences", "point_influences"):
+        infl = getattr(scene, name)
+        if len(infl):
+            yield infl.weights
+
+
+def _all_finite(scene: Scene) -> bool:
+    for values in _float_arrays(scene):
+        arr = np.asarray(values)
+        if arr.dtype.kind == "f" and not np.isfinite(arr).all():
+            return False
+    return True
+
+
 def _finite(scene: Scene, report: Report) -> Scene:
+    # The repaired copy is built only when something needs repair (the common case
+    # has nothing to zero, and rebuilding every key track costs more than checking).
+    if _all_finite(scene):
+        return scene
     counter = [0]
     out = copy.copy(scene)
     out.positions = _clean(scene.positions, counter)
