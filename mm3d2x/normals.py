@@ -32,8 +32,11 @@ MIN_GROUP_ANGLE = 0.5
 _DOT_ONE = np.float32(0.99999)
 #: Grouped faces fall back to the flat normal when the smoothed sum is this short.
 _MIN_SUM = np.float32(1e-4)
-#: Upper bound of (corner, neighbour) pairs processed at once.
-_PAIR_BUDGET = 1 << 20
+#: Upper bound of (corner, neighbour) pairs processed at once (about 110 bytes of
+#: temporaries each).
+_PAIR_BUDGET = 1 << 18
+#: Triangles blended at once (bounds the float64 temporaries of the blend).
+_BLEND_CHUNK = 1 << 15
 #: Neighbour ranks added for all corners at once; corners at vertices with more
 #: corners take the rest as pairs.
 _RANK_STEPS = 32
@@ -221,17 +224,21 @@ def _smoothed_sums(
     own_x, own_y, own_z, own_min = fx[own], fy[own], fz[own], min_dot[own]
     neighbour_at = first[by_count]
     acc = np.zeros((3, corners), np.float32)
-    for r in range(steps):
-        m = int(active[r + 1])
-        nt = order[neighbour_at[:m] + r] // 3
-        x, y, z = fx[nt], fy[nt], fz[nt]
-        dot = own_x[:m] * x + own_y[:m] * y + own_z[:m] * z
-        take = (dot >= own_min[:m]) & contributes[nt]
-        # Adding +0.0 for a pair left out changes nothing: a sum started at +0.0 is
-        # never −0.0.
-        acc[0, :m] += np.where(take, x, np.float32(0))
-        acc[1, :m] += np.where(take, y, np.float32(0))
-        acc[2, :m] += np.where(take, z, np.float32(0))
+    # Corners in chunks of _PAIR_BUDGET (bounds the temporaries of one rank).
+    for c0 in range(0, corners, _PAIR_BUDGET):
+        for r in range(steps):
+            c1 = min(c0 + _PAIR_BUDGET, int(active[r + 1]))
+            if c1 <= c0:
+                break
+            nt = order[neighbour_at[c0:c1] + r] // 3
+            x, y, z = fx[nt], fy[nt], fz[nt]
+            dot = own_x[c0:c1] * x + own_y[c0:c1] * y + own_z[c0:c1] * z
+            take = (dot >= own_min[c0:c1]) & contributes[nt]
+            # Adding +0.0 for a pair left out changes nothing: a sum started at +0.0
+            # is never −0.0.
+            acc[0, c0:c1] += np.where(take, x, np.float32(0))
+            acc[1, c0:c1] += np.where(take, y, np.float32(0))
+            acc[2, c0:c1] += np.where(take, z, np.float32(0))
     sums = np.empty_like(acc)
     sums[:, by_count] = acc
     _add_far_neighbours(sums, k, first, order, fx, fy, fz, min_dot, contributes)
@@ -304,24 +311,24 @@ def corner_normals(scene: Scene) -> CornerNormals:
 
 def _blend(scene: Scene, vn: np.ndarray, flat: np.ndarray, tri_group: np.ndarray) -> np.ndarray:
     """``normalise(flat + (vn − flat)·s/255)`` per grouped face, ``flat`` for s = 0."""
-    grouped = tri_group >= 0
-    if not grouped.any():
+    grouped = np.flatnonzero(tri_group >= 0)
+    if not grouped.size:
         return vn.copy()
-    every = bool(grouped.all())
-    rows = slice(None) if every else grouped  # all grouped: no copies of the rows
-    smooth = np.array([g.smoothness for g in scene.groups], dtype=np.float64)[tri_group[rows]]
-    f = flat[rows][:, None, :]
-    mixed = f + (vn[rows] - f) * (smooth / 255.0)[:, None, None]
-    # The Euclidean length summed left to right (as numpy's norm sums three values).
-    mx, my, mz = mixed[..., 0], mixed[..., 1], mixed[..., 2]
-    length = np.sqrt(mx * mx + my * my + mz * mz)[..., None]
-    with np.errstate(divide="ignore", invalid="ignore"):
-        mixed = np.where(length > 0, mixed / length, f)
-    mixed = np.where((smooth == 0)[:, None, None], f, mixed)
-    if every:
-        return mixed
-    final = vn.copy()
-    final[grouped] = mixed
+    every = grouped.size == tri_group.size  # all grouped: rows as slices, no copies
+    final = np.empty_like(vn) if every else vn.copy()
+    smoothness = np.array([g.smoothness for g in scene.groups], dtype=np.float64)
+    for start in range(0, grouped.size, _BLEND_CHUNK):
+        faces: slice | np.ndarray = (slice(start, start + _BLEND_CHUNK) if every
+                                     else grouped[start:start + _BLEND_CHUNK])
+        smooth = smoothness[tri_group[faces]]
+        f = flat[faces][:, None, :]
+        mixed = f + (vn[faces] - f) * (smooth / 255.0)[:, None, None]
+        # The Euclidean length summed left to right (as numpy's norm sums three values).
+        mx, my, mz = mixed[..., 0], mixed[..., 1], mixed[..., 2]
+        length = np.sqrt(mx * mx + my * my + mz * mz)[..., None]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            mixed = np.where(length > 0, mixed / length, f)
+        final[faces] = np.where((smooth == 0)[:, None, None], f, mixed)
     return final
 
 
