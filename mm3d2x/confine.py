@@ -187,6 +187,21 @@ class Confinement:
 def read_regular_file(path: str | os.PathLike[str], max_size: int = DEFAULT_MAX_FILE_SIZE) -> bytes:
     """A regular file's bytes, at most ``max_size`` of them; a device, FIFO or socket is
     refused without blocking on it."""
+    data = _read_regular(path, max_size, into_array=False)
+    return data if isinstance(data, bytes) else bytes(data)
+
+
+def read_regular_buffer(path: str | os.PathLike[str],
+                        max_size: int = DEFAULT_MAX_FILE_SIZE) -> memoryview:
+    """:func:`read_regular_file` into a read-only buffer numpy allocates, which puts a
+    large file in huge pages: a quarter of what decoding a large model costs is otherwise
+    the page faults of the ordinary pages the bytes land in."""
+    data = _read_regular(path, max_size, into_array=True)
+    return data if isinstance(data, memoryview) else memoryview(data)
+
+
+def _read_regular(path: str | os.PathLike[str], max_size: int, *, into_array: bool
+                  ) -> bytes | memoryview:
     shown = str(path)
     try:
         fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK | getattr(os, "O_CLOEXEC", 0)
@@ -202,21 +217,38 @@ def read_regular_file(path: str | os.PathLike[str], max_size: int = DEFAULT_MAX_
             raise RefusedError(f"{shown!r} is {st.st_size} bytes, over the {max_size}-byte "
                                "limit; not opened (--max-file-size raises it)",
                                path=shown, reason="size")
-        chunks, total = [], 0
-        while True:
-            chunk = os.read(fd, 1 << 20)
-            if not chunk:
-                break
-            total += len(chunk)
+        # The size fstat gives and one byte more (to see growth) in one read: chunks
+        # joined at the end would copy every byte twice.
+        size = min(st.st_size, max_size) + 1
+        first: bytes | memoryview = _read_first(fd, size) if into_array else os.read(fd, size)
+        chunks, total = [first], len(first)
+        while len(chunks[-1]):
             if total > max_size:  # grew while we read
                 raise RefusedError(f"{shown!r} is over the {max_size}-byte limit; not read",
                                    path=shown, reason="size")
-            chunks.append(chunk)
-        return b"".join(chunks)
+            chunks.append(os.read(fd, 1 << 20))
+            total += len(chunks[-1])
+        return first if len(chunks) <= 2 else b"".join(chunks)
     except OSError as exc:
         raise InputError(f"cannot read: {exc.strerror or exc}", file=shown) from exc
     finally:
         os.close(fd)
+
+
+def _read_first(fd: int, size: int) -> memoryview:
+    """Up to ``size`` bytes of ``fd`` (fewer only at its end) as a read-only view."""
+    import numpy as np  # only a caller that decodes with numpy asks for this
+
+    buffer = np.empty(size, dtype=np.uint8)
+    got = 0
+    while got < size:
+        n = os.readv(fd, [buffer[got:].data])
+        if n == 0:
+            break
+        got += n
+    buffer = buffer[:got]
+    buffer.flags.writeable = False
+    return buffer.data
 
 
 def case_insensitive_child(folder: Path, name: str) -> Path | None:
@@ -238,6 +270,14 @@ def read_input_file(path: Path, max_size: int = DEFAULT_MAX_FILE_SIZE) -> bytes:
     """The bytes of the model file the user named (regular files only, size-capped)."""
     try:
         return read_regular_file(path, max_size)
+    except MM3DError as exc:
+        raise InputError(exc.reason, file=str(path)) from None
+
+
+def read_input_buffer(path: Path, max_size: int = DEFAULT_MAX_FILE_SIZE) -> memoryview:
+    """:func:`read_input_file` as a read-only buffer (see :func:`read_regular_buffer`)."""
+    try:
+        return read_regular_buffer(path, max_size)
     except MM3DError as exc:
         raise InputError(exc.reason, file=str(path)) from None
 

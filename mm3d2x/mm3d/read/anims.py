@@ -47,13 +47,13 @@ def read_skeletal(ctx: ReadContext, entry: Entry, joint_count: int) -> list[Skel
 
 
 def _keyframe_blocks(ctx: ReadContext, span: Span, frame_count: int
-                     ) -> tuple[array, list[bytes]]:
+                     ) -> tuple[array, list[bytes | memoryview]]:
     """Keyframe count of every frame (compact: frames may be many and empty) and the
     bytes of the non-empty frames' records, bounds checked."""
     data = ctx.data
     size = L.KEYFRAME_DTYPE.itemsize
     counts = array("I")
-    chunks = []
+    chunks: list[bytes | memoryview] = []
     pos, end = span.pos, span.end
     for _ in range(frame_count):
         if pos + 4 > end:
@@ -72,7 +72,7 @@ def _keyframe_blocks(ctx: ReadContext, span: Span, frame_count: int
     return counts, chunks
 
 
-def _joint_keys(ctx: ReadContext, counts: array, chunks: list[bytes], joint_count: int,
+def _joint_keys(ctx: ReadContext, counts: array, chunks: list[bytes | memoryview], joint_count: int,
                 name: str, offset: int) -> dict[int, JointKeys]:
     recs = np.frombuffer(b"".join(chunks), dtype=L.KEYFRAME_DTYPE)
     if recs.size == 0:

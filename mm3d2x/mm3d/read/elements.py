@@ -187,7 +187,7 @@ def read_canvas_backgrounds(ctx: ReadContext, entry: Entry, *, fork: bool = Fals
         consumed_end = span.pos
         surplus = el.done(warn=False)
         if surplus:
-            tail = ctx.data[consumed_end : consumed_end + surplus]
+            tail = ctx.bytes_at(consumed_end, consumed_end + surplus)
             if tail.strip(b"\0") == b"":
                 writer = "the MM3D2020 writer's bug" if fork else "1.3.13 writer bug"
                 ctx.warn("background-path-cut", f"background {el.index} path {path!r} lost "

@@ -38,32 +38,33 @@ def read_triangles(ctx: ReadContext, entry: Entry, vertex_count: int
                    ) -> tuple[np.ndarray, np.ndarray]:
     """Vertex indices (T, 3) and flags (T,); an index past the vertices is an error."""
     recs = read_records(ctx, entry, L.TRIANGLE_DTYPE)
-    tris = recs.array["v"].astype(np.int64)
-    bad = np.asarray((tris >= vertex_count).any(axis=1))
-    if bad.any():
-        i = _first_bad(bad)
-        raise ctx.corrupt(f"triangle {i} uses vertex {int(tris[i].max())} but there are "
+    stored = recs.array["v"]
+    if stored.size and int(stored.max()) >= vertex_count:
+        i = _first_bad(np.asarray((stored >= vertex_count).any(axis=1)))
+        raise ctx.corrupt(f"triangle {i} uses vertex {int(stored[i].max())} but there are "
                           f"only {vertex_count} vertices", recs.offset_of(i))
-    return tris, recs.array["flags"].astype(np.int64)
+    return stored.astype(np.int64), recs.array["flags"].astype(np.int64)
 
 
 def read_texcoords(ctx: ReadContext, entry: Entry | None, triangle_count: int) -> np.ndarray:
     """Per-corner (T, 3, 2) coordinates; triangles without a record keep the defaults."""
-    uvs = np.broadcast_to(DEFAULT_CORNER_UVS, (triangle_count, 3, 2)).copy()
     if entry is None:
-        return uvs
+        return np.broadcast_to(DEFAULT_CORNER_UVS, (triangle_count, 3, 2)).copy()
     rec = read_records(ctx, entry, L.TEXCOORD_DTYPE).array
-    tri = rec["triangle"].astype(np.int64)
+    stored = rec["triangle"]
+    if stored.shape[0] == triangle_count and triangle_count and int(stored[0]) == 0 and (
+            int(stored[-1]) == triangle_count - 1 and bool((stored[1:] > stored[:-1]).all())):
+        # One record per triangle, in order (what the program writes): every corner set.
+        uvs = np.empty((triangle_count, 3, 2))
+        uvs[:, :, 0], uvs[:, :, 1] = rec["s"], rec["t"]
+        return uvs
+    uvs = np.broadcast_to(DEFAULT_CORNER_UVS, (triangle_count, 3, 2)).copy()
+    tri = stored.astype(np.int64)
     valid = tri < triangle_count
     if not valid.all():
         ctx.warn("texcoord-triangle-missing", f"{int((~valid).sum())} records name "
                  "triangles that do not exist; ignored", entry.offset)
-    if tri.shape[0] == triangle_count and (np.diff(tri) == 1).all() and (
-            triangle_count == 0 or tri[0] == 0):
-        # One record per triangle, in order (what the program writes).
-        uvs[:, :, 0], uvs[:, :, 1] = rec["s"], rec["t"]
-        return uvs
-    # Repeated triangles: the last record wins.
+    # Missing or repeated triangles: the last record wins.
     keep = last_occurrences(tri, np.flatnonzero(valid))
     uvs[tri[keep], :, 0] = rec["s"][keep]
     uvs[tri[keep], :, 1] = rec["t"][keep]

@@ -143,6 +143,9 @@ def from_weighted(ctx: ReadContext, recs: Records, vertex_count: int, point_coun
                   joint_count: int, offset: int) -> tuple[Influences, Influences]:
     """Vertex and point influences of the weighted-influences section."""
     rec = recs.array
+    plain = _plain_vertex_records(rec, vertex_count, joint_count)
+    if plain is not None:
+        return plain, Influences.empty(point_count)
     obj_type = rec["object"].astype(np.int64)
     index = rec["index"].astype(np.int64)
     joint = rec["joint"].astype(np.int64)
@@ -173,6 +176,73 @@ def from_weighted(ctx: ReadContext, recs: Records, vertex_count: int, point_coun
                  "influence weights summing to zero or less (the program moves them to "
                  "the origin when animated)", offset)
     return results[0], points
+
+
+def _plain_vertex_records(rec: np.ndarray, vertex_count: int, joint_count: int
+                          ) -> Influences | None:
+    """The layout the program writes, resolved without the general machinery: every
+    record for a vertex, in range, custom or automatic, grouped by ascending vertex with
+    at most 4 distinct joints each (so each record is appended in turn). None otherwise;
+    then the general path decides, warnings included."""
+    n = rec.size
+    if n == 0 or rec["object"].any():
+        return None  # empty, or a record for a point or an unknown object type
+    vertex, joint, kind = rec["index"], rec["joint"], rec["kind"]
+    if int(vertex.max()) >= vertex_count or int(joint.max()) >= joint_count:
+        return None
+    if int(kind.max()) >= _REMAINDER:
+        return None  # remainders, or kinds the general path maps to custom
+    if n > 1 and bool((vertex[1:] < vertex[:-1]).any()):
+        return None
+    per_vertex, rest = divmod(n, vertex_count)
+    if rest == 0 and per_vertex <= MAX_INFLUENCES and _every_vertex_has(vertex, per_vertex):
+        # The same number of records for every vertex: whole columns, no scatter.
+        rows = (vertex_count, per_vertex)
+        joints = joint.reshape(rows)
+        for a in range(per_vertex):
+            for b in range(a + 1, per_vertex):
+                if (joints[:, a] == joints[:, b]).any():
+                    return None  # a joint listed again for its vertex
+        out = _empty_influences(vertex_count)
+        out.joints[:, :per_vertex] = joints
+        out.kinds[:, :per_vertex] = kind.reshape(rows)
+        np.divide(rec["weight"].reshape(rows), 100.0, out=out.weights[:, :per_vertex])
+        return out
+    # same[b - 1][i]: record i + b is for the vertex of record i. In ascending runs of at
+    # most 4, a record's slot is the number of b for which its b-th predecessor is.
+    same = [vertex[b:] == vertex[:-b] for b in range(1, MAX_INFLUENCES + 1)]
+    if same[-1].any():
+        return None  # a fifth record for one vertex
+    for b in range(1, MAX_INFLUENCES):
+        if (same[b - 1] & (joint[b:] == joint[:-b])).any():
+            return None  # a joint listed again for its vertex
+    out = _empty_influences(vertex_count)
+    slot = np.zeros(n, np.intp)
+    for b in range(1, MAX_INFLUENCES):
+        slot[b:] += same[b - 1]
+    at = vertex.astype(np.intp) * MAX_INFLUENCES + slot
+    out.joints.reshape(-1)[at] = joint
+    out.kinds.reshape(-1)[at] = kind
+    out.weights.reshape(-1)[at] = rec["weight"].astype(np.float64) / 100.0
+    return out
+
+
+def _every_vertex_has(vertex: np.ndarray, per_vertex: int) -> bool:
+    """Whether the (ascending) vertex column is 0, 0, …, 1, 1, … with ``per_vertex``
+    records each."""
+    heads = vertex[::per_vertex]
+    if int(heads[0]) != 0 or (heads.size > 1 and not bool((heads[1:] - heads[:-1] == 1).all())):
+        return False
+    rows = vertex.reshape(-1, per_vertex)
+    return bool((rows[:, 1:] == rows[:, :1]).all())
+
+
+def _empty_influences(count: int) -> Influences:
+    """:meth:`Influences.empty` as views of one block: large tables then take the
+    allocator's huge pages instead of three sets of page faults."""
+    block = np.zeros((3, count, MAX_INFLUENCES), np.int64)
+    block[0] = -1
+    return Influences(joints=block[0], kinds=block[1], weights=block[2].view(np.float64))
 
 
 def from_joint_vertices(ctx: ReadContext, vertex: np.ndarray, joint: np.ndarray,

@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ...confine import DEFAULT_MAX_FILE_SIZE, Confinement, read_input_file
+from ...confine import DEFAULT_MAX_FILE_SIZE, Confinement, read_input_buffer
 from ...report import CorruptDataError, MM3DError, Report
 from ...scene import EditorData, Influences, Scene, SourceInfo, Texture
 from ...textures import TextureLookup, find_texture, texture_problem
@@ -87,11 +87,12 @@ def read_mm3d(
     Raises a :class:`~mm3d2x.report.FormatError` subclass on bad input.
     """
     path: Path | None = None
+    data: bytes | memoryview
     if isinstance(source, (bytes, bytearray, memoryview)):
         data = bytes(source)
     else:
         path = Path(source)
-        data = read_input_file(path, policy.max_file_size if policy else DEFAULT_MAX_FILE_SIZE)
+        data = read_input_buffer(path, policy.max_file_size if policy else DEFAULT_MAX_FILE_SIZE)
         if base_dir is None:
             base_dir = path.parent
     if policy is None:
@@ -283,8 +284,6 @@ def _read_2020_sections(ctx: ReadContext, scene: Scene, table: Table) -> None:
 def _read_influences(ctx: ReadContext, scene: Scene, sec: dict[int, Entry]) -> None:
     vertex_count, point_count = scene.vertex_count, len(scene.points)
     joint_count = len(scene.joints)
-    scene.vertex_influences = Influences.empty(vertex_count)
-    scene.point_influences = Influences.empty(point_count)
     weighted = sec.get(L.WEIGHTED_INFLUENCES)
     if weighted is not None:
         # Weighted influences supersede the deprecated joint-vertex records entirely.
@@ -293,12 +292,15 @@ def _read_influences(ctx: ReadContext, scene: Scene, sec: dict[int, Entry]) -> N
         scene.vertex_influences, scene.point_influences = from_weighted(
             ctx, recs, vertex_count, point_count, joint_count, weighted.offset)
         return
+    scene.point_influences = Influences.empty(point_count)
     jv = sec.get(L.JOINT_VERTICES)
     if jv is not None:
         ctx.section = jv.name
         vertex, joint = read_joint_vertices(ctx, jv, vertex_count, joint_count)
         scene.vertex_influences = from_joint_vertices(ctx, vertex, joint, vertex_count,
                                                       joint_count, jv.offset)
+    else:
+        scene.vertex_influences = Influences.empty(vertex_count)
 
 
 def _note_unknown(ctx: ReadContext, table: Table) -> None:

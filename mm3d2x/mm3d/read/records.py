@@ -20,15 +20,20 @@ from .table import Entry
 
 @dataclass
 class Records:
-    """Decoded fixed-size records: ``array[i]`` starts at ``offsets[i]`` in the file."""
+    """Decoded fixed-size records: ``array[i]`` starts at ``offsets[i]`` in the file, or
+    (``offsets`` None: evenly spaced) at ``start + stride * i``."""
 
     array: np.ndarray
-    offsets: np.ndarray
+    offsets: np.ndarray | None = None
+    start: int = 0
+    stride: int = 0
 
     def __len__(self) -> int:
         return int(self.array.shape[0])
 
     def offset_of(self, i: int) -> int:
+        if self.offsets is None:
+            return self.start + self.stride * int(i)
         return int(self.offsets[i])
 
 
@@ -60,7 +65,7 @@ def read_records(ctx: ReadContext, entry: Entry, dtype: np.dtype, *,
         size_at = span.pos
         size = span.u32("element size")
         if count == 0:
-            return Records(np.zeros(0, dtype), np.zeros(0, np.int64))
+            return Records(np.zeros(0, dtype))
         if by_version and size != expected:
             ctx.info("element-size-by-version", f"elements declare {size} bytes; this "
                      f"version lays out {expected}, which is what is read", size_at)
@@ -74,8 +79,7 @@ def read_records(ctx: ReadContext, entry: Entry, dtype: np.dtype, *,
                      "are known; the rest of each element is skipped", size_at)
         start = span.pos
         array = np.frombuffer(ctx.data, dtype=_strided(dtype, size), count=count, offset=start)
-        offsets = start + size * np.arange(count, dtype=np.int64)
-        return Records(array, offsets)
+        return Records(array, start=start, stride=size)
     return _read_sized_records(ctx, span, count, dtype)
 
 

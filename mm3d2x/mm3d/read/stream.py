@@ -40,9 +40,13 @@ codecs.register_error(_FALLBACK_ERRORS, _latin1_for_undefined)
 
 @dataclass
 class ReadContext:
-    """The file being decoded, where diagnostics go, and the section being read."""
+    """The file being decoded, where diagnostics go, and the section being read.
 
-    data: bytes
+    ``data`` is the file's bytes or a read-only buffer holding them (which has no
+    ``find`` and slices to buffers: :meth:`find_nul` and :meth:`bytes_at` serve both).
+    """
+
+    data: bytes | memoryview
     file: str | None
     report: Report
     section: str | None = None
@@ -59,6 +63,17 @@ class ReadContext:
 
     def corrupt(self, message: str, offset: int | None) -> CorruptDataError:
         return CorruptDataError(message, file=self.file, section=self.section, offset=offset)
+
+    def bytes_at(self, start: int, stop: int) -> bytes:
+        """The file's bytes ``[start, stop)``."""
+        return bytes(self.data[start:stop])
+
+    def find_nul(self, start: int, stop: int) -> int:
+        """Offset of the first NUL in ``[start, stop)``, or -1."""
+        if isinstance(self.data, bytes):
+            return self.data.find(b"\0", start, stop)
+        at = bytes(self.data[start:stop]).find(b"\0")
+        return at if at < 0 else start + at
 
     def text(self, raw: bytes, offset: int) -> str:
         """Stored text as UTF-8, else Windows-1252 (warned once per section)."""
@@ -144,7 +159,7 @@ class Span:
         """A NUL-terminated string of at most ``limit - 1`` bytes."""
         start = self.pos
         stop = min(self.end, start + limit)
-        nul = self.ctx.data.find(b"\0", start, stop)
+        nul = self.ctx.find_nul(start, stop)
         if nul < 0:
             if stop == self.end and self.end - start < limit:
                 raise self.ctx.truncated(f"{what} has no terminating NUL before offset "
@@ -152,4 +167,4 @@ class Span:
             raise self.ctx.corrupt(f"{what} is longer than {limit - 1} bytes "
                                    "(no NUL within the reader's buffer)", start)
         self.pos = nul + 1
-        return self.ctx.text(self.ctx.data[start:nul], start)
+        return self.ctx.text(self.ctx.bytes_at(start, nul), start)

@@ -7,7 +7,7 @@ from dataclasses import dataclass
 from ...report import BadMagicError, UnsupportedVersionError
 from ...scene import RawSection, SectionInfo
 from .. import layout as L
-from .stream import U32, ReadContext
+from .stream import U16, U32, ReadContext
 
 #: Newest minor version this reader was written against.
 KNOWN_MINOR = 7
@@ -78,7 +78,7 @@ def read_table(ctx: ReadContext) -> Table:
     data = ctx.data
     size = len(data)
     ctx.section = "header"
-    head = data[: min(8, size)]
+    head = bytes(data[: min(8, size)])
     if size == 0 or (head != L.MAGIC[: len(head)] and head != L.MAGIC_2020[: len(head)]):
         raise BadMagicError("not an MM3D file (bad magic)", file=ctx.file,
                             section="header", offset=0)
@@ -110,7 +110,7 @@ def read_table(ctx: ReadContext) -> Table:
     seen_eof = False
     for i in range(count):
         at = L.HEADER_SIZE + L.TABLE_ENTRY_SIZE * i
-        type_word = int.from_bytes(data[at : at + 2], "little")
+        type_word = U16.unpack_from(data, at)[0]
         offset = U32.unpack_from(data, at + 2)[0]
         name = L.section_name(type_word)
         if offset < previous:
