@@ -93,19 +93,20 @@ def _joint_keys(ctx: ReadContext, counts: array, chunks: list[bytes | memoryview
     last = np.ones(j.size, dtype=bool)
     last[:-1] = (j[1:] != j[:-1]) | (t[1:] != t[:-1]) | (f[1:] != f[:-1])
     order, j, t, f = order[last], j[last], t[last], f[last]
-    keys: dict[int, JointKeys] = {}
     change = np.ones(j.size + 1, dtype=bool)
     change[1:-1] = (j[1:] != j[:-1]) | (t[1:] != t[:-1])
-    bounds = np.flatnonzero(change).tolist()
+    bounds = np.flatnonzero(change)
+    starts = bounds[:-1]
     track_values = values[order]
-    for a, b in zip(bounds[:-1], bounds[1:], strict=True):
-        track = KeyTrack(frames=f[a:b], values=track_values[a:b])
-        jk = keys.setdefault(int(j[a]), JointKeys())
-        if t[a]:
-            jk.translation = track
-        else:
-            jk.rotation = track
-    return dict(sorted(keys.items()))
+    # Tracks come sorted by joint, rotation before translation.
+    tracks: dict[int, list[KeyTrack | None]] = {}
+    for a, b, joint, moves in zip(starts.tolist(), bounds[1:].tolist(), j[starts].tolist(),
+                                  t[starts].tolist(), strict=True):
+        tracks.setdefault(joint, [None, None])[moves] = KeyTrack(frames=f[a:b],
+                                                                 values=track_values[a:b])
+    return {joint: JointKeys(rotation=KeyTrack() if rotation is None else rotation,
+                             translation=KeyTrack() if translation is None else translation)
+            for joint, (rotation, translation) in sorted(tracks.items())}
 
 
 def read_frame_clips(ctx: ReadContext, entry: Entry, vertex_count: int,

@@ -52,17 +52,17 @@ def read_groups(ctx: ReadContext, entry: Entry, triangle_count: int) -> list[Sto
         name = span.asciiz("group name")
         n = span.u32("group triangle count")
         tris_at = span.pos
-        tris = span.array("<u4", n, "group triangle index").astype(np.int64)
+        stored = span.array("<u4", n, "group triangle index")
         smoothness = span.u8("group smoothness")
         material = span.u32("group material")
         el.done()
-        bad = tris >= triangle_count
-        if bad.any():
-            i = int(np.flatnonzero(bad)[0])
-            raise ctx.corrupt(f"group {el.index} ({name!r}) lists triangle {int(tris[i])} "
+        if n and int(stored.max()) >= triangle_count:
+            i = int(np.flatnonzero(stored >= triangle_count)[0])
+            raise ctx.corrupt(f"group {el.index} ({name!r}) lists triangle {int(stored[i])} "
                               f"but there are only {triangle_count}", tris_at + 4 * i)
         # The program writes ascending lists; only other writers need sorting.
-        ascending = tris.size < 2 or bool((tris[1:] > tris[:-1]).all())
+        ascending = n < 2 or bool((stored[1:] > stored[:-1]).all())
+        tris = stored.astype(np.int64)
         unique = tris if ascending else np.unique(tris)
         if unique.size != tris.size:
             ctx.warn("group-duplicate-triangle", f"group {el.index} ({name!r}) lists a "

@@ -187,7 +187,8 @@ def _plain_vertex_records(rec: np.ndarray, vertex_count: int, joint_count: int
     n = rec.size
     if n == 0 or rec["object"].any():
         return None  # empty, or a record for a point or an unknown object type
-    vertex, joint, kind = rec["index"], rec["joint"], rec["kind"]
+    # Packed fields are unaligned and strided: contiguous copies make every pass cheaper.
+    vertex, joint, kind = (np.ascontiguousarray(rec[f]) for f in ("index", "joint", "kind"))
     if int(vertex.max()) >= vertex_count or int(joint.max()) >= joint_count:
         return None
     if int(kind.max()) >= _REMAINDER:
@@ -216,14 +217,17 @@ def _plain_vertex_records(rec: np.ndarray, vertex_count: int, joint_count: int
     for b in range(1, MAX_INFLUENCES):
         if (same[b - 1] & (joint[b:] == joint[:-b])).any():
             return None  # a joint listed again for its vertex
-    out = _empty_influences(vertex_count)
-    slot = np.zeros(n, np.intp)
+    slot = np.zeros(n, np.int8)
     for b in range(1, MAX_INFLUENCES):
         slot[b:] += same[b - 1]
-    at = vertex.astype(np.intp) * MAX_INFLUENCES + slot
+    at = vertex.astype(np.intp)
+    at *= MAX_INFLUENCES
+    at += slot
+    out = _empty_influences(vertex_count)
     out.joints.reshape(-1)[at] = joint
     out.kinds.reshape(-1)[at] = kind
-    out.weights.reshape(-1)[at] = rec["weight"].astype(np.float64) / 100.0
+    out.weights.reshape(-1)[at] = np.ascontiguousarray(rec["weight"])
+    out.weights /= 100.0  # the empty slots stay 0
     return out
 
 

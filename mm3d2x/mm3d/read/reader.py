@@ -222,6 +222,11 @@ def _textures(ctx: ReadContext, paths: list[str], base_dir: Path | None,
 def _warn_shared_triangles(ctx: ReadContext, scene: Scene) -> None:
     if len(scene.groups) < 2:
         return
+    # Groups hold ascending lists: lists whose spans do not overlap share nothing.
+    spans = sorted((int(g.triangles[0]), int(g.triangles[-1]))
+                   for g in scene.groups if g.triangles.size)
+    if all(last < first for (_, last), (first, _) in zip(spans, spans[1:], strict=False)):
+        return
     members = np.concatenate([g.triangles for g in scene.groups])
     if members.size and np.bincount(members).max() > 1:
         ctx.warn("triangle-in-several-groups", "some triangles belong to more than one "
