@@ -150,3 +150,48 @@ def test_the_bound_alone_settles_gentle_clips() -> None:
     np.testing.assert_allclose(from_samples, bounds, rtol=1e-9, atol=1e-15)
     # and the bound does bound what is measured between frames
     assert worst_between_frames(scene, clip, anim.bake_skeletal(scene, clip)) <= bounds.max()
+
+
+def test_the_key_segment_bound_bounds_what_is_measured() -> None:
+    # Whenever the bound from the keys alone settles a clip, playback of the frame
+    # samples stays within the tolerance between frames, measured; a key off a whole
+    # frame leaves it to the interval checks.
+    from mm3d2x.anim import subframe
+    from mm3d2x.anim.clips import effective_loop
+
+    settled = 0
+    for seed in range(RIGS):
+        scene = random_rig(seed)
+        clip = scene.skeletal_clips[0]
+        frames_only = anim.bake_skeletal(scene, clip, subframe_tolerance=None)
+        segments: dict = {}
+        pose = skeletal_local_pose(scene, clip, frames_only.times, segments=segments)
+        measured = worst_between_frames(scene, clip, frames_only)
+        diagonal = anim.rest_bbox_diagonal(scene)
+        for tolerance in (1e-3, 1e-2, 1e-1):
+            rig = subframe._Rig(scene, tolerance, pose.translations)
+            arcs = subframe.key_arcs(segments["rotation"][0], clip.frame_count,
+                                     effective_loop(scene, clip))
+            if subframe.settled_by_key_segments(
+                    segments, rig, clip.frame_count, arcs,
+                    frames_only.times.size == clip.frame_count + 1):
+                settled += 1
+                assert measured <= tolerance * diagonal
+    assert settled > 0  # some of the rigs are gentle enough
+    scene = random_rig(3)
+    clip = scene.skeletal_clips[0]
+
+    def settles_at_any_tolerance() -> bool:
+        segments: dict = {}
+        times = anim.bake_skeletal(scene, clip, subframe_tolerance=None).times
+        pose = skeletal_local_pose(scene, clip, times, segments=segments)
+        rig = subframe._Rig(scene, 1e6, pose.translations)
+        arcs = subframe.key_arcs(segments["rotation"][0], clip.frame_count,
+                                 effective_loop(scene, clip))
+        return subframe.settled_by_key_segments(segments, rig, clip.frame_count, arcs, True)
+
+    assert settles_at_any_tolerance()
+    keys = next(k for k in clip.keys.values() if len(k.rotation) > 1)
+    keys.rotation.frames = keys.rotation.frames.astype(np.float64)
+    keys.rotation.frames[-1] -= 0.5
+    assert not settles_at_any_tolerance()
