@@ -149,10 +149,14 @@ def subframe_cost(rows: list[Row]) -> None:
         dense = checked = 0.0
         added = 0
         for clip in scene.skeletal_clips:
+            # Bakes of a millisecond need many runs for a median that load does not sway.
+            t0 = time.perf_counter()
+            anim.bake_skeletal(scene, clip, subframe_tolerance=None)
+            runs = int(min(200, max(5, 0.25 / max(time.perf_counter() - t0, 1e-6))))
             d, c = interleaved_medians([
                 lambda clip=clip, scene=scene: anim.bake_skeletal(scene, clip,
                                                                subframe_tolerance=None),
-                lambda clip=clip, scene=scene: anim.bake_skeletal(scene, clip)], repeat=5)
+                lambda clip=clip, scene=scene: anim.bake_skeletal(scene, clip)], repeat=runs)
             dense, checked = dense + d, checked + c
             added += anim.bake_skeletal(scene, clip).times.size - clip.frame_count - 1
         share = (checked - dense) / dense

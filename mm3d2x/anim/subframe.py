@@ -625,13 +625,14 @@ def settled_by_key_segments(segments: Segments, rig: _Rig, frame_count: int,
         steps[offset + t.starts[int(offset == 0):] - 1] = 1.0
         offset += t.frames.shape[0]
     if not (frames.min() >= 0.0 and frames.max() < frame_count and steps.min(initial=1.0) > 0.0
-            and np.array_equal(frames, np.floor(frames))):
+            and bool((frames == np.floor(frames)).all())):
         return False
     span, cos = arcs
     sin = np.sqrt(1.0 - cos * cos)
     moving = span > 0.0
-    width = 1.0 / np.where(moving, span, 1.0)
-    gap = np.where(moving, 2.0 * width * width * sin * (1.0 - cos) / ((1.0 + cos) ** 2), 0.0)
+    across = span * (1.0 + cos)
+    gap = np.divide((2.0 * sin) * (1.0 - cos), across * across, out=np.zeros_like(span),
+                    where=moving)
     joint_gap = np.zeros(rig.parents.shape[0])
     for attempt in range(2):
         joint_gap[tracks.joints] = np.maximum.reduceat(gap, tracks.starts)
