@@ -308,25 +308,17 @@ def _local_matrices(translations: np.ndarray, rotations: np.ndarray) -> np.ndarr
     """Joint-major (J, n, 4, 4) ``T · R`` of (n, J, 3) translations and (n, J, 4)
     quaternions (as :func:`~mm3d2x.anim.rotations.compose_matrix`, which normalises)."""
     x, y, z, w = np.ascontiguousarray(np.moveaxis(rotations, (0, 1, 2), (2, 1, 0)))
+    tx, ty, tz = np.ascontiguousarray(np.moveaxis(translations, (0, 1, 2), (2, 1, 0)))
     scale = 2.0 / np.maximum(x * x + y * y + z * z + w * w, 1e-300)
-    out = np.empty(x.shape + (4, 4))
     xs, ys, zs = x * scale, y * scale, z * scale
     xx, yy, zz = x * xs, y * ys, z * zs
     xy, xz, yz = x * ys, x * zs, y * zs
     wx, wy, wz = w * xs, w * ys, w * zs
-    out[..., 0, 0] = 1.0 - (yy + zz)
-    out[..., 0, 1] = xy - wz
-    out[..., 0, 2] = xz + wy
-    out[..., 1, 0] = xy + wz
-    out[..., 1, 1] = 1.0 - (xx + zz)
-    out[..., 1, 2] = yz - wx
-    out[..., 2, 0] = xz - wy
-    out[..., 2, 1] = yz + wx
-    out[..., 2, 2] = 1.0 - (xx + yy)
-    out[..., :3, 3] = translations.swapaxes(0, 1)
-    out[..., 3, :3] = 0.0
-    out[..., 3, 3] = 1.0
-    return out
+    zero, one = np.zeros_like(x), np.ones_like(x)
+    return np.stack([1.0 - (yy + zz), xy - wz, xz + wy, tx,
+                     xy + wz, 1.0 - (xx + zz), yz - wx, ty,
+                     xz - wy, yz + wx, 1.0 - (xx + yy), tz,
+                     zero, zero, zero, one], axis=-1).reshape(x.shape + (4, 4))
 
 
 def _compose(parents: np.ndarray, levels: list[np.ndarray], local: np.ndarray) -> np.ndarray:
