@@ -16,7 +16,7 @@ from __future__ import annotations
 import os
 import re
 import stat
-from collections.abc import Iterable, Sequence
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path, PureWindowsPath
 from typing import TYPE_CHECKING
@@ -191,17 +191,31 @@ def read_regular_file(path: str | os.PathLike[str], max_size: int = DEFAULT_MAX_
     return data if isinstance(data, bytes) else bytes(data)
 
 
+#: Byte ranges ``[start, end)`` a reader will not look at, given a buffer of the file's
+#: size holding only its first ``head`` bytes (the rest zero).
+Unread = Callable[[memoryview], Sequence[tuple[int, int]]]
+
+
 def read_regular_buffer(path: str | os.PathLike[str],
-                        max_size: int = DEFAULT_MAX_FILE_SIZE) -> memoryview:
+                        max_size: int = DEFAULT_MAX_FILE_SIZE, *, head: int = 0,
+                        unread: Unread | None = None) -> memoryview:
     """:func:`read_regular_file` into a read-only buffer numpy allocates, which puts a
     large file in huge pages: a quarter of what decoding a large model costs is otherwise
-    the page faults of the ordinary pages the bytes land in."""
-    data = _read_regular(path, max_size, into_array=True)
+    the page faults of the ordinary pages the bytes land in.
+
+    With ``unread``, the first ``head`` bytes are read, then everything but the ranges
+    ``unread`` names, which stay zero (never copied, never touched). A file whose size
+    changes meanwhile is read whole, as without ``unread``.
+    """
+    if unread is not None:
+        data = _read_regular(path, max_size, into_array=True, head=head, unread=unread)
+    else:
+        data = _read_regular(path, max_size, into_array=True)
     return data if isinstance(data, memoryview) else memoryview(data)
 
 
-def _read_regular(path: str | os.PathLike[str], max_size: int, *, into_array: bool
-                  ) -> bytes | memoryview:
+def _read_regular(path: str | os.PathLike[str], max_size: int, *, into_array: bool,
+                  head: int = 0, unread: Unread | None = None) -> bytes | memoryview:
     shown = str(path)
     try:
         fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK | getattr(os, "O_CLOEXEC", 0)
@@ -220,6 +234,11 @@ def _read_regular(path: str | os.PathLike[str], max_size: int, *, into_array: bo
         # The size fstat gives and one byte more (to see growth) in one read: chunks
         # joined at the end would copy every byte twice.
         size = min(st.st_size, max_size) + 1
+        if unread is not None:
+            sparse = _read_sparse(fd, size - 1, head, unread)
+            if sparse is not None:
+                return sparse
+            os.lseek(fd, 0, os.SEEK_SET)
         first: bytes | memoryview = _read_first(fd, size) if into_array else os.read(fd, size)
         chunks, total = [first], len(first)
         while len(chunks[-1]):
@@ -233,6 +252,37 @@ def _read_regular(path: str | os.PathLike[str], max_size: int, *, into_array: bo
         raise InputError(f"cannot read: {exc.strerror or exc}", file=shown) from exc
     finally:
         os.close(fd)
+
+
+def _read_sparse(fd: int, size: int, head: int, unread: Unread) -> memoryview | None:
+    """The file but the ``unread`` ranges, or None when its size is not ``size``."""
+    import numpy as np
+
+    buffer = np.zeros(size, dtype=np.uint8)  # pages never written are never touched
+    view = buffer.data
+    start = min(head, size)
+    if not _pread_exactly(fd, view, 0, start):
+        return None
+    holes = sorted((max(a, start), min(b, size)) for a, b in unread(view.toreadonly()))
+    at = start
+    for a, b in [*holes, (size, size)]:
+        if a > at and not _pread_exactly(fd, view, at, a):
+            return None
+        at = max(at, b)
+    if os.pread(fd, 1, size):
+        return None  # grew while we read
+    buffer.flags.writeable = False
+    return buffer.data
+
+
+def _pread_exactly(fd: int, view: memoryview, start: int, end: int) -> bool:
+    """Fill ``view[start:end]`` from the same offsets of ``fd``; False at an early end."""
+    while start < end:
+        n = os.preadv(fd, [view[start:end]], start)
+        if n == 0:
+            return False
+        start += n
+    return True
 
 
 def _read_first(fd: int, size: int) -> memoryview:
@@ -274,10 +324,11 @@ def read_input_file(path: Path, max_size: int = DEFAULT_MAX_FILE_SIZE) -> bytes:
         raise InputError(exc.reason, file=str(path)) from None
 
 
-def read_input_buffer(path: Path, max_size: int = DEFAULT_MAX_FILE_SIZE) -> memoryview:
+def read_input_buffer(path: Path, max_size: int = DEFAULT_MAX_FILE_SIZE, *, head: int = 0,
+                      unread: Unread | None = None) -> memoryview:
     """:func:`read_input_file` as a read-only buffer (see :func:`read_regular_buffer`)."""
     try:
-        return read_regular_buffer(path, max_size)
+        return read_regular_buffer(path, max_size, head=head, unread=unread)
     except MM3DError as exc:
         raise InputError(exc.reason, file=str(path)) from None
 

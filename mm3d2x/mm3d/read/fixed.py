@@ -38,12 +38,12 @@ def read_triangles(ctx: ReadContext, entry: Entry, vertex_count: int
                    ) -> tuple[np.ndarray, np.ndarray]:
     """Vertex indices (T, 3) and flags (T,); an index past the vertices is an error."""
     recs = read_records(ctx, entry, L.TRIANGLE_DTYPE)
-    stored = recs.array["v"]
-    if stored.size and int(stored.max()) >= vertex_count:
-        i = _first_bad(np.asarray((stored >= vertex_count).any(axis=1)))
-        raise ctx.corrupt(f"triangle {i} uses vertex {int(stored[i].max())} but there are "
+    tris = recs.array["v"].astype(np.int64)  # then bounds on aligned words: faster
+    if tris.size and int(tris.max()) >= vertex_count:
+        i = _first_bad(np.asarray((tris >= vertex_count).any(axis=1)))
+        raise ctx.corrupt(f"triangle {i} uses vertex {int(tris[i].max())} but there are "
                           f"only {vertex_count} vertices", recs.offset_of(i))
-    return stored.astype(np.int64), recs.array["flags"].astype(np.int64)
+    return tris, recs.array["flags"].astype(np.int64)
 
 
 def read_texcoords(ctx: ReadContext, entry: Entry | None, triangle_count: int) -> np.ndarray:

@@ -209,20 +209,24 @@ def _plain_vertex_records(rec: np.ndarray, vertex_count: int, joint_count: int
         out.kinds[:, :per_vertex] = kind.reshape(rows)
         np.divide(rec["weight"].reshape(rows), 100.0, out=out.weights[:, :per_vertex])
         return out
-    # same[b - 1][i]: record i + b is for the vertex of record i. In ascending runs of at
-    # most 4, a record's slot is the number of b for which its b-th predecessor is.
-    same = [vertex[b:] == vertex[:-b] for b in range(1, MAX_INFLUENCES + 1)]
-    if same[-1].any():
-        return None  # a fifth record for one vertex
-    for b in range(1, MAX_INFLUENCES):
-        if (same[b - 1] & (joint[b:] == joint[:-b])).any():
-            return None  # a joint listed again for its vertex
+    # In ascending runs of at most 4, a record's slot is the number of b for which its
+    # b-th predecessor is for the same vertex.
     slot = np.zeros(n, np.int8)
-    for b in range(1, MAX_INFLUENCES):
-        slot[b:] += same[b - 1]
+    for b in range(1, MAX_INFLUENCES + 1):
+        same = vertex[b:] == vertex[:-b]
+        if b == MAX_INFLUENCES:
+            if same.any():
+                return None  # a fifth record for one vertex
+            break
+        if (same & (joint[b:] == joint[:-b])).any():
+            return None  # a joint listed again for its vertex
+        slot[b:] += same
+        del same
     at = vertex.astype(np.intp)
+    del vertex
     at *= MAX_INFLUENCES
     at += slot
+    del slot
     out = _empty_influences(vertex_count)
     out.joints.reshape(-1)[at] = joint
     out.kinds.reshape(-1)[at] = kind

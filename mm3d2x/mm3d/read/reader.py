@@ -92,7 +92,8 @@ def read_mm3d(
         data = bytes(source)
     else:
         path = Path(source)
-        data = read_input_buffer(path, policy.max_file_size if policy else DEFAULT_MAX_FILE_SIZE)
+        data = read_input_buffer(path, policy.max_file_size if policy else DEFAULT_MAX_FILE_SIZE,
+                                 head=_TABLE_LIMIT, unread=_unread_bodies)
         if base_dir is None:
             base_dir = path.parent
     if policy is None:
@@ -117,6 +118,31 @@ def read_mm3d(
     scene.name = path.stem if path is not None else "model"
     scene.source.path = path
     return scene
+
+
+#: Bytes of the largest header and offset table (the count is one byte).
+_TABLE_LIMIT = L.HEADER_SIZE + L.TABLE_ENTRY_SIZE * 255
+#: Bytes of a section header: flags, count and (Type B) element size.
+_SECTION_HEAD = 10
+
+
+def _unread_bodies(data: memoryview) -> list[tuple[int, int]]:
+    """Ranges of the file the decoder never looks at, given its header and table: the
+    bodies (not the headers, which ``mm3d2x info`` shows) of sections the program never
+    reads, of sections a newer one supersedes and of repeated sections."""
+    try:
+        table = read_table(ReadContext(data=data, file=None, report=Report()))
+    except MM3DError:
+        return []  # the decode proper reports it
+    unknown = {e.index for e in table.unknown}
+    superseded = set(L.KNOWN_UNREAD)
+    if L.WEIGHTED_INFLUENCES in table.sections:
+        superseded.add(L.JOINT_VERTICES)
+    if table.v21:
+        superseded |= LEGACY_ANIMATION_CODES
+    return [(e.offset + _SECTION_HEAD, e.end) for e in table.entries
+            if e.index not in unknown and e.code != L.END_OF_FILE
+            and (e.code in superseded or table.sections.get(e.code) is not e)]
 
 
 def _decode(ctx: ReadContext, base_dir: Path | None, texture_dirs: Sequence[Path],
