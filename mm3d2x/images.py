@@ -200,6 +200,7 @@ def _encode_png(img, keep_alpha: bool) -> bytes:  # type: ignore[no-untyped-def]
     else:
         target = img.convert("RGBA" if keep_alpha else "RGB")
     out = io.BytesIO()
-    # No metadata chunks: identical input gives identical bytes.
-    target.save(out, format="PNG", optimize=False, compress_level=6)
+    # No metadata chunks: identical input gives identical bytes. zlib level 3: a 512²
+    # RGBA texture encodes in ~40 % of level 6's time for ~5 % more bytes.
+    target.save(out, format="PNG", optimize=False, compress_level=3)
     return out.getvalue()
