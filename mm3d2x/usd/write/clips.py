@@ -90,16 +90,18 @@ class SkeletalSamples:
         column = {int(j): c for c, j in enumerate(np.asarray(bake.joints).tolist())}
         pick = np.array([column.get(int(j), -1) for j in self.joints], np.int64)
         self.scaled |= bake.scales is not None
-        for i in np.nonzero(keep)[0]:
-            t = np.array(self.rest_t, copy=True)
-            q = np.array(self.rest_q, copy=True)
-            s = np.array(self.rest_s, copy=True)
-            have = pick >= 0
-            t[have] = bake.translations[i][pick[have]]
-            q[have] = bake.rotations[i][pick[have]]
-            if bake.scales is not None:
-                s[have] = bake.scales[i][pick[have]]
-            self.samples[float(codes[i])] = (t, q, s)
+        rows = np.nonzero(keep)[0]
+        have = np.flatnonzero(pick >= 0)
+        # Every kept sample at once: the rest pose, the baked joints over it.
+        t = np.repeat(self.rest_t[None], rows.size, axis=0)
+        q = np.repeat(self.rest_q[None], rows.size, axis=0)
+        s = np.repeat(self.rest_s[None], rows.size, axis=0)
+        t[:, have] = np.asarray(bake.translations)[rows[:, None], pick[have]]
+        q[:, have] = np.asarray(bake.rotations)[rows[:, None], pick[have]]
+        if bake.scales is not None:
+            s[:, have] = np.asarray(bake.scales)[rows[:, None], pick[have]]
+        for n, i in enumerate(rows.tolist()):
+            self.samples[float(codes[i])] = (t[n], q[n], s[n])
 
     def author(self, animation: UsdSkel.Animation) -> None:
         tr = animation.CreateTranslationsAttr()
