@@ -1,7 +1,12 @@
 """The local worker pool: ``jobs`` child processes (:class:`mm3d2x.isolation.ChildRunner`)
 that import the package once and convert many files, each file under the per-file time
 limit and memory cap. A file that crashes its child, runs out of time or of memory costs
-one failed entry; the runner replaces the child for the next file."""
+one failed entry; the runner replaces the child for the next file.
+
+Where this process may fork (see :func:`mm3d2x.isolation.fork_is_safe`), the pool first
+forks a :class:`~mm3d2x.isolation.ForkServer` that imports what the workers need while
+the batch plans, and the workers (and their replacements) are forked from it in
+milliseconds; elsewhere each worker starts a fresh interpreter."""
 
 from __future__ import annotations
 
@@ -15,6 +20,7 @@ from ..isolation import (
     DEFAULT_MEMORY_LIMIT,
     ChildFailedError,
     ChildRunner,
+    ForkServer,
 )
 from .executors import lost_task
 from .failures import exception_code
@@ -26,15 +32,17 @@ PRELOAD = ("mm3d2x.api", "mm3d2x.batch.task")
 
 
 def backend_modules(inputs: Iterable[str], outputs: Iterable[str]) -> tuple[str, ...]:
-    """The backend packages reading the ``inputs`` and writing the ``outputs``
-    extensions (``.mm3d``, ``.glb``…), and the image modules, for workers to preload."""
+    """What workers preload for a batch reading the ``inputs`` and writing the
+    ``outputs`` extensions (``.mm3d``, ``.glb``…): those backends' reader or writer
+    packages whole, the animation evaluator and the image modules with every Pillow
+    plugin (otherwise each worker would import them during its first file)."""
     from ..api import BACKENDS
 
-    names = {"mm3d2x.images", "PIL.Image"}
+    names = {"mm3d2x.images", "PIL.Image:init", "mm3d2x.anim.*"}
     for role, extensions in (("read", inputs), ("write", outputs)):
         for ext in (e.lower() for e in extensions):
             if ext in BACKENDS:
-                names.add(f"mm3d2x{BACKENDS[ext]}.{role}")
+                names.add(f"mm3d2x{BACKENDS[ext]}.{role}.*")
     return tuple(sorted(names))
 
 
@@ -48,23 +56,31 @@ def call_in(runner: ChildRunner, task: Task, timeout: float | None) -> TaskResul
 
 
 class ProcessPoolExecutor:
-    """``jobs`` worker processes (default: the CPU count), one file at a time each."""
+    """``jobs`` worker processes (default: the CPU count), one file at a time each.
+
+    ``start`` is how workers start: ``"auto"`` forks them from a fork server where that
+    is safe and execs them elsewhere, ``"exec"`` always execs."""
 
     shared_filesystem = True
 
     def __init__(self, jobs: int | None = None, *, timeout: float | None = None,
-                 max_memory: int | None = None, preload: Sequence[str] = ()) -> None:
+                 max_memory: int | None = None, preload: Sequence[str] = (),
+                 start: str = "auto") -> None:
+        if start not in ("auto", "exec"):
+            raise ValueError(f"start must be 'auto' or 'exec', not {start!r}")
         self.jobs = max(1, jobs if jobs is not None else (os.cpu_count() or 1))
         self.timeout = timeout
         self.max_memory = max_memory
         self.preload = PRELOAD + tuple(m for m in preload if m not in PRELOAD)
         self._runners: list[ChildRunner] = []
+        # Now, while this thread may be the only one: the pool's own threads come later.
+        self.fork_server = ForkServer.start(self.preload) if start == "auto" else None
 
     def _runner(self, index: int) -> ChildRunner:
         while len(self._runners) <= index:
             self._runners.append(ChildRunner(
                 memory_limit=self.max_memory if self.max_memory is not None
-                else DEFAULT_MEMORY_LIMIT, preload=self.preload))
+                else DEFAULT_MEMORY_LIMIT, preload=self.preload, fork_server=self.fork_server))
         return self._runners[index]
 
     def warm_up(self, count: int) -> None:
@@ -82,18 +98,31 @@ class ProcessPoolExecutor:
         done: queue.Queue[TaskResult] = queue.Queue()
         stop = threading.Event()
 
+        def next_task() -> tuple[Task] | None:
+            if stop.is_set():
+                return None
+            try:
+                return (todo.get_nowait(),)
+            except queue.Empty:
+                return None
+
         def work(runner: ChildRunner) -> None:
-            while not stop.is_set():
-                try:
-                    task = todo.get_nowait()
-                except queue.Empty:
-                    return
-                try:
-                    done.put(call_in(runner, task, self.timeout))
-                except BaseException as exc:  # stopped under us (Ctrl-C): say so, end
-                    if not stop.is_set():
-                        done.put(lost_task(task, f"{type(exc).__name__}: {exc}"))
-                    return
+            # Each worker keeps its next file queued, so it never waits for this process.
+            calls = runner.call_each(run_task, next_task, time_limit=self.timeout)
+            try:
+                for args, result, error in calls:
+                    if error is None:
+                        done.put(result)
+                    elif isinstance(error, ChildFailedError):
+                        done.put(lost_task(args[0], error.reason, exception_code(error)))
+                    else:  # the child was interrupted (Ctrl-C): say so, end
+                        if not stop.is_set():
+                            done.put(lost_task(args[0], f"{type(error).__name__}: {error}"))
+                        return
+            except BaseException:  # stopped under us; a task taken and not run is
+                pass  # reported as not run
+            finally:
+                calls.close()
 
         count = min(self.jobs, len(tasks))
         threads = [threading.Thread(target=work, args=(self._runner(i),), daemon=True,
@@ -128,6 +157,8 @@ class ProcessPoolExecutor:
     def close(self) -> None:
         for runner in self._runners:
             runner.close()
+        if self.fork_server is not None:
+            self.fork_server.close()
 
 
 def ready() -> bool:
