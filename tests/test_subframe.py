@@ -195,3 +195,31 @@ def test_the_key_segment_bound_bounds_what_is_measured() -> None:
     keys.rotation.frames = keys.rotation.frames.astype(np.float64)
     keys.rotation.frames[-1] -= 0.5
     assert not settles_at_any_tolerance()
+
+
+def test_keys_on_whole_frames_put_every_interval_in_one_key_segment() -> None:
+    # Where every key sits on a whole frame, the gaps from the segments alone equal
+    # the gaps that check each interval's two ends (which are never left unbounded);
+    # the first-key jumps are steps, not motion, and not checked.
+    from mm3d2x.anim import subframe
+    from mm3d2x.anim.clips import effective_loop
+
+    for seed in range(RIGS):
+        scene = random_rig(seed)
+        clip = scene.skeletal_clips[0]
+        times = anim.bake_skeletal(scene, clip, subframe_tolerance=None).times
+        segments: dict = {}
+        pose = skeletal_local_pose(scene, clip, times, segments=segments)
+        assert subframe.keys_on_frames(segments, clip.frame_count)
+        rows = np.flatnonzero(np.diff(times) > _JUMP_INTERVAL_FRAMES / clip.fps)
+        checked = subframe.sample_gaps(scene, segments, pose, rows)
+        _, key_cos = subframe.key_arcs(segments["rotation"][0], clip.frame_count,
+                                       effective_loop(scene, clip))
+        fast = subframe.frame_gaps(segments["rotation"], rows, key_cos, len(scene.joints))
+        assert np.isfinite(checked).all()
+        np.testing.assert_allclose(fast, checked, rtol=1e-12, atol=1e-15)
+        for picked in (slice(None, None, 2), slice(1, 4)):  # scattered rows, a run of rows
+            np.testing.assert_allclose(
+                subframe.frame_gaps(segments["rotation"], rows[picked], key_cos,
+                                    len(scene.joints)),
+                checked[picked], rtol=1e-12, atol=1e-15)

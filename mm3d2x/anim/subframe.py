@@ -162,6 +162,28 @@ def sample_gaps(
     return gaps
 
 
+def frame_gaps(rotation: tuple[PackedTracks, TrackSegments], rows: np.ndarray,
+               key_cos: np.ndarray, joint_count: int) -> np.ndarray:
+    """As :func:`sample_gaps` where :func:`keys_on_frames` holds (every interval in one
+    key segment of each track, or the track holds: no interval left unbounded)."""
+    tracks, seg = rotation
+    gaps = np.zeros((rows.shape[0], joint_count))
+    if tracks.joints.size == 0:
+        return gaps
+    if rows.size and rows[-1] - rows[0] + 1 == rows.size:  # a run of intervals: views
+        here, there = slice(int(rows[0]), int(rows[-1]) + 1), slice(int(rows[0]) + 1,
+                                                                    int(rows[-1]) + 2)
+    else:
+        here, there = rows, rows + 1  # type: ignore[assignment]
+    s0, s_next = seg.s[here], seg.s[there]
+    moving = seg.valid[here] & (seg.span[here] > 0.0)
+    s1 = np.where(s_next > s0, s_next, 1.0)  # the next sample on the segment's closing key
+    cos = key_cos[seg.cur[here]]
+    gap = 2.0 * _pace_gap(cos, np.sqrt(1.0 - cos * cos), s0, s1)
+    gaps[:, tracks.joints] = np.where(moving, gap, 0.0)
+    return gaps
+
+
 def key_arcs(tracks: PackedTracks, frame_count: int, loop: bool
              ) -> tuple[np.ndarray, np.ndarray]:
     """(K,) frames from each packed rotation key to the next key of its track (a
@@ -527,11 +549,12 @@ def refine_between_samples(
     # The bound's levers are rigid distances: scaled joints are measured instead.
     rigid = pose.scales is None and not rig.scaled and "rotation" in segments
     arcs = None
+    on_frames = rigid and keys_on_frames(segments, int(clip.frame_count))
     if rigid:
         arcs = key_arcs(segments["rotation"][0], int(clip.frame_count),
                         effective_loop(scene, clip, legacy_loop=legacy_loop))
         if settled_by_key_segments(segments, rig, int(clip.frame_count), arcs,
-                                   times.shape[0] == int(clip.frame_count) + 1):
+                                   times.shape[0] == int(clip.frame_count) + 1, on_frames):
             return times, pose, world
     # Translations are linear in both; only rotation steps can bend differently. A step
     # below SMALL_TURN radians on every joint strays by far less than any tolerance
@@ -549,10 +572,13 @@ def refine_between_samples(
         if rows.size == 0:
             break
         if rigid and arcs is not None:  # what the analytic bound settles needs no measuring
-            turns = dots[rows] if first else np.abs(np.einsum(
-                "njc,njc->nj", pose.rotations[rows], pose.rotations[rows + 1]))
-            bound = joint_bounds(sample_gaps(scene, segments, pose, rows, turns=turns,
-                                             key_cos=arcs[1]), rig.levers)
+            if on_frames:
+                gaps = frame_gaps(segments["rotation"], rows, arcs[1], len(scene.joints))
+            else:
+                turns = dots[rows] if first else np.abs(np.einsum(
+                    "njc,njc->nj", pose.rotations[rows], pose.rotations[rows + 1]))
+                gaps = sample_gaps(scene, segments, pose, rows, turns=turns, key_cos=arcs[1])
+            bound = joint_bounds(gaps, rig.levers)
             keep = bound.max(axis=1) > rig.limit
             rows, bound = rows[keep], bound[keep]
             if rows.size == 0:
@@ -594,30 +620,43 @@ def refine_between_samples(
     return times, pose, np.concatenate([world, *added_world])[order]
 
 
-def settled_by_key_segments(segments: Segments, rig: _Rig, frame_count: int,
-                            arcs: tuple[np.ndarray, np.ndarray], frames_only: bool) -> bool:
-    """Whether the bound settles every frame interval at once, from the keys alone.
-
-    With every key on a whole frame in [0, N), strictly after the one before, each
-    interval between frame samples lies in one key segment of every track (or the
-    track holds), so its rotation gap is at most that of one frame's window anywhere
-    in the segment: Ω the segment's arc and S its frames, the chord of θ over a window
-    of width 1/S strays at most (1/S)²/8 · max|θ''| = (1/S)² sin Ω (1 − cos Ω) /
-    (1 + cos Ω)² (|θ''| = 2 sin Ω (1 − cos Ω) |1 − 2s| / |v|⁴, |v|² ≥ (1 + cos Ω)/2),
-    and where the window is the whole segment (S = 1, ``frames_only``: no jump samples
-    split it) exactly :func:`_pace_gap` over [0, 1]. ``arcs``: :func:`key_arcs`."""
-    tracks = segments["rotation"][0]
-    if tracks.quats is None or tracks.joints.size == 0:
-        return True
+def keys_on_frames(segments: Segments, frame_count: int) -> bool:
+    """Whether every key sits on a whole frame in [0, N), strictly after the one before
+    in its track: then each interval between the dense bake's samples (frames, the
+    jump samples before first keys, samples added inside frames) lies in one key
+    segment of every track, or the track holds there."""
     kinds = [t for t, _ in segments.values()]
-    frames = np.concatenate([t.frames for t in kinds]) if len(kinds) > 1 else tracks.frames
+    if not kinds:
+        return True
+    frames = np.concatenate([t.frames for t in kinds]) if len(kinds) > 1 else kinds[0].frames
+    if frames.size == 0:
+        return True
     steps = np.diff(frames)
     offset = 0
     for t in kinds:  # a track's first key follows no key
         steps[offset + t.starts[int(offset == 0):] - 1] = 1.0
         offset += t.frames.shape[0]
-    if not (frames.min() >= 0.0 and frames.max() < frame_count and steps.min(initial=1.0) > 0.0
-            and bool((frames == np.floor(frames)).all())):
+    return bool(frames.min() >= 0.0 and frames.max() < frame_count
+                and steps.min(initial=1.0) > 0.0 and (frames == np.floor(frames)).all())
+
+
+def settled_by_key_segments(segments: Segments, rig: _Rig, frame_count: int,
+                            arcs: tuple[np.ndarray, np.ndarray], frames_only: bool,
+                            on_frames: bool | None = None) -> bool:
+    """Whether the bound settles every frame interval at once, from the keys alone.
+
+    With :func:`keys_on_frames` (``on_frames``, when the caller knows), each interval
+    between samples lies in one key segment of every track (or the track holds), so
+    its rotation gap is at most that of one frame's window anywhere in the segment:
+    Ω the segment's arc and S its frames, the chord of θ over a window of width 1/S
+    strays at most (1/S)²/8 · max|θ''| = (1/S)² sin Ω (1 − cos Ω) / (1 + cos Ω)²
+    (|θ''| = 2 sin Ω (1 − cos Ω) |1 − 2s| / |v|⁴, |v|² ≥ (1 + cos Ω)/2), and where
+    the window is the whole segment (S = 1, ``frames_only``: no jump samples split
+    it) exactly :func:`_pace_gap` over [0, 1]. ``arcs``: :func:`key_arcs`."""
+    tracks = segments["rotation"][0]
+    if tracks.quats is None or tracks.joints.size == 0:
+        return True
+    if not (keys_on_frames(segments, frame_count) if on_frames is None else on_frames):
         return False
     span, cos = arcs
     sin = np.sqrt(1.0 - cos * cos)
