@@ -226,7 +226,8 @@ def convert_many(
     done: set[str] = set()
     try:
         # Built as the executor asks for them: shipped bundles are never all in memory.
-        tasks = (_task(run, job, todo, kwargs, runner, staging_root) for job, todo in pending)
+        staging = os.fspath(staging_root.resolve())
+        tasks = (_task(run, job, todo, kwargs, runner, staging) for job, todo in pending)
         results = runner.results(tasks)
         try:
             for result in results:
@@ -297,12 +298,15 @@ def _strict(run: _Run, item: InputReport) -> InputReport:
     return item
 
 
+def _resolved(job: Job) -> Path:
+    return job.resolved if job.resolved is not None else job.source.resolve()
+
+
 def _task(run: _Run, job: Job, todo: dict[str, str], kwargs: dict[str, Any],
-          runner: Executor, staging_root: Path) -> Task:
+          runner: Executor, staging: str) -> Task:
     if runner.shared_filesystem:
-        return Task(job.name, todo, kwargs, source=os.fspath(job.source.resolve()),
-                    staging=os.fspath(staging_root.resolve()),
-                    batch_formats=tuple(run.report.formats))
+        return Task(job.name, todo, kwargs, source=os.fspath(_resolved(job)),
+                    staging=staging, batch_formats=tuple(run.report.formats))
     from .ship import bundle_for
 
     bundle, run.shipped[job.name] = bundle_for(job.source, kwargs)
@@ -310,7 +314,17 @@ def _task(run: _Run, job: Job, todo: dict[str, str], kwargs: dict[str, Any],
 
 
 def _discard(result: TaskResult) -> None:
-    if result.folder is not None:
+    """Remove the task's staging folder: once its files are committed, only its empty
+    folders are left (removed one by one, cheaper than walking them)."""
+    if result.folder is None:
+        return
+    folders = {os.path.dirname(p) for p in (result.staged or {}).values()}
+    try:
+        for folder in sorted(folders, key=len, reverse=True):
+            if folder != result.folder:
+                os.rmdir(folder)
+        os.rmdir(result.folder)
+    except OSError:
         shutil.rmtree(result.folder, ignore_errors=True)
 
 
@@ -395,6 +409,6 @@ def _record(run: _Run, job: Job, todo: dict[str, str], result: TaskResult,
                         and run.manifest.hash_of(path) == sha:
                     path.unlink(missing_ok=True)
         run.manifest.record(rel, Entry(
-            input=os.fspath(job.source.resolve()), input_sha256=result.input_sha256 or "",
+            input=os.fspath(_resolved(job)), input_sha256=result.input_sha256 or "",
             options_sha256=run.options_sha, files=files, textures=textures,
             missing_textures=list(result.missing_textures), warnings=warnings))

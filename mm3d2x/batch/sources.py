@@ -31,6 +31,8 @@ class Job:
     name: str
     #: Output file per format, relative to the output folder (``sub/a.glb``).
     outputs: dict[str, str] = field(default_factory=dict)
+    #: The input's path with every symbolic link resolved (None: not known yet).
+    resolved: Path | None = None
 
 
 def _is_input(path: Path) -> bool:
@@ -38,24 +40,44 @@ def _is_input(path: Path) -> bool:
 
 
 def _inside(path: Path, folder: Path | None) -> bool:
-    return folder is not None and (path == folder or folder in path.parents)
+    """Whether ``path`` is ``folder`` or under it (both resolved)."""
+    if folder is None:
+        return False
+    text, base = str(path), str(folder)
+    return text == base or text.startswith(base if base.endswith(os.sep) else base + os.sep)
 
 
-def _walk_folder(root: Path, skip: Path | None) -> Iterable[Path]:
-    """Input files under ``root``, in a stable order; symlinked folders are followed
-    once (a loop back to a folder already seen is skipped), ``skip`` is never entered."""
+def _real_entry(folder: Path, real_folder: Path, name: str) -> Path:
+    """The resolved path of ``folder / name`` given ``folder``'s own resolved path
+    (one ``lstat`` for an entry that is no symbolic link, instead of one per part)."""
+    path = folder / name
+    return path.resolve() if os.path.islink(path) else real_folder / name
+
+
+def _walk_folder(root: Path, skip: Path | None) -> Iterable[tuple[Path, Path]]:
+    """Input files under ``root`` with their resolved paths, in a stable order;
+    symlinked folders are followed once (a loop back to a folder already seen is
+    skipped), ``skip`` is never entered."""
     seen: set[Path] = set()
+    reals: dict[str, Path] = {}
     for folder, dirs, files in os.walk(root, followlinks=True):
-        real = Path(folder).resolve()
+        here = Path(folder)
+        real = reals.pop(folder, None) or here.resolve()
         if real in seen or _inside(real, skip):
             dirs[:] = []
             continue
         seen.add(real)
-        dirs[:] = sorted(d for d in dirs if not _inside((Path(folder) / d).resolve(), skip))
+        kept = []
+        for d in sorted(dirs):
+            real_d = _real_entry(here, real, d)
+            if not _inside(real_d, skip):
+                kept.append(d)
+                reals[os.path.join(folder, d)] = real_d
+        dirs[:] = kept
         for name in sorted(files):
-            path = Path(folder) / name
+            path = here / name
             if _is_input(path) and path.is_file():
-                yield path
+                yield path, _real_entry(here, real, name)
 
 
 def _glob_base(pattern: str) -> Path:
@@ -76,24 +98,30 @@ def discover(sources: Sequence[str | os.PathLike[str]], *, out_dir: Path | None 
 
     Raises :class:`~mm3d2x.report.UsageError` for a source that names nothing.
     """
+    return [(path, name) for path, name, _real in _discover(sources, out_dir)]
+
+
+def _discover(sources: Sequence[str | os.PathLike[str]], out_dir: Path | None
+              ) -> list[tuple[Path, str, Path]]:
+    """:func:`discover`, each input with its resolved path too."""
     skip = Path(out_dir).resolve() if out_dir is not None else None
-    found: list[tuple[Path, str]] = []
+    found: list[tuple[Path, str, Path]] = []
     seen: set[Path] = set()
 
-    def add(path: Path, base: Path) -> None:
-        real = path.resolve()
+    def add(path: Path, base: Path, real: Path | None = None) -> None:
+        real = real if real is not None else path.resolve()
         if real in seen or _inside(real, skip):
             return
         seen.add(real)
         rel = os.path.relpath(path, base) if base != path else path.name
-        found.append((path, PurePosixPath(Path(rel)).as_posix()))
+        found.append((path, PurePosixPath(Path(rel)).as_posix(), real))
 
     for source in sources:
         text = os.fspath(source)
         path = Path(text)
         if path.is_dir():
-            for item in _walk_folder(path, skip):
-                add(item, path)
+            for item, real in _walk_folder(path, skip):
+                add(item, path, real)
         elif path.is_file():
             add(path, path)
         elif glob.has_magic(text):
@@ -119,12 +147,12 @@ def plan(sources: Sequence[str | os.PathLike[str]], out_dir: Path, formats: Sequ
          ) -> list[Job]:
     """The jobs of a batch: inputs found, outputs mapped; a usage error before anything
     runs when two inputs map to one output or an output would be an input."""
-    found = discover(sources, out_dir=out_dir)
+    found = _discover(sources, out_dir)
     jobs: list[Job] = []
     owner: dict[str, Path] = {}
-    inputs = {p.resolve() for p, _ in found}
+    inputs = {real for _, _, real in found}
     out_root = Path(out_dir).resolve()
-    for path, name in found:
+    for path, name, real in found:
         outputs = {fmt: output_name(name, fmt) for fmt in formats}
         for rel in outputs.values():
             key = rel.casefold()  # one file on case-insensitive file systems
@@ -135,5 +163,5 @@ def plan(sources: Sequence[str | os.PathLike[str]], out_dir: Path, formats: Sequ
             owner[key] = path
             if (out_root / rel).resolve() in inputs:
                 raise UsageError(f"output {rel!r} would replace an input", file=str(path))
-        jobs.append(Job(path, name, outputs))
+        jobs.append(Job(path, name, outputs, real))
     return jobs
