@@ -556,13 +556,19 @@ def refine_between_samples(
         if settled_by_key_segments(segments, rig, int(clip.frame_count), arcs,
                                    times.shape[0] == int(clip.frame_count) + 1, on_frames):
             return times, pose, world
-    # Translations are linear in both; only rotation steps can bend differently. A step
-    # below SMALL_TURN radians on every joint strays by far less than any tolerance
-    # (the gap between the two curves shrinks with the square of the step).
-    dots = np.abs(np.einsum("njc,njc->nj", pose.rotations[1:], pose.rotations[:-1]))
-    check = dots.min(axis=1) < math.cos(SMALL_TURN / 2)
-    if not check.any():
-        return times, pose, world
+    # Translations are linear in both; only rotation steps can bend differently. Where
+    # the bound needs no more than the key segments, every interval is bounded; else a
+    # step below SMALL_TURN radians on every joint is taken to stray by far less than
+    # any tolerance (the gap between the two curves shrinks with the square of the
+    # step) and left out.
+    dots = np.zeros((0, 0))
+    if on_frames:
+        check = np.ones(times.shape[0] - 1, dtype=bool)
+    else:
+        dots = np.abs(np.einsum("njc,njc->nj", pose.rotations[1:], pose.rotations[:-1]))
+        check = dots.min(axis=1) < math.cos(SMALL_TURN / 2)
+        if not check.any():
+            return times, pose, world
     first = True
     added_times: list[np.ndarray] = []
     added_world: list[np.ndarray] = []
