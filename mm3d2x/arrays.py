@@ -2,11 +2,13 @@
 
 from __future__ import annotations
 
+import math
 from typing import TYPE_CHECKING
 
 import numpy as np
 
 if TYPE_CHECKING:
+    import numpy.typing as npt
     from numpy.typing import ArrayLike
 
 
@@ -25,3 +27,39 @@ def sorted_unique(values: ArrayLike) -> np.ndarray:
         keep[nan] = False
         keep[int(np.argmax(nan))] = True
     return a[keep]
+
+
+#: Size of a transparent huge page (x86-64, arm64 with 4 KiB base pages).
+HUGE_PAGE = 2 << 20
+#: Below this, an array's page faults cost little (and a huge page would be mostly idle).
+_HUGE_PAGES_FROM = 512 << 10
+
+
+def empty_in_huge_pages(shape: int | tuple[int, ...], dtype: npt.DTypeLike, *,
+                        zeroed: bool = False) -> np.ndarray:
+    """``np.empty(shape, dtype)`` (``np.zeros`` when ``zeroed``); from 512 KiB on,
+    starting on a huge-page boundary in a block numpy asks the kernel to back with huge
+    pages (it does for 4 MiB and more).
+
+    Writing a fresh array costs a page fault per 4 KiB page (about 2 µs each on a
+    virtual machine: more than the writing); a huge page costs one fault per 2 MiB. The
+    block's untouched tail is address space only, never memory.
+    """
+    dt = np.dtype(dtype)
+    dims = (shape,) if isinstance(shape, int) else shape
+    nbytes = math.prod(dims) * dt.itemsize
+    allocate = np.zeros if zeroed else np.empty
+    if nbytes < _HUGE_PAGES_FROM:
+        return allocate(dims, dt)
+    span = -(-nbytes // HUGE_PAGE) * HUGE_PAGE
+    block = allocate(span + HUGE_PAGE, np.uint8)
+    start = -block.__array_interface__["data"][0] % HUGE_PAGE
+    return block[start : start + nbytes].view(dt).reshape(dims)
+
+
+def widened(values: np.ndarray, dtype: npt.DTypeLike) -> np.ndarray:
+    """``values.astype(dtype)``, in huge pages when large (see
+    :func:`empty_in_huge_pages`)."""
+    out = empty_in_huge_pages(values.shape, dtype)
+    out[...] = values
+    return out

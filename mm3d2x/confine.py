@@ -256,9 +256,10 @@ def _read_regular(path: str | os.PathLike[str], max_size: int, *, into_array: bo
 
 def _read_sparse(fd: int, size: int, head: int, unread: Unread) -> memoryview | None:
     """The file but the ``unread`` ranges, or None when its size is not ``size``."""
-    import numpy as np
+    from .arrays import empty_in_huge_pages
 
-    buffer = np.zeros(size, dtype=np.uint8)  # pages never written are never touched
+    # Zero pages fresh from the system: the ones never written are never touched.
+    buffer = empty_in_huge_pages(size, "u1", zeroed=True)
     view = buffer.data
     start = min(head, size)
     if not _pread_exactly(fd, view, 0, start):
@@ -287,9 +288,9 @@ def _pread_exactly(fd: int, view: memoryview, start: int, end: int) -> bool:
 
 def _read_first(fd: int, size: int) -> memoryview:
     """Up to ``size`` bytes of ``fd`` (fewer only at its end) as a read-only view."""
-    import numpy as np  # only a caller that decodes with numpy asks for this
+    from .arrays import empty_in_huge_pages  # only numpy decoders ask for a buffer
 
-    buffer = np.empty(size, dtype=np.uint8)
+    buffer = empty_in_huge_pages(size, "u1")
     got = 0
     while got < size:
         n = os.readv(fd, [buffer[got:].data])

@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 from conftest import SHARED, SHARED_SAMPLES
 
+from mm3d2x.arrays import HUGE_PAGE, empty_in_huge_pages, widened
 from mm3d2x.confine import read_regular_buffer
 from mm3d2x.mm3d import layout as L
 from mm3d2x.mm3d.read.influences import _plain_vertex_records, resolve
@@ -186,3 +187,19 @@ def test_in_order_texture_coordinates_land_as_reordered_ones(tmp_path: Path) -> 
     reordered = read_mm3d(bytes(data), base_dir=tmp_path).uvs
     assert in_order.dtype == reordered.dtype == np.float64
     assert in_order.tobytes() == reordered.tobytes()
+
+
+# -- output arrays in huge pages --------------------------------------------------------
+
+@pytest.mark.parametrize("shape", [0, 7, (1000, 3), (200_000, 3), (3, 101_124, 4)])
+def test_arrays_in_huge_pages_are_ordinary_arrays(shape: int | tuple[int, ...]) -> None:
+    dims = (shape,) if isinstance(shape, int) else shape
+    zeros = empty_in_huge_pages(shape, np.float64, zeroed=True)
+    assert zeros.shape == dims and zeros.dtype == np.float64 and zeros.flags.c_contiguous
+    assert zeros.flags.writeable and not zeros.any()
+    if zeros.nbytes >= 512 << 10:
+        assert zeros.__array_interface__["data"][0] % HUGE_PAGE == 0
+    values = np.arange(zeros.size, dtype=np.uint32).reshape(dims)
+    wide = widened(values, np.int64)
+    assert wide.dtype == np.int64 and (wide == values).all()
+    assert pickle.dumps(wide) == pickle.dumps(values.astype(np.int64))

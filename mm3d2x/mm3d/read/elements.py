@@ -9,7 +9,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ...arrays import sorted_unique
+from ...arrays import sorted_unique, widened
 from ...scene import CanvasBackground, Group, Material, MaterialShading
 from .. import layout as L
 from .records import Elements
@@ -63,7 +63,7 @@ def read_groups(ctx: ReadContext, entry: Entry, triangle_count: int) -> list[Sto
                               f"but there are only {triangle_count}", tris_at + 4 * i)
         # The program writes ascending lists; only other writers need sorting.
         ascending = n < 2 or bool((stored[1:] > stored[:-1]).all())
-        tris = stored.astype(np.int64)
+        tris = widened(stored, np.int64)
         unique = tris if ascending else sorted_unique(tris)
         if unique.size != tris.size:
             ctx.warn("group-duplicate-triangle", f"group {el.index} ({name!r}) lists a "

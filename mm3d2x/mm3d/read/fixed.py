@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ...arrays import empty_in_huge_pages, widened
 from ...scene import DEFAULT_SMOOTH_ANGLE, Joint, Point, Projection
 from .. import layout as L
 from .records import read_records
@@ -31,19 +32,19 @@ def last_occurrences(keys: np.ndarray, candidates: np.ndarray) -> np.ndarray:
 def read_vertices(ctx: ReadContext, entry: Entry) -> tuple[np.ndarray, np.ndarray]:
     """Positions (V, 3) float64 and flags (V,)."""
     rec = read_records(ctx, entry, L.VERTEX_DTYPE).array
-    return rec["xyz"].astype(np.float64), rec["flags"].astype(np.int64)
+    return widened(rec["xyz"], np.float64), widened(rec["flags"], np.int64)
 
 
 def read_triangles(ctx: ReadContext, entry: Entry, vertex_count: int
                    ) -> tuple[np.ndarray, np.ndarray]:
     """Vertex indices (T, 3) and flags (T,); an index past the vertices is an error."""
     recs = read_records(ctx, entry, L.TRIANGLE_DTYPE)
-    tris = recs.array["v"].astype(np.int64)  # then bounds on aligned words: faster
+    tris = widened(recs.array["v"], np.int64)  # then bounds on aligned words: faster
     if tris.size and int(tris.max()) >= vertex_count:
         i = _first_bad(np.asarray((tris >= vertex_count).any(axis=1)))
         raise ctx.corrupt(f"triangle {i} uses vertex {int(tris[i].max())} but there are "
                           f"only {vertex_count} vertices", recs.offset_of(i))
-    return tris, recs.array["flags"].astype(np.int64)
+    return tris, widened(recs.array["flags"], np.int64)
 
 
 def read_texcoords(ctx: ReadContext, entry: Entry | None, triangle_count: int) -> np.ndarray:
@@ -55,7 +56,7 @@ def read_texcoords(ctx: ReadContext, entry: Entry | None, triangle_count: int) -
     if stored.shape[0] == triangle_count and triangle_count and int(stored[0]) == 0 and (
             int(stored[-1]) == triangle_count - 1 and bool((stored[1:] > stored[:-1]).all())):
         # One record per triangle, in order (what the program writes): every corner set.
-        uvs = np.empty((triangle_count, 3, 2))
+        uvs = empty_in_huge_pages((triangle_count, 3, 2), np.float64)
         uvs[:, :, 0], uvs[:, :, 1] = rec["s"], rec["t"]
         return uvs
     uvs = np.broadcast_to(DEFAULT_CORNER_UVS, (triangle_count, 3, 2)).copy()

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ...arrays import empty_in_huge_pages, widened
 from ...scene import MAX_INFLUENCES, InfluenceKind, Influences
 from .. import layout as L
 from .records import Records
@@ -188,7 +189,7 @@ def _plain_vertex_records(rec: np.ndarray, vertex_count: int, joint_count: int
     if n == 0 or rec["object"].any():
         return None  # empty, or a record for a point or an unknown object type
     # Packed fields are unaligned and strided: contiguous copies make every pass cheaper.
-    vertex, joint, kind = (np.ascontiguousarray(rec[f]) for f in ("index", "joint", "kind"))
+    vertex, joint, kind = (widened(rec[f], rec.dtype[f]) for f in ("index", "joint", "kind"))
     if int(vertex.max()) >= vertex_count or int(joint.max()) >= joint_count:
         return None
     if int(kind.max()) >= _REMAINDER:
@@ -222,7 +223,8 @@ def _plain_vertex_records(rec: np.ndarray, vertex_count: int, joint_count: int
             return None  # a joint listed again for its vertex
         slot[b:] += same
         del same
-    at = vertex.astype(np.intp)
+    at = empty_in_huge_pages(n, np.intp)
+    at[...] = vertex
     del vertex
     at *= MAX_INFLUENCES
     at += slot
@@ -246,10 +248,11 @@ def _every_vertex_has(vertex: np.ndarray, per_vertex: int) -> bool:
 
 
 def _empty_influences(count: int) -> Influences:
-    """:meth:`Influences.empty` as views of one block: large tables then take the
-    allocator's huge pages instead of three sets of page faults."""
-    block = np.zeros((3, count, MAX_INFLUENCES), np.int64)
+    """:meth:`Influences.empty` as views of one block in huge pages (see
+    :func:`~mm3d2x.arrays.empty_in_huge_pages`)."""
+    block = empty_in_huge_pages((3, count, MAX_INFLUENCES), np.int64)
     block[0] = -1
+    block[1:] = 0  # kinds CUSTOM, weights 0.0
     return Influences(joints=block[0], kinds=block[1], weights=block[2].view(np.float64))
 
 

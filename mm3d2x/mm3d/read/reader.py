@@ -13,6 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ...arrays import empty_in_huge_pages
 from ...confine import DEFAULT_MAX_FILE_SIZE, Confinement, read_input_buffer
 from ...report import CorruptDataError, MM3DError, Report
 from ...scene import EditorData, Influences, Scene, SourceInfo, Texture
@@ -204,7 +205,8 @@ def _decode(ctx: ReadContext, base_dir: Path | None, texture_dirs: Sequence[Path
     _read_influences(ctx, scene, sec)
     if e := at(L.TEXTURE_PROJECTIONS):
         editor.projections = read_projections(ctx, e)
-    editor.triangle_projections = np.full(scene.triangle_count, -1, dtype=np.int64)
+    editor.triangle_projections = empty_in_huge_pages(scene.triangle_count, np.int64)
+    editor.triangle_projections.fill(-1)
     if e := at(L.PROJECTION_TRIANGLES):
         editor.triangle_projections = read_projection_triangles(
             ctx, e, len(editor.projections), scene.triangle_count)
