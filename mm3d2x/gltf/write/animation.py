@@ -83,15 +83,28 @@ class AnimationWriter:
                   input_acc: int, node: int, translations: np.ndarray,
                   rotations: np.ndarray, interpolation: str,
                   scales: np.ndarray | None = None) -> None:
-        paths = [("translation", translations.astype(np.float32)),
+        self._node_channels(samplers, channels, input_acc, [node], translations[:, None],
+                            rotations[:, None], interpolation,
+                            None if scales is None else np.asarray(scales)[:, None])
+
+    def _node_channels(self, samplers: list[dict[str, Any]], channels: list[dict[str, Any]],
+                       input_acc: int, nodes: list[int], translations: np.ndarray,
+                       rotations: np.ndarray, interpolation: str,
+                       scales: np.ndarray | None = None) -> None:
+        """TRS channels of several nodes over one input: (n, K, 3|4) samples of the
+        K ``nodes``, converted together and written as one run of accessors."""
+        paths = [("translation", np.asarray(translations).astype(np.float32)),
                  ("rotation", unit_quats(rotations))]
         if scales is not None:
             paths.append(("scale", np.asarray(scales, np.float64).astype(np.float32)))
-        for path, values in paths:
-            out = self.b.add_accessor(values)
-            samplers.append({"input": input_acc, "output": out, "interpolation": interpolation})
-            channels.append({"sampler": len(samplers) - 1,
-                             "target": {"node": node, "path": path}})
+        outputs = iter(self.b.add_accessor_sequence(
+            [values[:, k] for k in range(len(nodes)) for _, values in paths]))
+        for node in nodes:
+            for path, _ in paths:
+                samplers.append({"input": input_acc, "output": next(outputs),
+                                 "interpolation": interpolation})
+                channels.append({"sampler": len(samplers) - 1,
+                                 "target": {"node": node, "path": path}})
 
     def _point_local(self, world: np.ndarray) -> np.ndarray:
         """(n, P, 4, 4) model-space point transforms → node-local ones
@@ -132,15 +145,17 @@ class AnimationWriter:
         scales = None if bake.scales is None else np.asarray(bake.scales)[keep]
         stepped = _StepInputs(self.b, clip, np.asarray(bake.times, np.float64)[keep], times,
                               bake.fps)
-        for k, j in enumerate(np.asarray(bake.joints, np.int64)):
-            if clip.playback is Playback.PER_KEY:
+        baked = np.asarray(bake.joints, np.int64)
+        if clip.playback is Playback.PER_KEY:
+            for k, j in enumerate(baked):
                 stepped.channels(samplers, channels, input_acc, self.layout.joint_nodes[j],
                                  int(j), bake.translations[keep, k], bake.rotations[keep, k],
                                  None if scales is None else scales[:, k])
-                continue
-            self._channels(samplers, channels, input_acc, self.layout.joint_nodes[j],
-                           bake.translations[keep, k], bake.rotations[keep, k],
-                           "LINEAR", None if scales is None else scales[:, k])
+        elif baked.size:
+            self._node_channels(samplers, channels, input_acc,
+                                [self.layout.joint_nodes[j] for j in baked],
+                                np.asarray(bake.translations)[keep],
+                                np.asarray(bake.rotations)[keep], "LINEAR", scales)
         if animated_points.size:
             world = np.asarray(bake.point_matrices)[keep]
             self._point_channels(samplers, channels, input_acc, world, animated_points,
@@ -179,9 +194,10 @@ class AnimationWriter:
                         interpolation: str) -> None:
         local = self._point_local(world)[:, points]
         t, q, _s = anim.decompose_matrix(local)
-        for k, p in enumerate(points):
-            self._channels(samplers, channels, input_acc, self.layout.point_nodes[p],
-                           t[:, k], q[:, k], interpolation)
+        if len(points):
+            self._node_channels(samplers, channels, input_acc,
+                                [self.layout.point_nodes[p] for p in points], t, q,
+                                interpolation)
 
     # -- frame clips ------------------------------------------------------------------
 

@@ -11,6 +11,7 @@ of such a conversion), so the model costs far more than the 10 % it may.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from typing import Any
 
@@ -123,6 +124,32 @@ class GltfBuilder:
             acc["min"] = _json_numbers(flat.min(axis=0), flat.dtype)
             acc["max"] = _json_numbers(flat.max(axis=0), flat.dtype)
         return _append(self.json["accessors"], acc)
+
+    def add_accessor_sequence(self, arrays: Sequence[np.ndarray]) -> list[int]:
+        """Plain accessors (no target, no bounds) of several (N, k) arrays, appended
+        as consecutive :meth:`add_accessor` calls would append them, with one join."""
+        views, accessors = self.json["bufferViews"], self.json["accessors"]
+        pieces: list[bytes] = []
+        out = []
+        for array in arrays:
+            arr = np.ascontiguousarray(array)
+            if arr.dtype.byteorder == ">":
+                arr = arr.astype(arr.dtype.newbyteorder("<"))
+            width = 1 if arr.ndim == 1 else math.prod(arr.shape[1:])
+            pad = (-self._length) % 4
+            if pad:
+                pieces.append(b"\x00" * pad)
+                self._length += pad
+            views.append({"buffer": 0, "byteOffset": self._length, "byteLength": arr.nbytes})
+            pieces.append(arr.tobytes())
+            self._length += arr.nbytes
+            accessors.append({"bufferView": len(views) - 1,
+                              "componentType": COMPONENT_OF_DTYPE[arr.dtype],
+                              "count": int(arr.shape[0]), "type": TYPE_OF_WIDTH[width]})
+            out.append(len(accessors) - 1)
+        if pieces:
+            self._chunks.append(b"".join(pieces))
+        return out
 
     def add_accessor_runs(self, rows: np.ndarray, counts: Sequence[int], min_max: Sequence[bool],
                           *, target: int | None = None) -> list[int]:

@@ -106,13 +106,13 @@ def _clean_normals(scene: Scene, normals: np.ndarray, order: np.ndarray,
     """Corner normals as unit float32 vectors; unusable ones (NaN, zero: degenerate
     triangles) fall back to the face normal, then to +Y."""
     n = np.asarray(normals, dtype=np.float64)[order].reshape(-1, 3)
-    length = np.linalg.norm(n, axis=1)
+    length = _lengths(n)
     bad = ~np.isfinite(length) | (length < 1e-12)
     if bad.any():
         p = np.asarray(scene.positions, np.float64)[scene.triangles[order]]
         face = np.repeat(np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]), 3, axis=0)
         n[bad] = face[bad]
-        length = np.linalg.norm(n, axis=1)
+        length = _lengths(n)
         still = ~np.isfinite(length) | (length < 1e-30)
         n[still] = (0.0, 1.0, 0.0)
         length[still] = 1.0
@@ -120,6 +120,13 @@ def _clean_normals(scene: Scene, normals: np.ndarray, order: np.ndarray,
                     f"{int(bad.sum())} corner normal(s) undefined (degenerate triangles); "
                     "face normal or +Y used")
     return (n / length[:, None]).astype(np.float32)
+
+
+def _lengths(v: np.ndarray) -> np.ndarray:
+    """(N,) Euclidean lengths of (N, 3) rows, summed left to right as numpy's norm sums
+    three values (written out: a reduction over a length-3 axis runs one loop per row)."""
+    x, y, z = v[:, 0], v[:, 1], v[:, 2]
+    return np.sqrt(x * x + y * y + z * z)
 
 
 def per_vertex(welded: WeldedMesh, values: np.ndarray) -> np.ndarray:

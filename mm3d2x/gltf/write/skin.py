@@ -37,7 +37,10 @@ class NodeLayout:
 def unit_quats(q: np.ndarray) -> np.ndarray:
     """Quaternions normalised in float64, then stored as float32."""
     q = np.asarray(q, np.float64)
-    n = np.linalg.norm(q, axis=-1, keepdims=True)
+    # The Euclidean length summed left to right, as numpy's norm sums four values
+    # (written out: a reduction over a length-4 axis runs one tiny loop per row).
+    w, x, y, z = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
+    n = np.sqrt(w * w + x * x + y * y + z * z)[..., None]
     n[n == 0] = 1.0
     return (q / n).astype(np.float32)
 
