@@ -223,6 +223,7 @@ def _smoothed_sums(
     own = by_count // 3
     own_x, own_y, own_z, own_min = fx[own], fy[own], fz[own], min_dot[own]
     neighbour_at = first[by_count]
+    face_of_sorted = order // 3
     acc = np.zeros((3, corners), np.float32)
     # Corners in chunks of _PAIR_BUDGET (bounds the temporaries of one rank).
     for c0 in range(0, corners, _PAIR_BUDGET):
@@ -230,15 +231,13 @@ def _smoothed_sums(
             c1 = min(c0 + _PAIR_BUDGET, int(active[r + 1]))
             if c1 <= c0:
                 break
-            nt = order[neighbour_at[c0:c1] + r] // 3
+            nt = face_of_sorted[neighbour_at[c0:c1] + r]
             x, y, z = fx[nt], fy[nt], fz[nt]
             dot = own_x[c0:c1] * x + own_y[c0:c1] * y + own_z[c0:c1] * z
             take = (dot >= own_min[c0:c1]) & contributes[nt]
-            # Adding +0.0 for a pair left out changes nothing: a sum started at +0.0
-            # is never −0.0.
-            acc[0, c0:c1] += np.where(take, x, np.float32(0))
-            acc[1, c0:c1] += np.where(take, y, np.float32(0))
-            acc[2, c0:c1] += np.where(take, z, np.float32(0))
+            for axis, values in enumerate((x, y, z)):
+                row = acc[axis, c0:c1]
+                np.add(row, values, out=row, where=take)
     sums = np.empty_like(acc)
     sums[:, by_count] = acc
     _add_far_neighbours(sums, k, first, order, fx, fy, fz, min_dot, contributes)
@@ -303,10 +302,12 @@ def corner_normals(scene: Scene) -> CornerNormals:
     fallback = np.where(grouped[:, None], length < _MIN_SUM, ~(length > 0))
     finite = np.isfinite(vn32)
     fallback |= ~(finite[..., 0] & finite[..., 1] & finite[..., 2])
-    vn32 = np.where(fallback[..., None], flat_c, vn32)
+    if fallback.any():
+        vn32 = np.where(fallback[..., None], flat_c, vn32)
     vn = vn32.astype(np.float64)
-    final = _blend(scene, vn, flat.astype(np.float64), tri_group)
-    return CornerNormals(vn=vn, final=final, flat=flat.astype(np.float64), degenerate=bad)
+    flat64 = flat.astype(np.float64)
+    final = _blend(scene, vn, flat64, tri_group)
+    return CornerNormals(vn=vn, final=final, flat=flat64, degenerate=bad)
 
 
 def _blend(scene: Scene, vn: np.ndarray, flat: np.ndarray, tri_group: np.ndarray) -> np.ndarray:
@@ -322,13 +323,21 @@ def _blend(scene: Scene, vn: np.ndarray, flat: np.ndarray, tri_group: np.ndarray
                                      else grouped[start:start + _BLEND_CHUNK])
         smooth = smoothness[tri_group[faces]]
         f = flat[faces][:, None, :]
-        mixed = f + (vn[faces] - f) * (smooth / 255.0)[:, None, None]
+        mixed = np.subtract(vn[faces], f)
+        mixed *= (smooth / 255.0)[:, None, None]
+        mixed += f
         # The Euclidean length summed left to right (as numpy's norm sums three values).
         mx, my, mz = mixed[..., 0], mixed[..., 1], mixed[..., 2]
         length = np.sqrt(mx * mx + my * my + mz * mz)[..., None]
-        with np.errstate(divide="ignore", invalid="ignore"):
-            mixed = np.where(length > 0, mixed / length, f)
-        final[faces] = np.where((smooth == 0)[:, None, None], f, mixed)
+        if bool((length > 0).all()):
+            mixed /= length
+        else:
+            with np.errstate(divide="ignore", invalid="ignore"):
+                mixed = np.where(length > 0, mixed / length, f)
+        flat_faces = smooth == 0
+        if flat_faces.any():
+            mixed = np.where(flat_faces[:, None, None], f, mixed)
+        final[faces] = mixed
     return final
 
 

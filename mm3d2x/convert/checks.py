@@ -162,11 +162,17 @@ def _float_arrays(scene: Scene) -> Iterator[object]:
 
 
 def _all_finite(scene: Scene) -> bool:
+    small: list[np.ndarray] = []  # key tracks and the like: checked together
     for values in _float_arrays(scene):
         arr = np.asarray(values)
-        if arr.dtype.kind == "f" and not np.isfinite(arr).all():
-            return False
-    return True
+        if arr.dtype.kind != "f":
+            continue
+        if arr.size > 1024:
+            if not np.isfinite(arr).all():
+                return False
+        else:
+            small.append(arr.ravel())
+    return not small or bool(np.isfinite(np.concatenate(small)).all())
 
 
 def _finite(scene: Scene, report: Report) -> Scene:

@@ -93,9 +93,9 @@ def _add_targets(b: GltfBuilder, scene: Scene, welded: WeldedMesh, plans: list[M
     targets: list[list[dict[str, int]]] = [[] for _ in primitives]
     for run in _frame_runs(plans, welded.source_vertex.shape[0]):
         used = welded.source_vertex
-        # Gathered in the stored type (np.take: faster than fancy indexing), then widened.
+        # Gathered in the stored type (np.take: faster than fancy indexing).
         frames = np.concatenate([np.take(np.asarray(plan.clip.positions[f0:f1]), used, axis=1)
-                                 for plan, f0, f1 in run]).astype(np.float64, copy=False)
+                                 for plan, f0, f1 in run])
         ndelta = None
         if options.morph_normals:
             n = np.concatenate([anim.frame_range_vertex_normals(scene, plan.clip, f0, f1)[:, used]
@@ -103,7 +103,8 @@ def _add_targets(b: GltfBuilder, scene: Scene, welded: WeldedMesh, plans: list[M
             ndelta = (np.nan_to_num(n) - base_normals).astype(np.float32)
         deltas = storage.target_deltas(base, frames)
         if deltas is None:
-            _targets_one_by_one(b, storage, bases, spans, frames, ndelta, targets)
+            _targets_one_by_one(b, storage, bases, spans, frames.astype(np.float64), ndelta,
+                                targets)
         else:
             _targets_at_once(b, spans, deltas, ndelta, targets)
     for out, prim_targets in zip(primitives, targets, strict=True):

@@ -72,9 +72,16 @@ class PlainStorage:
         return b.add_accessor(delta, target=ARRAY_BUFFER, min_max=True)
 
     def target_deltas(self, base: np.ndarray, frames: np.ndarray) -> np.ndarray | None:
-        """The float32 POSITION deltas (n, N, 3) of n frames of model positions (n, N, 3)
-        from ``base`` (N, 3), all at once, as :meth:`target` stores them one by one;
-        None when targets must be stored one by one."""
+        """The float32 POSITION deltas (n, N, 3) of n frames of model positions (n, N, 3,
+        float32 or float64) from ``base`` (N, 3), all at once, as :meth:`target` stores
+        them one by one; None when targets must be stored one by one."""
+        frames = np.asarray(frames)
+        if frames.dtype == np.float32:
+            base32 = base.astype(np.float32)
+            if np.array_equal(base32, base):
+                # Both sides hold floats: their f32 difference is the f64 difference
+                # rounded to f32 (a double has room for an innocuous double rounding).
+                return np.subtract(frames, base32[None])
         return np.subtract(frames, base[None], dtype=np.float64).astype(np.float32)
 
     def node_transform(self, skinned: bool) -> dict[str, list[float]]:
