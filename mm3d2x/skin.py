@@ -48,9 +48,11 @@ def usable_weights(scene: Scene) -> SkinWeights:
     return SkinWeights(np.where(ok, joints, 0), weights)
 
 
-def needs_rest_root(scene: Scene, vertices: np.ndarray | None = None) -> bool:
-    """Whether some vertex (of ``vertices``, default all) has no usable influence."""
+def needs_rest_root(scene: Scene, vertices: np.ndarray | None = None,
+                    skin: SkinWeights | None = None) -> bool:
+    """Whether some vertex (of ``vertices``, default all) has no usable influence
+    (``skin``: the scene's :func:`usable_weights` when the caller has them)."""
     if not scene.joints or scene.vertex_count == 0:
         return False
-    unweighted = usable_weights(scene).unweighted
+    unweighted = (usable_weights(scene) if skin is None else skin).unweighted
     return bool(unweighted[vertices].any() if vertices is not None else unweighted.any())

@@ -685,3 +685,31 @@ def test_non_finite_numbers_are_written_as_zero(box: Scene, tmp_path: Path) -> N
     assert np.isnan(box.positions[0]).all()  # the caller's scene is left alone
     assert tree["materials"][0]["pbrMetallicRoughness"]["baseColorFactor"] == [0, 0.5, 1, 1]
     assert_valid(tmp_path / "nan.glb")
+
+
+def test_accessor_runs_lay_out_the_buffer_as_one_accessor_at_a_time() -> None:
+    """Morph targets and animation channels are written as runs of accessors in one
+    write: the JSON and the bytes are those of one ``add_accessor`` call per accessor."""
+    from mm3d2x.gltf.write.buffer import ARRAY_BUFFER, GltfBuilder
+
+    rng = np.random.default_rng(4)
+    counts = [5, 0, 3, 7, 1, 4]
+    bounds = [True, False, True, True, False, True]
+    rows = (rng.normal(size=(sum(counts), 3)) * [1, -1e-3, 1e4]).astype(np.float32)
+    rows[2] = -0.0
+    single, runs = GltfBuilder(), GltfBuilder()
+    for b in (single, runs):
+        b.add_view(b"\x01\x02\x03")  # leaves the buffer unaligned
+    start = 0
+    for count, bound in zip(counts, bounds, strict=True):
+        single.add_accessor(rows[start:start + count], target=ARRAY_BUFFER, min_max=bound)
+        start += count
+    assert runs.add_accessor_runs(rows, counts, bounds, target=ARRAY_BUFFER) == list(range(6))
+    channels = [rng.normal(size=(6, 3)).astype(np.float32),
+                rng.normal(size=(6, 4)).astype(np.float32), np.arange(6, dtype=np.uint8)]
+    for values in channels:
+        single.add_accessor(values)
+    assert runs.add_accessor_sequence(channels) == [6, 7, 8]
+    assert json.dumps(runs.json) == json.dumps(single.json)
+    assert b"".join(runs.chunks()) == b"".join(single.chunks())
+    assert runs.length == single.length

@@ -10,6 +10,7 @@ from ... import anim
 from ...naming import gltf_safe_name
 from ...options import WriteOptions
 from ...scene import Scene
+from ...skin import SkinWeights
 from .animation import MorphPlan
 from .buffer import ARRAY_BUFFER, GltfBuilder
 from .mesh import WeldedMesh
@@ -38,7 +39,8 @@ def decode_vertex_ids(pairs: np.ndarray) -> np.ndarray:
 
 def mesh_json(b: GltfBuilder, scene: Scene, welded: WeldedMesh, material_index: list[int],
               default_index: int | None, plans: list[MorphPlan], options: WriteOptions,
-              skin_slots: NodeLayout | None, storage: PlainStorage) -> dict[str, Any]:
+              skin_slots: NodeLayout | None, storage: PlainStorage,
+              skin: SkinWeights | None = None) -> dict[str, Any]:
     """The glTF mesh: one primitive per welded primitive (POSITION with exact bounds,
     NORMAL, TEXCOORD_0, skin attributes, the vertex-id attribute, smallest index
     type; stored as ``storage`` says) and one morph target per exported frame on
@@ -47,7 +49,7 @@ def mesh_json(b: GltfBuilder, scene: Scene, welded: WeldedMesh, material_index: 
     if skin_slots is not None:
         rest_slot = len(scene.joints) if skin_slots.rest_root is not None else None
         skin_data = skin_attributes(scene, welded.source_vertex, rest_slot,
-                                    skin_slots.skin_joint_count)
+                                    skin_slots.skin_joint_count, skin)
     primitives = []
     bases = []
     for prim in welded.primitives:

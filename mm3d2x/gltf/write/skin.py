@@ -10,8 +10,8 @@ import numpy as np
 from ... import anim
 from ...report import Report
 from ...scene import Scene
+from ...skin import SkinWeights, usable_weights
 from ...skin import needs_rest_root as shared_needs_rest_root
-from ...skin import usable_weights
 
 #: Node extras key naming what a node stands for ("joint", "point", "rest_root", "mesh").
 ROLE = "mm3d_role"
@@ -61,13 +61,14 @@ def trs_json(translation: np.ndarray, rotation: np.ndarray,
     return out
 
 
-def needs_rest_root(scene: Scene, parents: np.ndarray, vertices: np.ndarray) -> bool:
+def needs_rest_root(scene: Scene, parents: np.ndarray, vertices: np.ndarray,
+                    skin: SkinWeights | None = None) -> bool:
     """An extra root joint is needed for exported vertices without influence, or (glTF
     only) to give several root joints one common skeleton root."""
     if len(scene.joints) == 0:
         return False
     roots = int((parents < 0).sum())
-    return roots > 1 or len(vertices) == 0 or shared_needs_rest_root(scene, vertices)
+    return roots > 1 or len(vertices) == 0 or shared_needs_rest_root(scene, vertices, skin)
 
 
 def point_attachment(scene: Scene) -> np.ndarray:
@@ -157,10 +158,13 @@ def inverse_bind_matrices(layout: NodeLayout) -> np.ndarray:
 
 
 def skin_attributes(scene: Scene, source_vertex: np.ndarray, rest_slot: int | None,
-                    joint_count: int) -> tuple[np.ndarray, np.ndarray]:
+                    joint_count: int, skin: SkinWeights | None = None
+                    ) -> tuple[np.ndarray, np.ndarray]:
     """JOINTS_0 (smallest unsigned type) and WEIGHTS_0 (float32 summing to 1 within
-    2e-7) of every glTF vertex; unweighted vertices go to the rest root slot."""
-    skin = usable_weights(scene)
+    2e-7) of every glTF vertex; unweighted vertices go to the rest root slot
+    (``skin``: the scene's usable weights when the caller has them)."""
+    if skin is None:
+        skin = usable_weights(scene)
     joints = skin.joints[source_vertex].copy()
     weights = skin.weights[source_vertex].copy()
     total = weights.sum(axis=1)

@@ -57,8 +57,9 @@ class Document:
 
     def write_glb(self, out: BinaryIO) -> None:
         """The GLB container: JSON chunk (space padded) then BIN chunk (zero padded)."""
+        # The tree is plain dicts and lists built here, never cyclic: no cycle check.
         text = json.dumps(self.tree, separators=(",", ":"), ensure_ascii=False,
-                          allow_nan=False).encode("utf-8")
+                          allow_nan=False, check_circular=False).encode("utf-8")
         text += b" " * ((-len(text)) % 4)
         total = 12 + 8 + len(text) + (8 + self.length if self.length else 0)
         out.write(struct.pack("<III", 0x46546C67, 2, total))
@@ -85,11 +86,12 @@ def build_document(scene: Scene, options: WriteOptions, report: Report, *, embed
 
     # Skeleton: skin only when some exported vertex is weighted.
     parents = anim.joint_parents(scene, report) if scene.joints else np.zeros(0, np.int64)
-    used_weights = usable_weights(scene).weights[welded.source_vertex]
+    weights = usable_weights(scene)
+    used_weights = weights.weights[welded.source_vertex]
     skinned = bool(np.any(used_weights > 0)) and bool(welded.primitives)
     if scene.joints and not skinned and welded.primitives:
         report.info("mesh-unskinned", "no vertex is weighted to a joint; mesh written unskinned")
-    with_rest = skinned and needs_rest_root(scene, parents, welded.source_vertex)
+    with_rest = skinned and needs_rest_root(scene, parents, welded.source_vertex, weights)
 
     names = unique_names([scene.name] + [j.name for j in scene.joints] + [REST_ROOT_NAME]
                          + [p.name for p in scene.points],
@@ -125,7 +127,8 @@ def build_document(scene: Scene, options: WriteOptions, report: Report, *, embed
                                            _frame_positions(plans, welded)))
     if mesh_node is not None:
         mesh = mesh_json(b, scene, welded, material_index, default_index, plans, options,
-                         skin_slots=layout if skinned else None, storage=storage)
+                         skin_slots=layout if skinned else None, storage=storage,
+                         skin=weights)
         nodes[mesh_node].update(storage.node_transform(skinned))
         nodes[mesh_node]["mesh"] = b.add("meshes", mesh)
         nodes[mesh_node]["extras"] = {ROLE: "mesh", "name": scene.name,
@@ -265,7 +268,8 @@ def write_scene(scene: Scene, path: Path, *, options: WriteOptions, report: Repo
                 with open(stage.file(path.name), "wb") as out:
                     doc.write_glb(out)
                 return
-            text = json.dumps(doc.tree, indent=2, ensure_ascii=False, allow_nan=False)
+            text = json.dumps(doc.tree, indent=2, ensure_ascii=False, allow_nan=False,
+                              check_circular=False)
             stage.write_bytes(path.name, (text + "\n").encode("utf-8"))
             if doc.length:
                 with open(stage.file(bin_name), "wb") as out:
