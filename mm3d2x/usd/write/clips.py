@@ -44,6 +44,8 @@ from .timeline import ClipPlacement, Timeline
 HOLD_FRACTION = 1e-3
 #: Name of the variant set of the variant layout.
 VARIANT_SET = "clip"
+#: Frames whose vertex normals are computed together (bounds their memory).
+NORMAL_BATCH = 16
 
 
 @dataclass
@@ -88,16 +90,18 @@ class SkeletalSamples:
         column = {int(j): c for c, j in enumerate(np.asarray(bake.joints).tolist())}
         pick = np.array([column.get(int(j), -1) for j in self.joints], np.int64)
         self.scaled |= bake.scales is not None
-        for i in np.nonzero(keep)[0]:
-            t = np.array(self.rest_t, copy=True)
-            q = np.array(self.rest_q, copy=True)
-            s = np.array(self.rest_s, copy=True)
-            have = pick >= 0
-            t[have] = bake.translations[i][pick[have]]
-            q[have] = bake.rotations[i][pick[have]]
-            if bake.scales is not None:
-                s[have] = bake.scales[i][pick[have]]
-            self.samples[float(codes[i])] = (t, q, s)
+        rows = np.nonzero(keep)[0]
+        have = np.flatnonzero(pick >= 0)
+        # Every kept sample at once: the rest pose, the baked joints over it.
+        t = np.repeat(self.rest_t[None], rows.size, axis=0)
+        q = np.repeat(self.rest_q[None], rows.size, axis=0)
+        s = np.repeat(self.rest_s[None], rows.size, axis=0)
+        t[:, have] = np.asarray(bake.translations)[rows[:, None], pick[have]]
+        q[:, have] = np.asarray(bake.rotations)[rows[:, None], pick[have]]
+        if bake.scales is not None:
+            s[:, have] = np.asarray(bake.scales)[rows[:, None], pick[have]]
+        for n, i in enumerate(rows.tolist()):
+            self.samples[float(codes[i])] = (t[n], q[n], s[n])
 
     def author(self, animation: UsdSkel.Animation) -> None:
         tr = animation.CreateTranslationsAttr()
@@ -276,6 +280,7 @@ def _author_mesh_samples(
     rest_points = Vt.Vec3fArray.FromNumpy(targets.rest_points.astype(np.float32))
     rest_extent = extent_of(targets.rest_points)
     cache: dict[tuple[int, int], tuple[Vt.Vec3fArray, np.ndarray | None, Vt.Vec3fArray]] = {}
+    batch = _NormalBatch(scene, frames)
     for code in sorted(samples):
         key = samples[code]
         if key[0] < 0:
@@ -287,10 +292,7 @@ def _author_mesh_samples(
         if key not in cache:
             clip = frames[key[0]]
             pos = np.asarray(clip.positions[key[1]], np.float64)
-            nrm_value = None
-            if normals is not None:
-                nrm_value = np.asarray(anim.frame_vertex_normals(scene, clip, key[1]),
-                                       np.float64)
+            nrm_value = batch.normals(*key) if normals is not None else None
             cache.clear()  # one frame at a time bounds memory; samples come in order
             cache[key] = (Vt.Vec3fArray.FromNumpy(pos.astype(np.float32)), nrm_value,
                           extent_of(pos))
@@ -299,6 +301,26 @@ def _author_mesh_samples(
         if normals is not None and nrm is not None:
             normals.set_frame(nrm, code)
         extent_attr.Set(ext, code)
+
+
+class _NormalBatch:
+    """Per-vertex normals of frames, computed :data:`NORMAL_BATCH` consecutive frames
+    at a time (samples visit a clip's frames mostly in order)."""
+
+    def __init__(self, scene: Scene, frames: list[FrameClip]) -> None:
+        self.scene, self.frames = scene, frames
+        self.slot, self.start = -1, 0
+        self.values = np.zeros((0, 0, 3))
+
+    def normals(self, slot: int, frame: int) -> np.ndarray:
+        """(V, 3) normals of ``frame`` of clip ``frames[slot]``."""
+        if slot != self.slot or not 0 <= frame - self.start < len(self.values):
+            clip = self.frames[slot]
+            stop = min(frame + NORMAL_BATCH, int(np.shape(clip.positions)[0]))
+            self.values = np.asarray(anim.frame_range_vertex_normals(
+                self.scene, clip, frame, max(stop, frame + 1)), np.float64)
+            self.slot, self.start = slot, frame
+        return self.values[frame - self.start]
 
 
 def _author_per_prim(stage: Usd.Stage, scene: Scene, timeline: Timeline, targets: Targets, *,
