@@ -36,6 +36,9 @@ ROOT = HERE.parent
 SAMPLES = ROOT.parent / "shared" / "samples"
 #: Runs per side of a ratio (the median is kept).
 REPEAT = int(os.environ.get("MM3D2X_BENCH_REPEAT", "7"))
+#: Runs per side of the command-line ratios: a process takes a few tenths of a second,
+#: and on a shared machine a median of 7 still moves by ±0.2 between runs.
+PROCESS_REPEAT = 15
 #: Models of the Assimp comparison (folder → file), as in tests/conftest.py.
 SAMPLE_FILES = {
     "cal3d_cally": "cally.mm3d",
@@ -267,7 +270,7 @@ def cli_versus_numpy(models: list[tuple[str, Path]], work: Path, rows: list[Row]
             _process_fn(lambda mm3d=mm3d: [*_cli(), str(mm3d),
                                            str(_fresh_name(out, mm3d.stem, ".glb"))]),
             _process_fn(lambda: floor_cmd),
-        ])
+        ], repeat=max(REPEAT, PROCESS_REPEAT))
         ratio = ours / floor
         rows.append(Row("2", f"{label}: CLI → glb vs python -c 'import numpy'",
                         f"{_ms(ours)} vs {_ms(floor)} = ×{ratio:.2f}", "≤ 1.5×", ratio <= 1.5))
