@@ -28,16 +28,17 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from pxr import Sdf, Usd, UsdGeom, UsdSkel, Vt
+from pxr import Sdf, Vt
 
 from ... import anim
 from ...options import WriteOptions
 from ...report import Report
 from ...scene import FrameClip, Playback, Scene, SkeletalClip
-from .mesh import MeshNormals, extent_of
+from .mesh import MeshNormals, MeshPrim, extent_of
 from .names import prim_names
 from .points import to_gf_matrix
 from .skel import Rig
+from .specs import UNIFORM, Attribute, Author, T
 from .timeline import ClipPlacement, Timeline
 
 #: Hold samples sit this fraction of a frame interval before the next frame.
@@ -52,8 +53,8 @@ NORMAL_BATCH = 16
 class Targets:
     """The prims clips animate."""
 
-    mesh: UsdGeom.Mesh | None
-    point_ops: list[UsdGeom.XformOp]
+    mesh: MeshPrim | None
+    point_ops: list[Attribute]
     rest_points: np.ndarray  # (V, 3)
     rest_point_matrices: np.ndarray  # (P, 4, 4) column-vector
     #: The mesh's normals (frame clips sample them too); None: the mesh has none.
@@ -103,19 +104,19 @@ class SkeletalSamples:
         for n, i in enumerate(rows.tolist()):
             self.samples[float(codes[i])] = (t[n], q[n], s[n])
 
-    def author(self, animation: UsdSkel.Animation) -> None:
-        tr = animation.CreateTranslationsAttr()
-        ro = animation.CreateRotationsAttr()
-        sc = animation.CreateScalesAttr()
-        sc.Set(Vt.Vec3hArray.FromNumpy(self.rest_s.astype(np.float16)))
-        tr.Set(Vt.Vec3fArray.FromNumpy(self.rest_t.astype(np.float32)))
-        ro.Set(Vt.QuatfArray.FromNumpy(self.rest_q.astype(np.float32)))
+    def author(self, author: Author, animation: Sdf.Path) -> None:
+        tr = author.attribute(animation, "translations", T.Float3Array)
+        ro = author.attribute(animation, "rotations", T.QuatfArray)
+        sc = author.attribute(animation, "scales", T.Half3Array)
+        sc.set(Vt.Vec3hArray.FromNumpy(self.rest_s.astype(np.float16)))
+        tr.set(Vt.Vec3fArray.FromNumpy(self.rest_t.astype(np.float32)))
+        ro.set(Vt.QuatfArray.FromNumpy(self.rest_q.astype(np.float32)))
         for code in sorted(self.samples):
             t, q, s = self.samples[code]
-            tr.Set(Vt.Vec3fArray.FromNumpy(np.ascontiguousarray(t, np.float32)), code)
-            ro.Set(Vt.QuatfArray.FromNumpy(np.ascontiguousarray(q, np.float32)), code)
+            tr.set(Vt.Vec3fArray.FromNumpy(np.ascontiguousarray(t, np.float32)), code)
+            ro.set(Vt.QuatfArray.FromNumpy(np.ascontiguousarray(q, np.float32)), code)
             if self.scaled:  # half floats: scale keys of joint scale are sampled as is
-                sc.Set(Vt.Vec3hArray.FromNumpy(np.ascontiguousarray(s, np.float16)), code)
+                sc.set(Vt.Vec3hArray.FromNumpy(np.ascontiguousarray(s, np.float16)), code)
 
 
 def rest_runs(placements: list[ClipPlacement], at_rest) -> list[tuple[float, float]]:  # type: ignore[no-untyped-def]
@@ -135,7 +136,7 @@ def rest_runs(placements: list[ClipPlacement], at_rest) -> list[tuple[float, flo
 
 
 def author_clips(
-    stage: Usd.Stage,
+    author: Author,
     scene: Scene,
     timeline: Timeline,
     placements: list[ClipPlacement],
@@ -148,20 +149,21 @@ def author_clips(
     rest_mesh_defaults: bool = False,
     rest_point_defaults: bool = False,
     skeleton_rest_at: tuple[float, ...] = (),
-) -> UsdSkel.Animation | None:
+) -> Sdf.Path | None:
     """Author the samples of ``placements`` (one timeline) on the current edit target.
     ``rest_*_defaults`` also author the rest values as defaults there (inside a variant,
     where the mesh's own defaults are left out because they would be stronger than the
     variant's samples). ``skeleton_rest_at``: more time codes where the SkelAnimation
     holds the rest pose. Returns the SkelAnimation defined, if any."""
     if rest_mesh_defaults and targets.mesh is not None:
-        targets.mesh.GetPointsAttr().Set(Vt.Vec3fArray.FromNumpy(targets.rest_points.astype(np.float32)))
+        targets.mesh.points.set(Vt.Vec3fArray.FromNumpy(targets.rest_points.astype(np.float32)))
         if targets.normals is not None:
             targets.normals.set_rest()
-        targets.mesh.GetExtentAttr().Set(extent_of(targets.rest_points))
+        assert targets.mesh.extent is not None
+        targets.mesh.extent.set(extent_of(targets.rest_points))
     if rest_point_defaults:
         for pi, op in enumerate(targets.point_ops):
-            op.Set(to_gf_matrix(targets.rest_point_matrices[pi]))
+            op.set(to_gf_matrix(targets.rest_point_matrices[pi]))
     tcps = timeline.time_codes_per_second
     skeletal = [p for p in placements if isinstance(p.clip, SkeletalClip)]
     frames = [p for p in placements if isinstance(p.clip, FrameClip)]
@@ -252,17 +254,18 @@ def author_clips(
 
     animation = None
     if skel_samples is not None and animation_path is not None and rig is not None:
-        animation = UsdSkel.Animation.Define(stage, animation_path)
-        animation.CreateJointsAttr().Set(Vt.TokenArray([rig.paths[int(rig.slot_of_joint[j])]
-                                                          for j in animated.tolist()]))
-        skel_samples.author(animation)
+        animation = animation_path
+        author.define(animation, "SkelAnimation")
+        author.attribute(animation, "joints", T.TokenArray, UNIFORM).set(
+            Vt.TokenArray([rig.paths[int(rig.slot_of_joint[j])] for j in animated.tolist()]))
+        skel_samples.author(author, animation)
     if sources and targets.mesh is not None:
         _author_mesh_samples(scene, sources, mesh_samples, targets)
     if targets.point_ops and point_samples:
         point_codes = sorted(point_samples)
         for pi, op in enumerate(targets.point_ops):
             for code in point_codes:
-                op.Set(to_gf_matrix(point_samples[code][pi]), code)
+                op.set(to_gf_matrix(point_samples[code][pi]), code)
     return animation
 
 
@@ -274,9 +277,10 @@ def _author_mesh_samples(
 ) -> None:
     mesh = targets.mesh
     assert mesh is not None
-    points_attr = mesh.GetPointsAttr()
+    points_attr = mesh.points
     normals = targets.normals
-    extent_attr = mesh.GetExtentAttr()
+    extent_attr = mesh.extent
+    assert extent_attr is not None
     rest_points = Vt.Vec3fArray.FromNumpy(targets.rest_points.astype(np.float32))
     rest_extent = extent_of(targets.rest_points)
     cache: dict[tuple[int, int], tuple[Vt.Vec3fArray, np.ndarray | None, Vt.Vec3fArray]] = {}
@@ -284,10 +288,10 @@ def _author_mesh_samples(
     for code in sorted(samples):
         key = samples[code]
         if key[0] < 0:
-            points_attr.Set(rest_points, code)
+            points_attr.set(rest_points, code)
             if normals is not None:
                 normals.set_rest(code)
-            extent_attr.Set(rest_extent, code)
+            extent_attr.set(rest_extent, code)
             continue
         if key not in cache:
             clip = frames[key[0]]
@@ -297,10 +301,10 @@ def _author_mesh_samples(
             cache[key] = (Vt.Vec3fArray.FromNumpy(pos.astype(np.float32)), nrm_value,
                           extent_of(pos))
         pts, nrm, ext = cache[key]
-        points_attr.Set(pts, code)
+        points_attr.set(pts, code)
         if normals is not None and nrm is not None:
             normals.set_frame(nrm, code)
-        extent_attr.Set(ext, code)
+        extent_attr.set(ext, code)
 
 
 class _NormalBatch:
@@ -323,13 +327,13 @@ class _NormalBatch:
         return self.values[frame - self.start]
 
 
-def _author_per_prim(stage: Usd.Stage, scene: Scene, timeline: Timeline, targets: Targets, *,
-                     rig: Rig | None, skeleton: UsdSkel.Skeleton | None, options: WriteOptions,
+def _author_per_prim(author: Author, scene: Scene, timeline: Timeline, targets: Targets, *,
+                     rig: Rig | None, skeleton: Sdf.Path | None, options: WriteOptions,
                      report: Report) -> None:
     """Timeline layout, but each skeletal clip in its own SkelAnimation (its samples in
     its range, the rest pose at every other clip's bounds) named after the clip, under
     the Skeleton; the first one is bound, pipelines bind the others themselves."""
-    author_clips(stage, scene, timeline, timeline.placements, targets, rig=None,
+    author_clips(author, scene, timeline, timeline.placements, targets, rig=None,
                  animation_path=None, options=options, report=report)
     skeletal = [p for p in timeline.placements if isinstance(p.clip, SkeletalClip)]
     if skeleton is None or rig is None or not skeletal:
@@ -339,32 +343,32 @@ def _author_per_prim(stage: Usd.Stage, scene: Scene, timeline: Timeline, targets
     first = None
     for p, name in zip(skeletal, names, strict=True):
         others = tuple(c for q in timeline.placements if q is not p for c in (q.start, q.end))
-        path = skeleton.GetPath().AppendChild(name)
-        animation = author_clips(stage, scene, timeline, [p], skeleton_only, rig=rig,
+        path = skeleton.AppendChild(name)
+        animation = author_clips(author, scene, timeline, [p], skeleton_only, rig=rig,
                                  animation_path=path, options=options, report=report,
                                  skeleton_rest_at=others)
         if animation is None:
             continue
         p.animation = str(path)
         first = first or animation
-    _bind_animation(skeleton, first)
+    _bind_animation(author, skeleton, first)
 
 
-def _bind_animation(skeleton: UsdSkel.Skeleton | None, animation: UsdSkel.Animation | None) -> None:
+def _bind_animation(author: Author, skeleton: Sdf.Path | None,
+                    animation: Sdf.Path | None) -> None:
     if animation is not None and skeleton is not None:
-        UsdSkel.BindingAPI(skeleton.GetPrim()).CreateAnimationSourceRel().SetTargets(
-            [animation.GetPath()])
+        author.relationship(skeleton, "skel:animationSource", [animation])
 
 
 def author_timeline(
-    stage: Usd.Stage,
+    author: Author,
     scene: Scene,
     timeline: Timeline,
     targets: Targets,
     *,
     rig: Rig | None,
-    skeleton: UsdSkel.Skeleton | None,
-    owner: Usd.Prim,
+    skeleton: Sdf.Path | None,
+    owner: Sdf.Path,
     animation_path: Sdf.Path,
     options: WriteOptions,
     report: Report,
@@ -376,13 +380,13 @@ def author_timeline(
     if not timeline.placements:
         return
     if options.usd_clips == "per-prim":
-        _author_per_prim(stage, scene, timeline, targets, rig=rig, skeleton=skeleton,
+        _author_per_prim(author, scene, timeline, targets, rig=rig, skeleton=skeleton,
                          options=options, report=report)
         return
     if options.usd_clips != "variants":
-        animation = author_clips(stage, scene, timeline, timeline.placements, targets, rig=rig,
+        animation = author_clips(author, scene, timeline, timeline.placements, targets, rig=rig,
                                  animation_path=animation_path, options=options, report=report)
-        _bind_animation(skeleton, animation)
+        _bind_animation(author, skeleton, animation)
         return
     # Defaults authored on the prims themselves would override the variants' samples
     # (local opinions are stronger): the animated ones move into every variant.
@@ -391,21 +395,24 @@ def author_timeline(
         for p in timeline.placements)
     if moves_mesh:
         assert targets.mesh is not None
-        for attr in (targets.mesh.GetPointsAttr(), targets.mesh.GetExtentAttr()):
-            attr.ClearDefault()
+        targets.mesh.points.clear_default()
+        if targets.mesh.extent is not None:
+            targets.mesh.extent.clear_default()
         if targets.normals is not None:
             targets.normals.clear_default()
     for op in targets.point_ops:
-        op.GetAttr().ClearDefault()
-    vset = owner.GetVariantSets().AddVariantSet(VARIANT_SET)
+        op.clear_default()
+    owner_spec = author.prim(owner)
+    vset = Sdf.VariantSetSpec(owner_spec, VARIANT_SET)
+    owner_spec.variantSetNameList.Prepend(VARIANT_SET)
     for p in timeline.placements:
         assert p.variant is not None
-        vset.AddVariant(p.variant)
-        vset.SetVariantSelection(p.variant)
-        with vset.GetVariantEditContext():
-            animation = author_clips(stage, scene, timeline, [p], targets, rig=rig,
+        Sdf.VariantSpec(vset, p.variant)
+        owner_spec.variantSelections[VARIANT_SET] = p.variant
+        with author.variant(owner, VARIANT_SET, p.variant):
+            animation = author_clips(author, scene, timeline, [p], targets, rig=rig,
                                      animation_path=animation_path, options=options,
                                      report=report, rest_mesh_defaults=moves_mesh,
                                      rest_point_defaults=True)
-            _bind_animation(skeleton, animation)
-    vset.SetVariantSelection(timeline.placements[0].variant)
+            _bind_animation(author, skeleton, animation)
+    owner_spec.variantSelections[VARIANT_SET] = timeline.placements[0].variant

@@ -16,7 +16,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
-from pxr import Gf, Sdf, Usd, UsdShade
+from pxr import Gf, Sdf
 
 from ...images import ExportImage, texture_image
 from ...materials import to_metallic_roughness
@@ -24,6 +24,7 @@ from ...report import MM3DError, Report
 from ...scene import Material, MaterialShading, Scene, default_material
 from ...textures import quoted
 from .names import prim_names
+from .specs import UNIFORM, Attribute, Author, T
 
 TEXTURE_FOLDER = "textures"
 
@@ -88,65 +89,81 @@ def _material_custom_data(material: Material, index: int | None, texture_path: s
     }
 
 
+def define_shader(author: Author, path: Sdf.Path, shader_id: str) -> Sdf.Path:
+    """``def Shader`` with its ``info:id``."""
+    author.define(path, "Shader")
+    author.attribute(path, "info:id", T.Token, UNIFORM).set(shader_id)
+    return path
+
+
+def shader_input(author: Author, shader: Sdf.Path, name: str,
+                 type_name: Sdf.ValueTypeName) -> Attribute:
+    return author.attribute(shader, "inputs:" + name, type_name)
+
+
+def shader_output(author: Author, shader: Sdf.Path, name: str,
+                  type_name: Sdf.ValueTypeName) -> Attribute:
+    return author.attribute(shader, "outputs:" + name, type_name)
+
+
 def author_material(
-    stage: Usd.Stage,
+    author: Author,
     path: Sdf.Path,
     material: Material,
     *,
     index: int | None,
     texture: TextureFile | None,
     texture_path: str,
-) -> UsdShade.Material:
+) -> Sdf.Path:
     """Define one Material with its UsdPreviewSurface (and texture nodes)."""
-    mat = UsdShade.Material.Define(stage, path)
-    mat.GetPrim().SetDisplayName(material.name)
-    mat.GetPrim().SetCustomDataByKey("mm3d2x", _material_custom_data(material, index, texture_path))
-    surface = UsdShade.Shader.Define(stage, path.AppendChild("PreviewSurface"))
-    surface.CreateIdAttr("UsdPreviewSurface")
+    mat = author.define(path, "Material")
+    mat.SetInfo("displayName", material.name)
+    author.set_custom_data(path, "mm3d2x", _material_custom_data(material, index, texture_path))
+    surface = define_shader(author, path.AppendChild("PreviewSurface"), "UsdPreviewSurface")
     values = to_metallic_roughness(material)
     diffuse = Gf.Vec3f(*values.base_color)
-    surface.CreateInput("diffuseColor", Sdf.ValueTypeNames.Color3f).Set(diffuse)
-    surface.CreateInput("emissiveColor", Sdf.ValueTypeNames.Color3f).Set(Gf.Vec3f(*values.emissive))
-    surface.CreateInput("roughness", Sdf.ValueTypeNames.Float).Set(values.roughness)
-    surface.CreateInput("metallic", Sdf.ValueTypeNames.Float).Set(values.metallic)
-    surface.CreateInput("useSpecularWorkflow", Sdf.ValueTypeNames.Int).Set(0)
-    opacity = surface.CreateInput("opacity", Sdf.ValueTypeNames.Float)
-    opacity.Set(1.0)
-    mat.CreateSurfaceOutput().ConnectToSource(surface.ConnectableAPI(), "surface")
+    diffuse_input = shader_input(author, surface, "diffuseColor", T.Color3f)
+    diffuse_input.set(diffuse)
+    shader_input(author, surface, "emissiveColor", T.Color3f).set(Gf.Vec3f(*values.emissive))
+    shader_input(author, surface, "roughness", T.Float).set(values.roughness)
+    shader_input(author, surface, "metallic", T.Float).set(values.metallic)
+    shader_input(author, surface, "useSpecularWorkflow", T.Int).set(0)
+    opacity = shader_input(author, surface, "opacity", T.Float)
+    opacity.set(1.0)
+    surface_output = author.attribute(path, "outputs:surface", T.Token)
+    surface_output.connect(shader_output(author, surface, "surface", T.Token).path)
     if texture is not None:
-        reader = UsdShade.Shader.Define(stage, path.AppendChild("StReader"))
-        reader.CreateIdAttr("UsdPrimvarReader_float2")
-        reader.CreateInput("varname", Sdf.ValueTypeNames.String).Set("st")
-        reader.CreateOutput("result", Sdf.ValueTypeNames.Float2)
-        tex = UsdShade.Shader.Define(stage, path.AppendChild("DiffuseTexture"))
-        tex.CreateIdAttr("UsdUVTexture")
-        tex.CreateInput("file", Sdf.ValueTypeNames.Asset).Set(Sdf.AssetPath("./" + texture.relative_path))
-        tex.CreateInput("st", Sdf.ValueTypeNames.Float2).ConnectToSource(reader.ConnectableAPI(), "result")
-        tex.CreateInput("wrapS", Sdf.ValueTypeNames.Token).Set("clamp" if material.clamp_s else "repeat")
-        tex.CreateInput("wrapT", Sdf.ValueTypeNames.Token).Set("clamp" if material.clamp_t else "repeat")
-        tex.CreateInput("sourceColorSpace", Sdf.ValueTypeNames.Token).Set("sRGB")
-        tex.CreateInput("scale", Sdf.ValueTypeNames.Float4).Set(Gf.Vec4f(diffuse[0], diffuse[1], diffuse[2], 1.0))
-        tex.CreateOutput("rgb", Sdf.ValueTypeNames.Float3)
-        surface.GetInput("diffuseColor").ConnectToSource(tex.ConnectableAPI(), "rgb")
+        reader = define_shader(author, path.AppendChild("StReader"), "UsdPrimvarReader_float2")
+        shader_input(author, reader, "varname", T.String).set("st")
+        result = shader_output(author, reader, "result", T.Float2)
+        tex = define_shader(author, path.AppendChild("DiffuseTexture"), "UsdUVTexture")
+        shader_input(author, tex, "file", T.Asset).set(Sdf.AssetPath("./" + texture.relative_path))
+        shader_input(author, tex, "st", T.Float2).connect(result.path)
+        shader_input(author, tex, "wrapS", T.Token).set("clamp" if material.clamp_s else "repeat")
+        shader_input(author, tex, "wrapT", T.Token).set("clamp" if material.clamp_t else "repeat")
+        shader_input(author, tex, "sourceColorSpace", T.Token).set("sRGB")
+        shader_input(author, tex, "scale", T.Float4).set(
+            Gf.Vec4f(diffuse[0], diffuse[1], diffuse[2], 1.0))
+        rgb = shader_output(author, tex, "rgb", T.Float3)
+        diffuse_input.connect(rgb.path)
         if texture.image.has_transparency:
-            tex.CreateOutput("a", Sdf.ValueTypeNames.Float)
-            opacity.ConnectToSource(tex.ConnectableAPI(), "a")
-    return mat
+            opacity.connect(shader_output(author, tex, "a", T.Float).path)
+    return path
 
 
 def author_materials(
-    stage: Usd.Stage,
+    author: Author,
     scope: Sdf.Path,
     scene: Scene,
     textures: dict[int, TextureFile],
     *,
     with_default: bool,
-) -> tuple[list[UsdShade.Material], UsdShade.Material | None]:
+) -> tuple[list[Sdf.Path], Sdf.Path | None]:
     """Every scene material (index order) and, when asked, the default material."""
     default = default_material()
     names = prim_names([m.name or "material" for m in scene.materials]
                        + ([default.name] if with_default else []))
-    out: list[UsdShade.Material] = []
+    out: list[Sdf.Path] = []
     for index, (material, name) in enumerate(zip(scene.materials, names, strict=False)):
         tex_index = material.texture
         file = None
@@ -155,10 +172,10 @@ def author_materials(
         stored = ""
         if tex_index is not None and 0 <= tex_index < len(scene.textures):
             stored = scene.textures[tex_index].path
-        out.append(author_material(stage, scope.AppendChild(name), material, index=index,
+        out.append(author_material(author, scope.AppendChild(name), material, index=index,
                                    texture=file, texture_path=stored))
     default_prim = None
     if with_default:
-        default_prim = author_material(stage, scope.AppendChild(names[-1]), default,
+        default_prim = author_material(author, scope.AppendChild(names[-1]), default,
                                        index=None, texture=None, texture_path="")
     return out, default_prim

@@ -10,10 +10,11 @@ subset bound to the default material, which also binds the mesh as a whole.
 from __future__ import annotations
 
 import numpy as np
-from pxr import Sdf, Usd, UsdGeom, UsdShade, Vt
+from pxr import Sdf, Vt
 
 from ...scene import Scene
 from .names import prim_names
+from .specs import UNIFORM, VARYING, Attribute, Author, T
 
 MESH_NAME = "Mesh"
 UNGROUPED_SUBSET = "ungrouped"
@@ -23,40 +24,60 @@ def extent_of(points: np.ndarray) -> Vt.Vec3fArray:
     """Axis-aligned bounds of (N, 3) points as a USD extent."""
     if len(points) == 0:
         return Vt.Vec3fArray.FromNumpy(np.zeros((2, 3), np.float32))
-    # UsdGeom's own computation, on the float32 points the attribute stores.
-    stored = Vt.Vec3fArray.FromNumpy(np.ascontiguousarray(points, np.float32))
-    return UsdGeom.PointBased.ComputeExtent(stored)
+    # Of the float32 points the attribute stores, as UsdGeom computes it.
+    stored = np.asarray(points, np.float32).reshape(-1, 3)
+    return Vt.Vec3fArray.FromNumpy(np.stack([stored.min(axis=0), stored.max(axis=0)]))
+
+
+class MeshPrim:
+    """The mesh's path and the attributes clips sample."""
+
+    def __init__(self, author: Author, path: Sdf.Path) -> None:
+        self.author, self.path = author, path
+        self.points = author.attribute(path, "points", T.Point3fArray)
+        self.extent: Attribute | None = None
+
+    def primvar(self, name: str, type_name: Sdf.ValueTypeName, interpolation: str,
+                element_size: int | None = None) -> Attribute:
+        """``primvars:<name>`` with its interpolation (and element size)."""
+        attr = self.author.attribute(self.path, "primvars:" + name, type_name)
+        attr.set_info("interpolation", interpolation)
+        if element_size is not None:
+            attr.set_info("elementSize", element_size)
+        return attr
 
 
 def author_mesh(
-    stage: Usd.Stage,
+    author: Author,
     path: Sdf.Path,
     scene: Scene,
     *,
     points: np.ndarray,
-    group_materials: list[UsdShade.Material],
-    default_material: UsdShade.Material,
-) -> UsdGeom.Mesh:
+    group_materials: list[Sdf.Path],
+    default_material: Sdf.Path,
+) -> MeshPrim:
     """Define the mesh: points, topology, st, subsets (normals:
     :class:`MeshNormals`)."""
-    mesh = UsdGeom.Mesh.Define(stage, path)
+    author.define(path, "Mesh")
+    mesh = MeshPrim(author, path)
     tri_count = scene.triangle_count
-    mesh.CreatePointsAttr().Set(Vt.Vec3fArray.FromNumpy(points.astype(np.float32)))
-    mesh.CreateFaceVertexCountsAttr().Set(Vt.IntArray.FromNumpy(np.full(tri_count, 3, np.int32)))
-    mesh.CreateFaceVertexIndicesAttr().Set(
+    mesh.points.set(Vt.Vec3fArray.FromNumpy(points.astype(np.float32)))
+    author.attribute(path, "faceVertexCounts", T.IntArray).set(
+        Vt.IntArray.FromNumpy(np.full(tri_count, 3, np.int32)))
+    author.attribute(path, "faceVertexIndices", T.IntArray).set(
         Vt.IntArray.FromNumpy(scene.triangles.reshape(-1).astype(np.int32)))
-    mesh.CreateSubdivisionSchemeAttr().Set(UsdGeom.Tokens.none)
-    mesh.CreateOrientationAttr().Set(UsdGeom.Tokens.rightHanded)
-    mesh.CreateDoubleSidedAttr().Set(False)
-    mesh.CreateExtentAttr().Set(extent_of(points))
-    st = UsdGeom.PrimvarsAPI(mesh).CreatePrimvar(
-        "st", Sdf.ValueTypeNames.TexCoord2fArray, UsdGeom.Tokens.faceVarying)
+    author.attribute(path, "subdivisionScheme", T.Token, UNIFORM).set("none")
+    author.attribute(path, "orientation", T.Token, UNIFORM).set("rightHanded")
+    author.attribute(path, "doubleSided", T.Bool, UNIFORM).set(False)
+    mesh.extent = author.attribute(path, "extent", T.Float3Array)
+    mesh.extent.set(extent_of(points))
+    st = mesh.primvar("st", T.TexCoord2fArray, "faceVarying")
     uvs = scene.uvs if scene.uvs.shape == (tri_count, 3, 2) else np.zeros((tri_count, 3, 2))
-    st.Set(Vt.Vec2fArray.FromNumpy(uvs.reshape(-1, 2).astype(np.float32)))
+    st.set(Vt.Vec2fArray.FromNumpy(uvs.reshape(-1, 2).astype(np.float32)))
 
-    binding = UsdShade.MaterialBindingAPI.Apply(mesh.GetPrim())
-    binding.Bind(default_material)
-    _author_subsets(mesh, scene, binding, group_materials, default_material)
+    author.apply_schema(path, "MaterialBindingAPI")
+    author.relationship(path, "material:binding", [default_material])
+    _author_subsets(mesh, scene, group_materials, default_material)
     return mesh
 
 
@@ -70,33 +91,26 @@ class MeshNormals:
     usdc stores once — instead of one value per corner; the rest sample holds the
     distinct corner normals and their indices."""
 
-    def __init__(self, mesh: UsdGeom.Mesh, corner_normals: np.ndarray, corners: np.ndarray,
+    def __init__(self, mesh: MeshPrim, corner_normals: np.ndarray, corners: np.ndarray,
                  *, indexed: bool) -> None:
         rows = np.ascontiguousarray(corner_normals.reshape(-1, 3), np.float32)
         self._corner_vertices = corners
         self._corners: Vt.IntArray | None = None
-        self.primvar: UsdGeom.Primvar | None = None
+        self.indices: Attribute | None = None
         if indexed:
             values, inverse = np.unique(rows, axis=0, return_inverse=True)
             self.rest_values = Vt.Vec3fArray.FromNumpy(np.ascontiguousarray(values))
             self.rest_indices: Vt.IntArray | None = Vt.IntArray.FromNumpy(
                 inverse.reshape(-1).astype(np.int32))
-            self.primvar = UsdGeom.PrimvarsAPI(mesh).CreatePrimvar(
-                "normals", Sdf.ValueTypeNames.Normal3fArray, UsdGeom.Tokens.faceVarying)
-            self.attr = self.primvar.GetAttr()
+            self.attr = mesh.primvar("normals", T.Normal3fArray, "faceVarying")
+            self.indices = Attribute(mesh.author, mesh.path.AppendProperty(
+                "primvars:normals:indices"), T.IntArray, VARYING)
         else:
             self.rest_values = Vt.Vec3fArray.FromNumpy(rows)
             self.rest_indices = None
-            self.attr = mesh.CreateNormalsAttr()
-            mesh.SetNormalsInterpolation(UsdGeom.Tokens.faceVarying)
+            self.attr = mesh.author.attribute(mesh.path, "normals", T.Normal3fArray)
+            self.attr.set_info("interpolation", "faceVarying")
         self.set_rest()
-
-    def set_rest(self, code: float | None = None) -> None:
-        """The rest normals, as the default value (``code`` None) or a sample at ``code``."""
-        when = Usd.TimeCode.Default() if code is None else Usd.TimeCode(code)
-        self.attr.Set(self.rest_values, when)
-        if self.primvar is not None:
-            self.primvar.SetIndices(self.rest_indices, when)
 
     @property
     def corners(self) -> Vt.IntArray:
@@ -106,33 +120,56 @@ class MeshNormals:
                 np.asarray(self._corner_vertices, np.int32).reshape(-1))
         return self._corners
 
+    def set_rest(self, code: float | None = None) -> None:
+        """The rest normals, as the default value (``code`` None) or a sample at ``code``."""
+        self.attr.set(self.rest_values, code)
+        if self.indices is not None:
+            self.indices.set(self.rest_indices, code)
+
     def set_frame(self, vertex_normals: np.ndarray, code: float) -> None:
         """A frame's per-vertex normals as the sample at ``code``."""
         values = np.ascontiguousarray(vertex_normals, np.float32)
-        if self.primvar is None:
+        if self.indices is None:
             corner_values = values[self._corner_vertices]
-            self.attr.Set(Vt.Vec3fArray.FromNumpy(np.ascontiguousarray(corner_values)), code)
+            self.attr.set(Vt.Vec3fArray.FromNumpy(np.ascontiguousarray(corner_values)), code)
             return
-        self.attr.Set(Vt.Vec3fArray.FromNumpy(values), code)
-        self.primvar.SetIndices(self.corners, code)
+        self.attr.set(Vt.Vec3fArray.FromNumpy(values), code)
+        self.indices.set(self.corners, code)
 
     def clear_default(self) -> None:
         """Drop the default values (inside variants they would override the samples)."""
-        self.attr.ClearDefault()
-        if self.primvar is not None:
-            self.primvar.GetIndicesAttr().ClearDefault()
+        self.attr.clear_default()
+        if self.indices is not None:
+            self.indices.clear_default()
+
+
+FAMILY_TYPE = "subsetFamily:materialBind:familyType"
+
+
+def _subset(mesh: MeshPrim, name: str, faces: np.ndarray) -> Sdf.Path:
+    """A GeomSubset of the ``materialBind`` family (the family becomes non-overlapping
+    when it is first used, as UsdShade makes it)."""
+    author, path = mesh.author, mesh.path.AppendChild(name)
+    author.define(path, "GeomSubset")
+    author.attribute(path, "elementType", T.Token, UNIFORM).set("face")
+    author.attribute(path, "indices", T.IntArray).set(Vt.IntArray.FromNumpy(faces.astype(np.int32)))
+    author.attribute(path, "familyName", T.Token, UNIFORM).set("materialBind")
+    family = author.layer.GetAttributeAtPath(author.map(mesh.path.AppendProperty(FAMILY_TYPE)))
+    if not family:
+        author.attribute(mesh.path, FAMILY_TYPE, T.Token, UNIFORM).set("nonOverlapping")
+    return path
 
 
 def _author_subsets(
-    mesh: UsdGeom.Mesh,
+    mesh: MeshPrim,
     scene: Scene,
-    binding: UsdShade.MaterialBindingAPI,
-    group_materials: list[UsdShade.Material],
-    default_material: UsdShade.Material,
+    group_materials: list[Sdf.Path],
+    default_material: Sdf.Path,
 ) -> None:
     owner = scene.triangle_groups()
     if not scene.groups:
         return
+    author = mesh.author
     counts = np.bincount(owner + 1, minlength=len(scene.groups) + 1)
     used = [gi for gi in range(len(scene.groups)) if counts[gi + 1] > 0]
     names = prim_names([scene.groups[gi].name or "group" for gi in used],
@@ -141,22 +178,22 @@ def _author_subsets(
     bounds = np.concatenate([[0], np.cumsum(counts)])
     for gi, name in zip(used, names, strict=False):
         faces = order[bounds[gi + 1]: bounds[gi + 2]]
-        subset = binding.CreateMaterialBindSubset(
-            name, Vt.IntArray.FromNumpy(faces.astype(np.int32)), UsdGeom.Tokens.face)
-        subset.GetPrim().SetDisplayName(scene.groups[gi].name)
-        subset.GetPrim().SetCustomDataByKey("mm3d2x:group", int(gi))
+        subset = _subset(mesh, name, faces)
+        author.prim(subset).SetInfo("displayName", scene.groups[gi].name)
+        author.set_custom_data(subset, "mm3d2x:group", int(gi))
         group = scene.groups[gi]
         material = default_material
         if group.material is not None and 0 <= group.material < len(group_materials):
             material = group_materials[group.material]
-        UsdShade.MaterialBindingAPI.Apply(subset.GetPrim()).Bind(material)
+        author.apply_schema(subset, "MaterialBindingAPI")
+        author.relationship(subset, "material:binding", [material])
     if counts[0] > 0:
         faces = order[: counts[0]]
-        subset = binding.CreateMaterialBindSubset(
-            UNGROUPED_SUBSET, Vt.IntArray.FromNumpy(faces.astype(np.int32)), UsdGeom.Tokens.face)
-        subset.GetPrim().SetCustomDataByKey("mm3d2x:group", -1)
-        UsdShade.MaterialBindingAPI.Apply(subset.GetPrim()).Bind(default_material)
-    binding.SetMaterialBindSubsetsFamilyType(UsdGeom.Tokens.partition)
+        subset = _subset(mesh, UNGROUPED_SUBSET, faces)
+        author.set_custom_data(subset, "mm3d2x:group", -1)
+        author.apply_schema(subset, "MaterialBindingAPI")
+        author.relationship(subset, "material:binding", [default_material])
+    author.attribute(mesh.path, FAMILY_TYPE, T.Token, UNIFORM).set("partition")
 
 
 def group_table(scene: Scene) -> dict[str, object]:

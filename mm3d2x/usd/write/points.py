@@ -8,11 +8,14 @@ so the reader restores them exactly.
 from __future__ import annotations
 
 import numpy as np
-from pxr import Gf, Sdf, Usd, UsdGeom, Vt
+from pxr import Gf, Sdf, Vt
 
 from ... import anim
 from ...scene import Scene
 from .names import prim_names
+from .specs import UNIFORM, Attribute, Author, T
+
+TRANSFORM_OP = "xformOp:transform"
 
 
 def to_gf_matrix(m: np.ndarray) -> Gf.Matrix4d:
@@ -21,8 +24,8 @@ def to_gf_matrix(m: np.ndarray) -> Gf.Matrix4d:
 
 
 def author_points(
-    stage: Usd.Stage, parent: Sdf.Path, scene: Scene, *, reserved: list[str]
-) -> tuple[list[UsdGeom.XformOp], np.ndarray]:
+    author: Author, parent: Sdf.Path, scene: Scene, *, reserved: list[str]
+) -> tuple[list[Attribute], np.ndarray]:
     """Define one Xform per point under ``parent``; returns their transform ops and the
     (P, 4, 4) rest matrices."""
     if not scene.points:
@@ -32,8 +35,8 @@ def author_points(
     infl = scene.point_influences
     ops = []
     for pi, (point, name) in enumerate(zip(scene.points, names, strict=True)):
-        xf = UsdGeom.Xform.Define(stage, parent.AppendChild(name))
-        xf.GetPrim().SetDisplayName(point.name)
+        path = parent.AppendChild(name)
+        author.define(path, "Xform").SetInfo("displayName", point.name)
         custom = {"index": pi, "name": point.name,
                   "rotation": Gf.Vec3d(*map(float, point.rotation)),
                   "position": Gf.Vec3d(*map(float, point.position))}
@@ -41,8 +44,10 @@ def author_points(
             custom["influenceJoints"] = Vt.IntArray.FromNumpy(infl.joints[pi].astype(np.int32))
             custom["influenceKinds"] = Vt.IntArray.FromNumpy(infl.kinds[pi].astype(np.int32))
             custom["influenceWeights"] = Vt.DoubleArray.FromNumpy(infl.weights[pi].astype(np.float64))
-        xf.GetPrim().SetCustomDataByKey("mm3d2x", custom)
-        op = xf.AddTransformOp()
-        op.Set(to_gf_matrix(rest[pi]))
+        author.set_custom_data(path, "mm3d2x", custom)
+        op = author.attribute(path, TRANSFORM_OP, T.Matrix4d)
+        author.attribute(path, "xformOpOrder", T.TokenArray, UNIFORM).set(
+            Vt.TokenArray([TRANSFORM_OP]))
+        op.set(to_gf_matrix(rest[pi]))
         ops.append(op)
     return ops, rest

@@ -14,13 +14,15 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from pxr import Sdf, Usd, UsdGeom, UsdSkel, Vt
+from pxr import Sdf, Vt
 
 from ... import anim
 from ...report import Report
 from ...scene import Scene
 from .evaluated import SkinInfluences
+from .mesh import MeshPrim
 from .names import prim_names
+from .specs import UNIFORM, Author, T
 
 #: Joint name of the extra never-animated root.
 REST_ROOT_NAME = "mm3d2x_rest_root"
@@ -75,22 +77,25 @@ def build_rig(scene: Scene, *, needs_rest_root: bool, report: Report) -> Rig:
     return Rig(scene_joint, slot_of_joint, paths, needs_rest_root, rest_local, rest_world)
 
 
-def author_skeleton(stage: Usd.Stage, path: Sdf.Path, scene: Scene, rig: Rig) -> UsdSkel.Skeleton:
+def author_skeleton(author: Author, path: Sdf.Path, scene: Scene, rig: Rig) -> Sdf.Path:
     """Define the Skeleton prim with joints, bind and rest transforms."""
-    skel = UsdSkel.Skeleton.Define(stage, path)
-    skel.CreateJointsAttr().Set(Vt.TokenArray(rig.paths))
-    skel.CreateJointNamesAttr().Set(Vt.TokenArray([p.rsplit("/", 1)[-1] for p in rig.paths]))
-    skel.CreateBindTransformsAttr().Set(to_usd_matrices(rig.rest_world))
-    skel.CreateRestTransformsAttr().Set(to_usd_matrices(rig.rest_local))
+    author.define(path, "Skeleton")
+    author.attribute(path, "joints", T.TokenArray, UNIFORM).set(Vt.TokenArray(rig.paths))
+    author.attribute(path, "jointNames", T.TokenArray, UNIFORM).set(
+        Vt.TokenArray([p.rsplit("/", 1)[-1] for p in rig.paths]))
+    author.attribute(path, "bindTransforms", T.Matrix4dArray, UNIFORM).set(
+        to_usd_matrices(rig.rest_world))
+    author.attribute(path, "restTransforms", T.Matrix4dArray, UNIFORM).set(
+        to_usd_matrices(rig.rest_local))
     original = [scene.joints[j].name if j >= 0 else "" for j in rig.scene_joint.tolist()]
-    skel.GetPrim().SetCustomDataByKey("mm3d2x", {
+    author.set_custom_data(path, "mm3d2x", {
         "jointNames": Vt.StringArray(original),
         "sceneJointIndices": Vt.IntArray.FromNumpy(rig.scene_joint.astype(np.int32)),
         "sceneJointParents": Vt.IntArray([int(j.parent) for j in scene.joints]),
         "restRootJoint": REST_ROOT_NAME if rig.rest_root else "",
     })
-    UsdSkel.BindingAPI.Apply(skel.GetPrim())
-    return skel
+    author.apply_schema(path, "SkelBindingAPI")
+    return path
 
 
 def skin_arrays(skin: SkinInfluences, rig: Rig) -> tuple[np.ndarray, np.ndarray, int]:
@@ -106,11 +111,15 @@ def skin_arrays(skin: SkinInfluences, rig: Rig) -> tuple[np.ndarray, np.ndarray,
     return slots.reshape(-1), weights.reshape(-1), skin.k
 
 
-def bind_mesh(mesh: UsdGeom.Mesh, skel: UsdSkel.Skeleton, skin: SkinInfluences, rig: Rig) -> None:
+def bind_mesh(mesh: MeshPrim, skeleton: Sdf.Path, skin: SkinInfluences, rig: Rig) -> None:
     """Apply SkelBindingAPI on the mesh: skeleton, joint indices/weights, geomBind."""
-    binding = UsdSkel.BindingAPI.Apply(mesh.GetPrim())
-    binding.CreateSkeletonRel().SetTargets([skel.GetPath()])
+    author = mesh.author
+    author.apply_schema(mesh.path, "SkelBindingAPI")
+    author.relationship(mesh.path, "skel:skeleton", [skeleton])
     slots, weights, k = skin_arrays(skin, rig)
-    binding.CreateJointIndicesPrimvar(False, k).Set(Vt.IntArray.FromNumpy(slots.astype(np.int32)))
-    binding.CreateJointWeightsPrimvar(False, k).Set(Vt.FloatArray.FromNumpy(weights.astype(np.float32)))
-    binding.CreateGeomBindTransformAttr().Set(to_usd_matrices(np.eye(4)[None])[0])
+    mesh.primvar("skel:jointIndices", T.IntArray, "vertex", k).set(
+        Vt.IntArray.FromNumpy(slots.astype(np.int32)))
+    mesh.primvar("skel:jointWeights", T.FloatArray, "vertex", k).set(
+        Vt.FloatArray.FromNumpy(weights.astype(np.float32)))
+    author.attribute(mesh.path, "primvars:skel:geomBindTransform", T.Matrix4d).set(
+        to_usd_matrices(np.eye(4)[None])[0])

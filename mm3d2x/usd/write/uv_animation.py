@@ -5,17 +5,19 @@ timeline wherever a key falls inside a clip, at the clip's bounds and in between
 from __future__ import annotations
 
 import numpy as np
-from pxr import Gf, Sdf, Usd, UsdShade
+from pxr import Gf, Sdf
 
 from ... import anim
 from ...report import Report
 from ...scene import Scene, UvAnimation
+from .materials import define_shader, shader_input, shader_output
+from .specs import Author, T
 from .timeline import Timeline
 
 TRANSFORM_NAME = "UvTransform"
 
 
-def author_uv_animations(stage: Usd.Stage, scene: Scene, materials: list[UsdShade.Material],
+def author_uv_animations(author: Author, scene: Scene, materials: list[Sdf.Path],
                          timeline: Timeline, *, variants: bool, report: Report) -> None:
     if not scene.uv_animations:
         return
@@ -37,7 +39,7 @@ def author_uv_animations(stage: Usd.Stage, scene: Scene, materials: list[UsdShad
             if others:
                 report.info("uv-animation-shared-material", f"UV animation {uv.name!r} "
                             f"moves material {m}, which groups {others} share")
-            if _author(stage, materials[m], uv, timeline, scene):
+            if _author(author, materials[m], uv, timeline, scene):
                 claimed[m] = uv.name
         if abs_scale_rotation := _scale_with_rotation(uv):
             report.info("uv-animation-approximated", f"UV animation {uv.name!r}: scale and "
@@ -52,22 +54,19 @@ def _scale_with_rotation(uv: UvAnimation) -> str:
     return ""
 
 
-def _author(stage: Usd.Stage, material: UsdShade.Material, uv: UvAnimation,
+def _author(author: Author, material: Sdf.Path, uv: UvAnimation,
             timeline: Timeline, scene: Scene) -> bool:
-    path = material.GetPath()
-    reader = UsdShade.Shader.Get(stage, path.AppendChild("StReader"))
-    texture = UsdShade.Shader.Get(stage, path.AppendChild("DiffuseTexture"))
-    if not reader or not texture:
+    reader = material.AppendChild("StReader")
+    texture = material.AppendChild("DiffuseTexture")
+    if not author.layer.GetPrimAtPath(reader) or not author.layer.GetPrimAtPath(texture):
         return False  # an untextured material shows no coordinates
-    xf = UsdShade.Shader.Define(stage, path.AppendChild(TRANSFORM_NAME))
-    xf.CreateIdAttr("UsdTransform2d")
-    xf.CreateInput("in", Sdf.ValueTypeNames.Float2).ConnectToSource(
-        reader.ConnectableAPI(), "result")
-    xf.CreateOutput("result", Sdf.ValueTypeNames.Float2)
-    texture.GetInput("st").ConnectToSource(xf.ConnectableAPI(), "result")
-    rotation = xf.CreateInput("rotation", Sdf.ValueTypeNames.Float)
-    scale = xf.CreateInput("scale", Sdf.ValueTypeNames.Float2)
-    translation = xf.CreateInput("translation", Sdf.ValueTypeNames.Float2)
+    xf = define_shader(author, material.AppendChild(TRANSFORM_NAME), "UsdTransform2d")
+    shader_input(author, xf, "in", T.Float2).connect(reader.AppendProperty("outputs:result"))
+    result = shader_output(author, xf, "result", T.Float2)
+    shader_input(author, texture, "st", T.Float2).connect(result.path)
+    rotation = shader_input(author, xf, "rotation", T.Float)
+    scale = shader_input(author, xf, "scale", T.Float2)
+    translation = shader_input(author, xf, "translation", T.Float2)
     tcps = timeline.time_codes_per_second
     for p in timeline.placements:
         duration = (p.end - p.start) / tcps
@@ -75,9 +74,9 @@ def _author(stage: Usd.Stage, material: UsdShade.Material, uv: UvAnimation,
         angle, s, t = anim.uv_channels(uv, times)
         for k, time in enumerate(times.tolist()):
             code = p.start + time * tcps
-            rotation.Set(float(np.degrees(angle[k])), code)
-            scale.Set(Gf.Vec2f(float(s[k, 0]), float(s[k, 1])), code)
-            translation.Set(Gf.Vec2f(float(t[k, 0]), float(t[k, 1])), code)
+            rotation.set(float(np.degrees(angle[k])), code)
+            scale.set(Gf.Vec2f(float(s[k, 0]), float(s[k, 1])), code)
+            translation.set(Gf.Vec2f(float(t[k, 0]), float(t[k, 1])), code)
     return True
 
 

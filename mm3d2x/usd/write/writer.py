@@ -27,7 +27,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
-from pxr import Sdf, Tf, Usd, UsdGeom, UsdSkel, Vt
+from pxr import Sdf, Tf, Vt
 
 from ... import __version__
 from ...dropped import report_not_kept
@@ -43,6 +43,7 @@ from . import timeline as _timeline
 from . import uv_animation as _uv
 from .evaluated import LayerValues, evaluate
 from .names import prim_name, prim_names
+from .specs import Author, T
 
 SKELROOT_NAME = "Rig"
 SKELETON_NAME = "Skeleton"
@@ -81,20 +82,20 @@ def write_layer(
         values = evaluate(scene, options)
     clips = list(scene.clips())
     layer_path = folder / layer_name
-    stage = Usd.Stage.CreateNew(str(layer_path))
-    if stage is None:
+    layer = Sdf.Layer.CreateNew(str(layer_path))
+    if not layer:
         raise OutputError(f"cannot create a USD layer at {layer_path}")
-    UsdGeom.SetStageUpAxis(stage, UsdGeom.Tokens.y)
-    UsdGeom.SetStageMetersPerUnit(stage, float(options.meters_per_unit))
+    author = Author(layer)
+    layer.pseudoRoot.SetInfo("upAxis", "Y")
+    layer.pseudoRoot.SetInfo("metersPerUnit", float(options.meters_per_unit))
 
     root_path = Sdf.Path.absoluteRootPath.AppendChild(prim_name(scene.name or "model"))
-    root = UsdGeom.Xform.Define(stage, root_path)
-    root.GetPrim().SetDisplayName(scene.name)
-    model = Usd.ModelAPI(root.GetPrim())
-    model.SetKind("component")
-    model.SetAssetName(root_path.name)
-    model.SetAssetIdentifier(Sdf.AssetPath(asset_identifier or layer_name))
-    stage.SetDefaultPrim(root.GetPrim())
+    root = author.define(root_path, "Xform")
+    root.SetInfo("displayName", scene.name)
+    root.kind = "component"
+    root.assetInfo = {"name": root_path.name,
+                      "identifier": Sdf.AssetPath(asset_identifier or layer_name)}
+    layer.defaultPrim = root_path.name
 
     # Materials and textures.
     textures = _materials.collect_textures(scene, report, texture_folder)
@@ -103,11 +104,11 @@ def write_layer(
         target.parent.mkdir(parents=True, exist_ok=True)
         target.write_bytes(tex.image.data)
     scope_path = root_path.AppendChild(MATERIALS_NAME)
-    UsdGeom.Scope.Define(stage, scope_path)
+    author.define(scope_path, "Scope")
     # Vertices without faces are kept too (frame clips and weights index them).
     has_mesh = scene.vertex_count > 0
     materials, default_material = _materials.author_materials(
-        stage, scope_path, scene, textures, with_default=has_mesh)
+        author, scope_path, scene, textures, with_default=has_mesh)
 
     # Skeleton.
     rig = None
@@ -115,10 +116,10 @@ def write_layer(
     parent_path = root_path
     if scene.joints:
         parent_path = root_path.AppendChild(SKELROOT_NAME)
-        skel_root = UsdSkel.Root.Define(stage, parent_path)
-        UsdSkel.BindingAPI.Apply(skel_root.GetPrim())
+        author.define(parent_path, "SkelRoot")
+        author.apply_schema(parent_path, "SkelBindingAPI")
         rig = _skel.build_rig(scene, needs_rest_root=values.needs_rest_root, report=report)
-        skel = _skel.author_skeleton(stage, parent_path.AppendChild(SKELETON_NAME), scene, rig)
+        skel = _skel.author_skeleton(author, parent_path.AppendChild(SKELETON_NAME), scene, rig)
 
     # Mesh.
     mesh = None
@@ -126,7 +127,7 @@ def write_layer(
     rest_points = np.asarray(scene.positions, np.float64)
     if has_mesh:
         assert default_material is not None
-        mesh = _mesh.author_mesh(stage, parent_path.AppendChild(_mesh.MESH_NAME), scene,
+        mesh = _mesh.author_mesh(author, parent_path.AppendChild(_mesh.MESH_NAME), scene,
                                  points=rest_points,
                                  group_materials=materials, default_material=default_material)
         if values.corner_normals is not None:
@@ -137,13 +138,13 @@ def write_layer(
             indexed = with_frames and skel is None and not options.arkit
             mesh_normals = _mesh.MeshNormals(mesh, values.corner_normals,
                                              scene.triangles.reshape(-1), indexed=indexed)
-        mesh.GetPrim().SetCustomDataByKey("mm3d2x", {"groups": _mesh.group_table(scene)})
+        author.set_custom_data(mesh.path, "mm3d2x", {"groups": _mesh.group_table(scene)})
         if skel is not None and rig is not None and values.skin is not None:
             _skel.bind_mesh(mesh, skel, values.skin, rig)
     values.release()  # the layer holds its own copies: not kept alive through the clips
 
     point_ops, rest_point_matrices = _points.author_points(
-        stage, parent_path, scene, reserved=RESERVED_CHILDREN)
+        author, parent_path, scene, reserved=RESERVED_CHILDREN)
     targets = _clips.Targets(mesh, point_ops, rest_points, rest_point_matrices,
                              normals=mesh_normals)
 
@@ -152,25 +153,24 @@ def write_layer(
     variant_names = prim_names([c.name or cid for cid, c in clips]) if variants else None
     timeline = _timeline.layout_clips(scene, clips, variants=variants, legacy_loop=options.legacy_loop,
                                       variant_names=variant_names, report=report)
-    stage.SetTimeCodesPerSecond(timeline.time_codes_per_second)
-    stage.SetFramesPerSecond(max((p.fps for p in timeline.placements),
-                                 default=timeline.time_codes_per_second))
+    layer.timeCodesPerSecond = timeline.time_codes_per_second
+    layer.framesPerSecond = max((p.fps for p in timeline.placements),
+                                default=timeline.time_codes_per_second)
     if timeline.placements:
-        stage.SetStartTimeCode(timeline.start)
-        stage.SetEndTimeCode(timeline.end)
-    _uv.author_uv_animations(stage, scene, materials, timeline, variants=variants,
+        layer.startTimeCode = timeline.start
+        layer.endTimeCode = timeline.end
+    _uv.author_uv_animations(author, scene, materials, timeline, variants=variants,
                              report=report)
-    _clips.author_timeline(stage, scene, timeline, targets, rig=rig, skeleton=skel,
-                           owner=root.GetPrim(),
+    _clips.author_timeline(author, scene, timeline, targets, rig=rig, skeleton=skel,
+                           owner=root_path,
                            animation_path=parent_path.AppendChild(ANIMATION_NAME),
                            options=options, report=report)
     if values.extents_hint is not None:
         lo32, hi32 = values.extents_hint
-        model_geom = UsdGeom.ModelAPI(root.GetPrim())
-        model_geom.SetExtentsHint(Vt.Vec3fArray.FromNumpy(np.stack([lo32, hi32])))
+        author.attribute(root_path, "extentsHint", T.Float3Array).set(
+            Vt.Vec3fArray.FromNumpy(np.stack([lo32, hi32])))
 
     _report_not_written(scene, options, report)
-    layer = stage.GetRootLayer()
     layer.customLayerData = {"mm3d2x": {
         "clips": _timeline.clip_table(timeline),
         "clipLayout": options.usd_clips,
