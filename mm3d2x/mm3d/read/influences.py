@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ...arrays import empty_in_huge_pages, widened
 from ...scene import MAX_INFLUENCES, InfluenceKind, Influences
 from .. import layout as L
 from .records import Records
@@ -188,7 +189,7 @@ def _plain_vertex_records(rec: np.ndarray, vertex_count: int, joint_count: int
     if n == 0 or rec["object"].any():
         return None  # empty, or a record for a point or an unknown object type
     # Packed fields are unaligned and strided: contiguous copies make every pass cheaper.
-    vertex, joint, kind = (np.ascontiguousarray(rec[f]) for f in ("index", "joint", "kind"))
+    vertex, joint, kind = (widened(rec[f], rec.dtype[f]) for f in ("index", "joint", "kind"))
     if int(vertex.max()) >= vertex_count or int(joint.max()) >= joint_count:
         return None
     if int(kind.max()) >= _REMAINDER:
@@ -209,20 +210,25 @@ def _plain_vertex_records(rec: np.ndarray, vertex_count: int, joint_count: int
         out.kinds[:, :per_vertex] = kind.reshape(rows)
         np.divide(rec["weight"].reshape(rows), 100.0, out=out.weights[:, :per_vertex])
         return out
-    # same[b - 1][i]: record i + b is for the vertex of record i. In ascending runs of at
-    # most 4, a record's slot is the number of b for which its b-th predecessor is.
-    same = [vertex[b:] == vertex[:-b] for b in range(1, MAX_INFLUENCES + 1)]
-    if same[-1].any():
-        return None  # a fifth record for one vertex
-    for b in range(1, MAX_INFLUENCES):
-        if (same[b - 1] & (joint[b:] == joint[:-b])).any():
-            return None  # a joint listed again for its vertex
+    # In ascending runs of at most 4, a record's slot is the number of b for which its
+    # b-th predecessor is for the same vertex.
     slot = np.zeros(n, np.int8)
-    for b in range(1, MAX_INFLUENCES):
-        slot[b:] += same[b - 1]
-    at = vertex.astype(np.intp)
+    for b in range(1, MAX_INFLUENCES + 1):
+        same = vertex[b:] == vertex[:-b]
+        if b == MAX_INFLUENCES:
+            if same.any():
+                return None  # a fifth record for one vertex
+            break
+        if (same & (joint[b:] == joint[:-b])).any():
+            return None  # a joint listed again for its vertex
+        slot[b:] += same
+        del same
+    at = empty_in_huge_pages(n, np.intp)
+    at[...] = vertex
+    del vertex
     at *= MAX_INFLUENCES
     at += slot
+    del slot
     out = _empty_influences(vertex_count)
     out.joints.reshape(-1)[at] = joint
     out.kinds.reshape(-1)[at] = kind
@@ -242,10 +248,11 @@ def _every_vertex_has(vertex: np.ndarray, per_vertex: int) -> bool:
 
 
 def _empty_influences(count: int) -> Influences:
-    """:meth:`Influences.empty` as views of one block: large tables then take the
-    allocator's huge pages instead of three sets of page faults."""
-    block = np.zeros((3, count, MAX_INFLUENCES), np.int64)
+    """:meth:`Influences.empty` as views of one block in huge pages (see
+    :func:`~mm3d2x.arrays.empty_in_huge_pages`)."""
+    block = empty_in_huge_pages((3, count, MAX_INFLUENCES), np.int64)
     block[0] = -1
+    block[1:] = 0  # kinds CUSTOM, weights 0.0
     return Influences(joints=block[0], kinds=block[1], weights=block[2].view(np.float64))
 
 
