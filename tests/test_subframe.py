@@ -199,8 +199,8 @@ def test_the_key_segment_bound_bounds_what_is_measured() -> None:
 
 def test_keys_on_whole_frames_put_every_interval_in_one_key_segment() -> None:
     # Where every key sits on a whole frame, the gaps from the segments alone equal
-    # the gaps that check each interval's two ends (which are never left unbounded);
-    # the first-key jumps are steps, not motion, and not checked.
+    # the gaps that check each interval's two ends or its midpoint (which together
+    # leave none unbounded); the first-key jumps are steps, not motion, and not checked.
     from mm3d2x.anim import subframe
     from mm3d2x.anim.clips import effective_loop
 
@@ -213,6 +213,9 @@ def test_keys_on_whole_frames_put_every_interval_in_one_key_segment() -> None:
         assert subframe.keys_on_frames(segments, clip.frame_count)
         rows = np.flatnonzero(np.diff(times) > _JUMP_INTERVAL_FRAMES / clip.fps)
         checked = subframe.sample_gaps(scene, segments, pose, rows)
+        # an interval ending on a track's last key is bounded from its midpoint instead
+        checked = np.where(np.isfinite(checked), checked, subframe.rotation_gaps(
+            scene, clip, times, pose, clip.fps, True, rows))
         _, key_cos = subframe.key_arcs(segments["rotation"][0], clip.frame_count,
                                        effective_loop(scene, clip))
         fast = subframe.frame_gaps(segments["rotation"], rows, key_cos, len(scene.joints))
@@ -223,3 +226,38 @@ def test_keys_on_whole_frames_put_every_interval_in_one_key_segment() -> None:
                 subframe.frame_gaps(segments["rotation"], rows[picked], key_cos,
                                     len(scene.joints)),
                 checked[picked], rtol=1e-12, atol=1e-15)
+
+
+def off_frame_rig(seed: int) -> Scene:
+    """:func:`random_rig` with every rotation key after a track's first half a frame
+    later: key segments that begin and end inside frame intervals."""
+    scene = random_rig(seed)
+    clip = scene.skeletal_clips[0]
+    for keys in clip.keys.values():
+        frames = keys.rotation.frames.astype(np.float64)
+        frames[1:] = np.minimum(frames[1:] + 0.5, clip.frame_count - 1)
+        frames, first = np.unique(frames, return_index=True)
+        keys.rotation = KeyTrack(frames, keys.rotation.values[first])
+    return scene
+
+
+@pytest.mark.slow
+def test_keys_off_whole_frames_stay_within_tolerance_between_frames() -> None:
+    # A key inside a frame interval can turn a joint away and back between two close
+    # samples: such intervals are measured, not skipped for their small step, so the
+    # promise holds; no more samples than the old check wherever it kept it.
+    tolerance = 1e-3
+    added = 0
+    for scene in map(off_frame_rig, range(RIGS)):
+        clip = scene.skeletal_clips[0]
+        bake = anim.bake_skeletal(scene, clip, subframe_tolerance=tolerance)
+        limit = tolerance * anim.rest_bbox_diagonal(scene)
+        assert worst_between_frames(scene, clip, bake) <= limit
+        before = reference_times(scene, clip, tolerance)
+        old = anim.bake_skeletal(scene, clip, subframe_tolerance=None)
+        old.times = before
+        if (np.array_equal(before, reference_times(scene, clip, tolerance, max_passes=5))
+                and worst_between_frames(scene, clip, old) <= limit):
+            assert bake.times.size <= before.size
+        added += bake.times.size - clip.frame_count - 1
+    assert added > 0

@@ -215,7 +215,10 @@ def _one_segment(seg: TrackSegments, rows: np.ndarray
     nxt_row = rows + 1
     same = (seg.cur[rows] == seg.cur[nxt_row]) & (seg.nxt[rows] == seg.nxt[nxt_row]) & (
         seg.s[nxt_row] >= seg.s[rows]) & seg.valid[nxt_row]
-    closing = (seg.cur[nxt_row] == seg.nxt[rows]) & (seg.s[nxt_row] == 0.0) & seg.valid[nxt_row]
+    # On the closing key itself only where the next segment moves (in a hold after a
+    # track's last key the blend is 0 anywhere, the key maybe inside the interval).
+    closing = (seg.cur[nxt_row] == seg.nxt[rows]) & (seg.s[nxt_row] == 0.0) & (
+        seg.span[nxt_row] > 0.0) & seg.valid[nxt_row]
     return same | closing, same, seg.s[rows], np.where(same, seg.s[nxt_row], 1.0)
 
 
@@ -545,6 +548,10 @@ def refine_between_samples(
     world from the measurement), and the halves are checked again, until none fails.
     Returns the times, local pose and world transforms with the new samples."""
     min_span = JUMP_INTERVAL_FRAMES / fps  # shorter intervals are the first-key jumps
+    if pose.scales is not None and pose.scales.shape != pose.translations.shape:
+        # rest scales come broadcast over the times: one row per sample to insert into
+        pose = LocalPose(pose.translations, pose.rotations,
+                         np.broadcast_to(pose.scales, pose.translations.shape).copy())
     rig = _Rig(scene, tolerance, pose.translations)
     # The bound's levers are rigid distances: scaled joints are measured instead.
     rigid = pose.scales is None and not rig.scaled and "rotation" in segments
@@ -557,13 +564,16 @@ def refine_between_samples(
                                    times.shape[0] == int(clip.frame_count) + 1, on_frames):
             return times, pose, world
     # Translations are linear in both; only rotation steps can bend differently. Where
-    # the bound needs no more than the key segments, every interval is bounded; else a
-    # step below SMALL_TURN radians on every joint is taken to stray by far less than
-    # any tolerance (the gap between the two curves shrinks with the square of the
-    # step) and left out.
+    # the analytic bound applies every interval is bounded (an interval over a key
+    # can turn away and back between two close samples); for scaled joints a step
+    # below SMALL_TURN radians on every joint is taken to stray by far less than any
+    # tolerance (the gap between the two curves shrinks with the square of the step)
+    # and left out.
     dots = np.zeros((0, 0))
-    if on_frames:
+    if rigid:
         check = np.ones(times.shape[0] - 1, dtype=bool)
+        if not on_frames:
+            dots = np.abs(np.einsum("njc,njc->nj", pose.rotations[1:], pose.rotations[:-1]))
     else:
         dots = np.abs(np.einsum("njc,njc->nj", pose.rotations[1:], pose.rotations[:-1]))
         check = dots.min(axis=1) < math.cos(SMALL_TURN / 2)
@@ -729,7 +739,11 @@ def _measure(
                           np.broadcast_to(frac.reshape(-1, 1), played_t.shape[:2]))
     exact_t, exact_r = played_t.copy(), played_r.copy()
     scales = None if pose.scales is None else np.repeat(pose.scales[rows], _PROBES.size, axis=0)
-    probe_segments: Segments = {}
+    # where every probe sits between keys (filled below): new samples keep it
+    probe_segments: Segments = {kind: (k_tracks, TrackSegments(*(
+        np.zeros((at.size,) + x.shape[1:], x.dtype)
+        for x in (k_seg.cur, k_seg.nxt, k_seg.s, k_seg.span, k_seg.valid))))
+        for kind, (k_tracks, k_seg) in segments.items()}
     one = np.repeat(analytic, _PROBES.size)
     if one.any():
         # Inside one segment translations are linear in both: only rotations differ.
@@ -748,7 +762,7 @@ def _measure(
         start_r = np.repeat(pose.rotations[sub][:, tracks.joints], _PROBES.size, axis=0)
         exact_r[np.ix_(np.flatnonzero(one), tracks.joints)] = np.where(
             moving[..., None], turned, start_r)
-        for kind, (k_tracks, k_seg) in segments.items():
+        for kind, (_, k_seg) in segments.items():
             fields = [np.repeat(x[sub], _PROBES.size, axis=0) for x in (
                 k_seg.cur, k_seg.nxt, k_seg.s, k_seg.span, k_seg.valid)]
             if kind == "rotation":
@@ -757,7 +771,9 @@ def _measure(
                 _, _, ts0, ts1 = _one_segment(k_seg, sub)
                 fields[2] = (np.repeat(ts0, _PROBES.size, axis=0) + frac[analytic].reshape(-1, 1)
                              * np.repeat(ts1 - ts0, _PROBES.size, axis=0))
-            probe_segments[kind] = (k_tracks, TrackSegments(*fields))
+            target = probe_segments[kind][1]
+            for name, values in zip(("cur", "nxt", "s", "span", "valid"), fields, strict=True):
+                getattr(target, name)[one] = values
     if not one.all():
         other: Segments = {}
         exact = skeletal_local_pose(scene, clip, at[~one], legacy_loop=legacy_loop,
@@ -765,14 +781,11 @@ def _measure(
         exact_t[~one], exact_r[~one] = exact.translations, exact.rotations
         if scales is not None and exact.scales is not None:
             scales[~one] = exact.scales
-        for kind, (k_tracks, k_seg) in other.items():
-            if kind not in probe_segments:
-                probe_segments[kind] = (k_tracks, TrackSegments(
-                    *(np.zeros((at.size,) + x.shape[1:], x.dtype) for x in (
-                        k_seg.cur, k_seg.nxt, k_seg.s, k_seg.span, k_seg.valid))))
-            target = probe_segments[kind][1]
-            for name in ("cur", "nxt", "s", "span", "valid"):
-                getattr(target, name)[~one] = getattr(k_seg, name)
+        for kind, (_, k_seg) in other.items():
+            if kind in probe_segments:  # the same clip: the same kinds of track
+                target = probe_segments[kind][1]
+                for name in ("cur", "nxt", "s", "span", "valid"):
+                    getattr(target, name)[~one] = getattr(k_seg, name)
     # Exact and played composed together, joint-major: (J, 2·probes, 4, 4).
     local = _local_matrices(np.concatenate([exact_t, played_t]),
                             np.concatenate([exact_r, played_r]))
