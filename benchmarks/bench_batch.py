@@ -11,6 +11,10 @@ samples ×10 (nested folders) → .glb with
   MS3D copies of the samples (the real program writes them): both on the samples ×2,
   since each file costs a whole process.
 
+Beside each of the first three: the CPU per file (this process and its workers) and
+the cores busy on average, which tell a run starved of CPU (other sessions busy on a
+scheduler that shares CPU per session) from one that wastes it.
+
 Goals: ``-j 1`` ≥ 0.8× the library loop; ``-j 2`` ≥ 1.6× ``-j 1``; ``-j 2`` ≥ the Assimp
 loop; the ratio to the loop of processes printed beside them.
 """
@@ -18,12 +22,14 @@ loop; the ratio to the loop of processes printed beside them.
 from __future__ import annotations
 
 import os
+import resource
 import shutil
 import subprocess
 import sys
 import tempfile
 import time
 from collections.abc import Callable
+from dataclasses import dataclass
 from pathlib import Path
 
 from assimp import assimp_export_command, ensure_assimp, make_ms3d
@@ -55,13 +61,41 @@ def corpus(root: Path, copies: int) -> list[Path]:
     return files
 
 
-def _rate(count: int, fn: Callable[[], object]) -> float:
-    t0 = time.perf_counter()
+def _cpu_seconds() -> float:
+    """CPU time of this process and of every finished (waited-for) descendant."""
+    own, kids = resource.getrusage(resource.RUSAGE_SELF), resource.getrusage(
+        resource.RUSAGE_CHILDREN)
+    return own.ru_utime + own.ru_stime + kids.ru_utime + kids.ru_stime
+
+
+@dataclass
+class Pace:
+    """Files per second, and the CPU it took: cores busy on average and ms per file
+    (this process and its workers), which tell a starved run from a wasteful one."""
+
+    files_per_s: float = 0.0
+    cores: float = 0.0
+    cpu_ms_per_file: float = 0.0
+
+    def best(self, other: Pace) -> Pace:
+        return other if other.files_per_s > self.files_per_s else self
+
+    def cpu_text(self) -> str:
+        return f"{self.cpu_ms_per_file:.1f} ms CPU/file, {self.cores:.2f} cores busy"
+
+
+def _pace(count: int, fn: Callable[[], object]) -> Pace:
+    cpu0, t0 = _cpu_seconds(), time.perf_counter()
     fn()
-    return count / (time.perf_counter() - t0)
+    wall, cpu = time.perf_counter() - t0, _cpu_seconds() - cpu0
+    return Pace(count / wall, cpu / wall, 1000 * cpu / count)
 
 
-def library_loop(files: list[Path], out: Path) -> float:
+def _rate(count: int, fn: Callable[[], object]) -> float:
+    return _pace(count, fn).files_per_s
+
+
+def library_loop(files: list[Path], out: Path) -> Pace:
     import mm3d2x
 
     def run() -> None:
@@ -69,17 +103,17 @@ def library_loop(files: list[Path], out: Path) -> float:
             mm3d2x.convert(src, out / f"{i}.glb")
 
     out.mkdir(parents=True)
-    return _rate(len(files), run)
+    return _pace(len(files), run)
 
 
-def batch(root: Path, out: Path, count: int, **kwargs: object) -> float:
+def batch(root: Path, out: Path, count: int, **kwargs: object) -> Pace:
     from mm3d2x.batch import convert_many
 
     def run() -> None:
         report = convert_many([root], out, "glb", force=True, **kwargs)  # type: ignore[arg-type]
         assert len(report.converted) == count, [r.reason for r in report.failed]
 
-    return _rate(count, run)
+    return _pace(count, run)
 
 
 def dask_cluster(root: Path, out: Path, count: int) -> tuple[float | None, str]:
@@ -93,7 +127,8 @@ def dask_cluster(root: Path, out: Path, count: int) -> tuple[float | None, str]:
             Client(cluster) as client:
         client.run(lambda: __import__("mm3d2x.batch.task"))  # warm the workers' imports
         start = time.perf_counter() - t0
-        return batch(root, out, count, executor=client), f"cluster start {start:.1f} s"
+        rate = batch(root, out, count, executor=client).files_per_s
+        return rate, f"cluster start {start:.1f} s"
 
 
 def process_loop(cmds: list[list[str]]) -> float:
@@ -124,15 +159,19 @@ def collect() -> list[Row]:
     rows: list[Row] = []
     work = Path(tempfile.mkdtemp(prefix="mm3d2x-bench-batch-"))
     try:
-        lib = j1 = j2 = 0.0
+        paces = {"lib": Pace(), "j1": Pace(), "j2": Pace()}
+        load_before = os.getloadavg()[0]
         for round_ in range(ROUNDS):  # interleaved, best of each: load hits all alike
             files = corpus(work / f"lib-{round_}", COPIES)
             n = len(files)
-            lib = max(lib, library_loop(files, work / f"loop{round_}"))
-            corpus(work / f"in-j1-{round_}", COPIES)
-            j1 = max(j1, batch(work / f"in-j1-{round_}", work / f"j1-{round_}", n, jobs=1))
-            corpus(work / f"in-j2-{round_}", COPIES)
-            j2 = max(j2, batch(work / f"in-j2-{round_}", work / f"j2-{round_}", n, jobs=2))
+            paces["lib"] = paces["lib"].best(library_loop(files, work / f"loop{round_}"))
+            for jobs in (1, 2):
+                src = work / f"in-j{jobs}-{round_}"
+                corpus(src, COPIES)
+                paces[f"j{jobs}"] = paces[f"j{jobs}"].best(
+                    batch(src, work / f"j{jobs}-{round_}", n, jobs=jobs))
+        load_after = os.getloadavg()[0]
+        lib, j1, j2 = (paces[k].files_per_s for k in ("lib", "j1", "j2"))
         corpus(work / "in-dask", COPIES)
         dask, dask_note = dask_cluster(work / "in-dask", work / "dask", n)
         few = corpus(work / "few", PROCESS_COPIES)
@@ -146,12 +185,18 @@ def collect() -> list[Row]:
     def fps(x: float) -> str:
         return f"{x:.2f} files/s ({x / procs:.1f}× the process loop)"
 
+    def with_cpu(key: str) -> str:
+        return f"{fps(paces[key].files_per_s)}; {paces[key].cpu_text()}"
+
     goal = "batch"
-    rows.append(Row(goal, f"library loop in one process ({n} files)", fps(lib), "reference", None))
-    rows.append(Row(goal, "mm3d2x batch -j 1", fps(j1), "≥ 0.8× library loop "
+    rows.append(Row(goal, f"library loop in one process ({n} files)", with_cpu("lib"),
+                    "reference", None))
+    rows.append(Row(goal, "mm3d2x batch -j 1", with_cpu("j1"), "≥ 0.8× library loop "
                     f"(is {j1 / lib:.2f}×)", j1 >= 0.8 * lib))
-    rows.append(Row(goal, "mm3d2x batch -j 2", fps(j2), f"≥ 1.6× -j 1 (is {j2 / j1:.2f}×)",
+    rows.append(Row(goal, "mm3d2x batch -j 2", with_cpu("j2"), f"≥ 1.6× -j 1 (is {j2 / j1:.2f}×)",
                     j2 >= 1.6 * j1))
+    rows.append(Row(goal, "machine", f"load average {load_before:.1f} → {load_after:.1f} on "
+                    f"{os.cpu_count()} CPUs; {_autogroup()}", "reported", None))
     if dask is None:
         rows.append(Row(goal, "Dask LocalCluster, 2 workers", dask_note, "reported", None))
     else:
@@ -167,6 +212,17 @@ def collect() -> list[Row]:
                         f"{assimp:.2f} files/s", f"-j 2 ≥ this (is {j2 / assimp:.2f}×)",
                         j2 >= assimp))
     return rows
+
+
+def _autogroup() -> str:
+    """Whether the scheduler shares CPU per session (then every process of a session,
+    all of a batch's workers together, gets one session's share when others are busy)."""
+    try:
+        on = Path("/proc/sys/kernel/sched_autogroup_enabled").read_text().strip() == "1"
+    except OSError:
+        return "scheduler grouping unknown"
+    return ("CPU shared per session (autogroup): a batch's workers together get one "
+            "session's share while other sessions run") if on else "no per-session CPU sharing"
 
 
 def main() -> None:

@@ -187,22 +187,23 @@ def in_child() -> bool:
 
 
 def import_preloads(names: Sequence[str]) -> None:
-    """Import each of ``names``: a module, ``package.*`` (the package and every module
-    in it), or ``module:function`` (the module, then ``function()``, such as a plugin
-    registry's own loader)."""
+    """Import each of ``names``: a module, or ``package.*`` (the package and every
+    module in it)."""
     for name in names:
-        module_name, _, function = name.partition(":")
-        if module_name.endswith(".*"):
+        if name.endswith(".*"):
             import pkgutil
 
-            package = importlib.import_module(module_name[:-2])
+            package = importlib.import_module(name[:-2])
             for info in pkgutil.walk_packages(getattr(package, "__path__", []),
                                               package.__name__ + "."):
                 importlib.import_module(info.name)
-            continue
-        module = importlib.import_module(module_name)
-        if function:
-            getattr(module, function)()
+        else:
+            importlib.import_module(name)
+
+
+def _loaded_modules(prefix: str) -> list[str]:
+    """The imported modules whose names start with ``prefix`` (what a child has)."""
+    return sorted(name for name in sys.modules if name.startswith(prefix))
 
 
 def _serve(read_fd: int, write_fd: int, memory_limit: int | None, preload: Sequence[str]) -> None:
@@ -384,6 +385,9 @@ def _reap(pid: int, timeout: float | None) -> int | None:
 def _fork_server_main(sock: socket.socket, preload: Sequence[str]) -> NoReturn:
     """The server's loop: import, then fork children and report their ends on request
     until the parent closes the socket (or dies)."""
+    # Everything inherited is left to reference counting: a collection would write to
+    # every object, copying the whole inherited heap into this process and its children.
+    gc.freeze()
     code = 1
     try:
         _reset_signals(signal.SIG_IGN)  # Ctrl-C is for the parent and the children
@@ -396,8 +400,7 @@ def _fork_server_main(sock: socket.socket, preload: Sequence[str]) -> NoReturn:
         except BaseException as exc:
             sock.send(pickle.dumps(("failed", f"{type(exc).__name__}: {exc}")))
             raise
-        gc.collect()
-        gc.freeze()  # children share these pages: no collection writes to them
+        gc.freeze()  # and what the imports made: the children share these pages too
         sock.send(pickle.dumps(("ready", _data_bytes())))
         while True:
             try:
@@ -523,7 +526,8 @@ class ForkServer:
         if not self.fits(memory_limit):
             return None
         try:
-            pid = self._request(("spawn", memory_limit, tuple(preload)), fds)
+            extra = tuple(m for m in preload if m not in self.preload)  # the rest it has
+            pid = self._request(("spawn", memory_limit, extra), fds)
         except OSError:
             return None
         return _ForkedProcess(self, int(pid))

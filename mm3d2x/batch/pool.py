@@ -34,11 +34,12 @@ PRELOAD = ("mm3d2x.api", "mm3d2x.batch.task")
 def backend_modules(inputs: Iterable[str], outputs: Iterable[str]) -> tuple[str, ...]:
     """What workers preload for a batch reading the ``inputs`` and writing the
     ``outputs`` extensions (``.mm3d``, ``.glb``…): those backends' reader or writer
-    packages whole, the animation evaluator and the image modules with every Pillow
-    plugin (otherwise each worker would import them during its first file)."""
+    packages whole, the animation evaluator and the image modules (otherwise each
+    worker would import them during its first file). Pillow's rarer plugins stay
+    lazy: loading them all takes longer than most files."""
     from ..api import BACKENDS
 
-    names = {"mm3d2x.images", "PIL.Image:init", "mm3d2x.anim.*"}
+    names = {"mm3d2x.images", "PIL.Image", "mm3d2x.anim.*"}
     for role, extensions in (("read", inputs), ("write", outputs)):
         for ext in (e.lower() for e in extensions):
             if ext in BACKENDS:
