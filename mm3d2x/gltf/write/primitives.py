@@ -10,6 +10,7 @@ from ... import anim
 from ...naming import gltf_safe_name
 from ...options import WriteOptions
 from ...scene import Scene
+from ...skin import SkinWeights
 from .animation import MorphPlan
 from .buffer import ARRAY_BUFFER, GltfBuilder
 from .mesh import WeldedMesh
@@ -38,7 +39,8 @@ def decode_vertex_ids(pairs: np.ndarray) -> np.ndarray:
 
 def mesh_json(b: GltfBuilder, scene: Scene, welded: WeldedMesh, material_index: list[int],
               default_index: int | None, plans: list[MorphPlan], options: WriteOptions,
-              skin_slots: NodeLayout | None, storage: PlainStorage) -> dict[str, Any]:
+              skin_slots: NodeLayout | None, storage: PlainStorage,
+              skin: SkinWeights | None = None) -> dict[str, Any]:
     """The glTF mesh: one primitive per welded primitive (POSITION with exact bounds,
     NORMAL, TEXCOORD_0, skin attributes, the vertex-id attribute, smallest index
     type; stored as ``storage`` says) and one morph target per exported frame on
@@ -47,7 +49,7 @@ def mesh_json(b: GltfBuilder, scene: Scene, welded: WeldedMesh, material_index: 
     if skin_slots is not None:
         rest_slot = len(scene.joints) if skin_slots.rest_root is not None else None
         skin_data = skin_attributes(scene, welded.source_vertex, rest_slot,
-                                    skin_slots.skin_joint_count)
+                                    skin_slots.skin_joint_count, skin)
     primitives = []
     bases = []
     for prim in welded.primitives:
@@ -93,9 +95,9 @@ def _add_targets(b: GltfBuilder, scene: Scene, welded: WeldedMesh, plans: list[M
     targets: list[list[dict[str, int]]] = [[] for _ in primitives]
     for run in _frame_runs(plans, welded.source_vertex.shape[0]):
         used = welded.source_vertex
-        # Gathered in the stored type (np.take: faster than fancy indexing), then widened.
+        # Gathered in the stored type (np.take: faster than fancy indexing).
         frames = np.concatenate([np.take(np.asarray(plan.clip.positions[f0:f1]), used, axis=1)
-                                 for plan, f0, f1 in run]).astype(np.float64, copy=False)
+                                 for plan, f0, f1 in run])
         ndelta = None
         if options.morph_normals:
             n = np.concatenate([anim.frame_range_vertex_normals(scene, plan.clip, f0, f1)[:, used]
@@ -103,7 +105,8 @@ def _add_targets(b: GltfBuilder, scene: Scene, welded: WeldedMesh, plans: list[M
             ndelta = (np.nan_to_num(n) - base_normals).astype(np.float32)
         deltas = storage.target_deltas(base, frames)
         if deltas is None:
-            _targets_one_by_one(b, storage, bases, spans, frames, ndelta, targets)
+            _targets_one_by_one(b, storage, bases, spans, frames.astype(np.float64), ndelta,
+                                targets)
         else:
             _targets_at_once(b, spans, deltas, ndelta, targets)
     for out, prim_targets in zip(primitives, targets, strict=True):
