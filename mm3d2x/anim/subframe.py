@@ -37,7 +37,6 @@ from .pose import (
     track_segments,
 )
 from .rotations import (
-    euler_to_matrix,
     quat_multiply,
     quat_nlerp,
     quat_slerp,
@@ -365,7 +364,18 @@ def _rest_local(scene: Scene) -> tuple[np.ndarray, bool]:
     joints = scene.joints
     rot = np.array([j.rotation for j in joints], dtype=np.float64).reshape(-1, 3)
     local = np.zeros((rot.shape[0], 4, 4))
-    local[:, :3, :3] = euler_to_matrix(rot)
+    cos, sin = np.cos(rot), np.sin(rot)  # Rz·Ry·Rx, as euler_to_matrix
+    cx, cy, cz, sx, sy, sz = cos[:, 0], cos[:, 1], cos[:, 2], sin[:, 0], sin[:, 1], sin[:, 2]
+    czsy, szsy = cz * sy, sz * sy
+    local[:, 0, 0] = cz * cy
+    local[:, 0, 1] = czsy * sx - sz * cx
+    local[:, 0, 2] = czsy * cx + sz * sx
+    local[:, 1, 0] = sz * cy
+    local[:, 1, 1] = szsy * sx + cz * cx
+    local[:, 1, 2] = szsy * cx - cz * sx
+    local[:, 2, 0] = -sy
+    local[:, 2, 1] = cy * sx
+    local[:, 2, 2] = cy * cx
     local[:, :3, 3] = np.array([j.translation for j in joints], dtype=np.float64).reshape(-1, 3)
     local[:, 3, 3] = 1.0
     scales = np.array([getattr(j, "scale", (1.0, 1.0, 1.0)) for j in joints],
