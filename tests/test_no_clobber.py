@@ -150,6 +150,43 @@ def test_stale_staging_of_a_killed_run_is_removed(tmp_path: Path) -> None:
     assert {p.name for p in tmp_path.iterdir()} == {"in", "m.glb", alive.name}
 
 
+def test_a_glb_is_staged_beside_itself_without_a_folder(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """A .glb (one file) is written to a temporary file beside it and moved into place:
+    no staging folder, nothing left behind when the write fails, a stale file of a
+    killed run removed, and permissions as a .gltf written into a folder gets."""
+    from mm3d2x import atomic
+    from mm3d2x.gltf.write import writer
+
+    model = bird(tmp_path / "in")
+    out = tmp_path / "out"
+    out.mkdir()
+    dead = out / ".m.glb.999999999.0123456789ab.tmp"  # a killed run's staged glb
+    dead.write_bytes(b"partial")
+
+    def no_folder(*args: object, **kwargs: object) -> str:
+        raise AssertionError("a staging folder was made for a .glb")
+
+    with monkeypatch.context() as patch:
+        patch.setattr(atomic.tempfile, "mkdtemp", no_folder)
+        mm3d2x.convert(model, out / "m.glb")
+    assert [p.name for p in out.iterdir()] == ["m.glb"]
+    mm3d2x.convert(model, out / "m.gltf")
+    assert (out / "m.glb").stat().st_mode == (out / "m.gltf").stat().st_mode
+    assert mm3d2x.read(out / "m.glb")[0].triangle_count == mm3d2x.read(model)[0].triangle_count
+
+    def disk_full(self: object, stream: object) -> None:
+        raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr(writer.Document, "write_glb", disk_full)
+    before = snapshot(out)
+    with pytest.raises(mm3d2x.MM3DError, match="No space left"):
+        mm3d2x.convert(model, out / "m.glb")
+    with pytest.raises(mm3d2x.MM3DError, match="No space left"):
+        mm3d2x.convert(model, out / "new.glb")
+    assert snapshot(out) == before and not (out / "new.glb").exists()
+
+
 def test_usdz_staging_stays_beside_the_output(tmp_path: Path,
                                               monkeypatch: pytest.MonkeyPatch) -> None:
     model = bird(tmp_path / "in")

@@ -263,7 +263,9 @@ def write_scene(scene: Scene, path: Path, *, options: WriteOptions, report: Repo
     doc = build_document(scene, options, report, embed=embed, bin_name=bin_name,
                          texture_folder=outputs.texture_folder_name(path))
     try:
-        with staged_output(path, replaces=outputs.side_file_names(path)) as stage:
+        # A .glb is one file: staged beside itself, without a staging folder.
+        with staged_output(path, replaces=outputs.side_file_names(path),
+                           main_beside=embed) as stage:
             if embed:
                 with open(stage.file(path.name), "wb") as out:
                     doc.write_glb(out)
