@@ -31,13 +31,18 @@ def sorted_unique(values: ArrayLike) -> np.ndarray:
 
 #: Size of a transparent huge page (x86-64, arm64 with 4 KiB base pages).
 HUGE_PAGE = 2 << 20
-#: Below this, an array's page faults cost little (and a huge page would be mostly idle).
-_HUGE_PAGES_FROM = 512 << 10
+#: Arrays from this size on are placed in huge pages by default. A huge page is backed
+#: whole once touched: below this, an array that outlives its caller would leave too much
+#: of its last page idle.
+HUGE_PAGES_FROM = 4 << 20
+#: The threshold for temporaries, whose last page is given back with them.
+TEMPORARY_HUGE_PAGES_FROM = 512 << 10
 
 
 def empty_in_huge_pages(shape: int | tuple[int, ...], dtype: npt.DTypeLike, *,
-                        zeroed: bool = False) -> np.ndarray:
-    """``np.empty(shape, dtype)`` (``np.zeros`` when ``zeroed``); from 512 KiB on,
+                        zeroed: bool = False, from_bytes: int = HUGE_PAGES_FROM
+                        ) -> np.ndarray:
+    """``np.empty(shape, dtype)`` (``np.zeros`` when ``zeroed``); from ``from_bytes`` on,
     starting on a huge-page boundary in a block numpy asks the kernel to back with huge
     pages (it does for 4 MiB and more).
 
@@ -49,7 +54,7 @@ def empty_in_huge_pages(shape: int | tuple[int, ...], dtype: npt.DTypeLike, *,
     dims = (shape,) if isinstance(shape, int) else shape
     nbytes = math.prod(dims) * dt.itemsize
     allocate = np.zeros if zeroed else np.empty
-    if nbytes < _HUGE_PAGES_FROM:
+    if nbytes < from_bytes:
         return allocate(dims, dt)
     span = -(-nbytes // HUGE_PAGE) * HUGE_PAGE
     block = allocate(span + HUGE_PAGE, np.uint8)
@@ -57,9 +62,10 @@ def empty_in_huge_pages(shape: int | tuple[int, ...], dtype: npt.DTypeLike, *,
     return block[start : start + nbytes].view(dt).reshape(dims)
 
 
-def widened(values: np.ndarray, dtype: npt.DTypeLike) -> np.ndarray:
+def widened(values: np.ndarray, dtype: npt.DTypeLike, *,
+            from_bytes: int = HUGE_PAGES_FROM) -> np.ndarray:
     """``values.astype(dtype)``, in huge pages when large (see
     :func:`empty_in_huge_pages`)."""
-    out = empty_in_huge_pages(values.shape, dtype)
+    out = empty_in_huge_pages(values.shape, dtype, from_bytes=from_bytes)
     out[...] = values
     return out

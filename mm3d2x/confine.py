@@ -256,10 +256,11 @@ def _read_regular(path: str | os.PathLike[str], max_size: int, *, into_array: bo
 
 def _read_sparse(fd: int, size: int, head: int, unread: Unread) -> memoryview | None:
     """The file but the ``unread`` ranges, or None when its size is not ``size``."""
-    from .arrays import empty_in_huge_pages
+    from .arrays import TEMPORARY_HUGE_PAGES_FROM, empty_in_huge_pages
 
-    # Zero pages fresh from the system: the ones never written are never touched.
-    buffer = empty_in_huge_pages(size, "u1", zeroed=True)
+    # Zero pages fresh from the system: the ones never written are never touched. The
+    # buffer lives as long as one decode.
+    buffer = empty_in_huge_pages(size, "u1", zeroed=True, from_bytes=TEMPORARY_HUGE_PAGES_FROM)
     view = buffer.data
     start = min(head, size)
     if not _pread_exactly(fd, view, 0, start):
@@ -288,9 +289,10 @@ def _pread_exactly(fd: int, view: memoryview, start: int, end: int) -> bool:
 
 def _read_first(fd: int, size: int) -> memoryview:
     """Up to ``size`` bytes of ``fd`` (fewer only at its end) as a read-only view."""
-    from .arrays import empty_in_huge_pages  # only numpy decoders ask for a buffer
+    # Only numpy decoders ask for a buffer, which lives as long as one decode.
+    from .arrays import TEMPORARY_HUGE_PAGES_FROM, empty_in_huge_pages
 
-    buffer = empty_in_huge_pages(size, "u1")
+    buffer = empty_in_huge_pages(size, "u1", from_bytes=TEMPORARY_HUGE_PAGES_FROM)
     got = 0
     while got < size:
         n = os.readv(fd, [buffer[got:].data])

@@ -194,7 +194,7 @@ def test_in_order_texture_coordinates_land_as_reordered_ones(tmp_path: Path) -> 
 @pytest.mark.parametrize("shape", [0, 7, (1000, 3), (200_000, 3), (3, 101_124, 4)])
 def test_arrays_in_huge_pages_are_ordinary_arrays(shape: int | tuple[int, ...]) -> None:
     dims = (shape,) if isinstance(shape, int) else shape
-    zeros = empty_in_huge_pages(shape, np.float64, zeroed=True)
+    zeros = empty_in_huge_pages(shape, np.float64, zeroed=True, from_bytes=512 << 10)
     assert zeros.shape == dims and zeros.dtype == np.float64 and zeros.flags.c_contiguous
     assert zeros.flags.writeable and not zeros.any()
     if zeros.nbytes >= 512 << 10:

@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ...arrays import empty_in_huge_pages, widened
+from ...arrays import TEMPORARY_HUGE_PAGES_FROM, empty_in_huge_pages, widened
 from ...scene import MAX_INFLUENCES, InfluenceKind, Influences
 from .. import layout as L
 from .records import Records
@@ -189,7 +189,8 @@ def _plain_vertex_records(rec: np.ndarray, vertex_count: int, joint_count: int
     if n == 0 or rec["object"].any():
         return None  # empty, or a record for a point or an unknown object type
     # Packed fields are unaligned and strided: contiguous copies make every pass cheaper.
-    vertex, joint, kind = (widened(rec[f], rec.dtype[f]) for f in ("index", "joint", "kind"))
+    vertex, joint, kind = (widened(rec[f], rec.dtype[f], from_bytes=TEMPORARY_HUGE_PAGES_FROM)
+                           for f in ("index", "joint", "kind"))
     if int(vertex.max()) >= vertex_count or int(joint.max()) >= joint_count:
         return None
     if int(kind.max()) >= _REMAINDER:
@@ -223,7 +224,7 @@ def _plain_vertex_records(rec: np.ndarray, vertex_count: int, joint_count: int
             return None  # a joint listed again for its vertex
         slot[b:] += same
         del same
-    at = empty_in_huge_pages(n, np.intp)
+    at = empty_in_huge_pages(n, np.intp, from_bytes=TEMPORARY_HUGE_PAGES_FROM)
     at[...] = vertex
     del vertex
     at *= MAX_INFLUENCES
