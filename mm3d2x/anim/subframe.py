@@ -15,6 +15,11 @@ so a point skinned to joint j strays by at most Σ_a δ_a · r_aj over j and its
 ancestors a, where r_aj ≤ (the radius of j's box around its rest position) + (the
 local offsets along the chain from a down to j). Translations are linear in both and
 add nothing.
+
+:func:`refine_between_samples` (the dense bake's check) applies the bound from the
+keys alone first (:func:`settled_by_key_segments`: one frame's window anywhere in a
+segment, against every vertex and point influence), then per interval, and measures
+only what neither settles.
 """
 
 from __future__ import annotations
