@@ -67,6 +67,7 @@ from .skinning import (
     skin_positions,
     skinning_matrices,
 )
+from .subframe import RestRig
 from .uv import animated_uvs, uv_channels, uv_matrices
 
 __all__ = [
@@ -83,6 +84,7 @@ __all__ = [
     "DenseTracks",
     "FrameBake",
     "LocalPose",
+    "RestRig",
     "SkeletalBake",
     "affine_inverse",
     "animated_joints",

@@ -39,7 +39,7 @@ from .pose import (
 from .rotations import compose_matrix, quat_slerp, rigid_inverse, sign_continuous
 from .skeleton import compose_hierarchy, joint_parents, rest_world_matrices
 from .skinning import pose_points, rest_point_matrices
-from .subframe import JUMP_INTERVAL_FRAMES, joint_boxes, refine_between_samples
+from .subframe import JUMP_INTERVAL_FRAMES, RestRig, joint_boxes, refine_between_samples
 
 #: Jump samples sit this fraction of a frame before a non-looping track's first key.
 JUMP_FRACTION = 1e-3
@@ -149,13 +149,16 @@ def bake_skeletal(
     tolerance: float = 1e-5,
     report: Report | None = None,
     subframe_tolerance: float | None = SUBFRAME_TOLERANCE,
+    rest: RestRig | None = None,
 ) -> SkeletalBake:
     """Sample a skeletal clip at every frame plus the end (dense), or at key times
     with samples added where interpolation strays > tolerance × bbox (sparse).
 
     Dense bakes also get samples inside frame intervals where a player's slerp between
     frames would stray more than ``subframe_tolerance`` × bbox from the program's own
-    motion (None: frames only)."""
+    motion (None: frames only). ``rest``: the scene's :class:`RestRig`, for the bakes
+    of several clips of one unchanged scene to share what that check derives from the
+    rest pose (made anew when absent or made for another scene)."""
     header = _clip_header(scene, clip, legacy_loop, report)
     if clip.playback is Playback.PER_KEY:
         return _bake_per_key(scene, clip, header, legacy_loop, report)
@@ -175,7 +178,7 @@ def bake_skeletal(
     if not sparse and count > 0 and scene.joints and subframe_tolerance is not None:
         candidates, pose, world = refine_between_samples(
             scene, clip, candidates, pose, world, segments, fps, subframe_tolerance,
-            legacy_loop)
+            legacy_loop, rest)
     joints = animated_joints(scene)
     return SkeletalBake(
         **header,

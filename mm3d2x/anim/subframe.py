@@ -445,15 +445,20 @@ def _box_diagonal(parts: list[np.ndarray]) -> float:
     return math.sqrt(float(d @ d))
 
 
-class _Rig:
-    """What the check needs of the rest skeleton, computed once per bake: parents,
-    rest (= bind) transforms, the error limit (tolerance × the rest diagonal of
-    :func:`~mm3d2x.anim.bake.rest_bbox_diagonal`) and the reach (largest local offset
-    over the samples) summed from the root down to each joint; the chain levers,
-    depth levels and bind-frame boxes when first needed."""
+class RestRig:
+    """What the sub-frame checks of one scene's skeletal bakes share, computed once
+    for all its clips: parents, rest (= bind) transforms, the rest diagonal of
+    :func:`~mm3d2x.anim.bake.rest_bbox_diagonal`; each influence's squared distance
+    from its joint, the joints' radii, the ancestor relation, the depth levels and the
+    bind-frame boxes when first needed. Made for one scene that does not change while
+    it is in use (as while a writer translates it): :meth:`serves` tells whether it
+    still describes ``scene`` (the same scene object holding the same joints, points,
+    positions and influences)."""
 
-    def __init__(self, scene: Scene, tolerance: float, translations: np.ndarray) -> None:
-        self._scene = scene
+    def __init__(self, scene: Scene) -> None:
+        self.scene = scene
+        self._sources = _rest_sources(scene)
+        self._parents = [j.parent for j in scene.joints]
         local, self.scaled = _rest_local(scene)
         stored = _valid_parents(scene)
         composed = None if stored is None else _compose_rest(stored, local)
@@ -464,18 +469,23 @@ class _Rig:
         self.parents = stored
         self.rest, self._rounds = composed
         self.joint_positions = np.ascontiguousarray(self.rest[:, :3, 3])
-        self._points = rest_point_matrices(scene)[:, :3, 3]
-        diagonal = _box_diagonal([np.asarray(scene.positions, dtype=np.float64).reshape(-1, 3),
-                                  self.joint_positions, self._points])
-        # a hair inside: the rest joints here are composed in another order
-        self.limit = tolerance * (diagonal if diagonal > 0.0 else 1.0) * (1.0 - 1e-12)
-        # Sample translations bound every lever: they move linearly between samples.
-        self.reach = np.sqrt(np.einsum("njc,njc->jn", translations, translations).max(axis=1))
-        self.reach_sum = self.down_chain(self.reach)
-        self._levers: np.ndarray | None = None
+        self.points = rest_point_matrices(scene)[:, :3, 3]
+        self.diagonal = _box_diagonal([
+            np.asarray(scene.positions, dtype=np.float64).reshape(-1, 3),
+            self.joint_positions, self.points])
+        self._radii: np.ndarray | None = None
+        self._ancestors: np.ndarray | None = None
         self._levels: list[np.ndarray] | None = None
         self._corners: np.ndarray | None = None
         self._distances: list[tuple[np.ndarray, np.ndarray]] | None = None
+
+    def serves(self, scene: Scene) -> bool:
+        """Whether this describes ``scene``: the scene it was made for, still holding
+        the same joints, points, positions and influences."""
+        sources = _rest_sources(scene)
+        return (scene is self.scene and len(sources) == len(self._sources)
+                and all(a is b for a, b in zip(sources, self._sources, strict=True))
+                and [j.parent for j in scene.joints] == self._parents)
 
     def down_chain(self, values: np.ndarray) -> np.ndarray:
         """(J, ...) sums of ``values`` over each joint and its ancestors."""
@@ -483,6 +493,87 @@ class _Rig:
         for below, above in self._rounds:
             out[below] += out[above]
         return out
+
+    def influence_distances(self) -> list[tuple[np.ndarray, np.ndarray]]:
+        """(joint, squared distance from its rest position) of every influence of a
+        vertex or point on a joint."""
+        if self._distances is not None:
+            return self._distances
+        scene, count = self.scene, self.parents.shape[0]
+        self._distances = []
+        for influences, where in ((scene.vertex_influences, scene.positions),
+                                  (scene.point_influences, self.points)):
+            joints = np.asarray(influences.joints, dtype=np.int64)
+            where = np.asarray(where, dtype=np.float64)
+            if joints.shape[0] != where.shape[0] or joints.size == 0:
+                continue
+            valid = (joints >= 0) & (joints < count)
+            joint = joints[valid]
+            offset = (np.take(where, np.nonzero(valid)[0], axis=0)
+                      - np.take(self.joint_positions, joint, axis=0))
+            self._distances.append((joint, np.einsum("ic,ic->i", offset, offset)))
+        return self._distances
+
+    @property
+    def radii(self) -> np.ndarray:
+        """(J,) :func:`joint_radii` of the rest pose."""
+        if self._radii is None:
+            self._radii = joint_radii(self.scene, self.joint_positions)
+        return self._radii
+
+    @property
+    def ancestors(self) -> np.ndarray:
+        """(J, J) True where joint a (row) is joint j (column) or one of its ancestors."""
+        if self._ancestors is None:
+            self._ancestors = _ancestors(self.parents) > 0.0
+        return self._ancestors
+
+    @property
+    def levels(self) -> list[np.ndarray]:
+        if self._levels is None:
+            self._levels = depth_levels(self.parents)
+        return self._levels
+
+    @property
+    def corners(self) -> np.ndarray:
+        """(J, 4, 8) each joint's box corners in its bind frame (built when measuring)."""
+        if self._corners is None:
+            inv_bind = rigid_inverse(self.rest)
+            self._corners = inv_bind @ joint_boxes(self.scene, self.rest[:, :3, 3])
+        return self._corners
+
+
+def _rest_sources(scene: Scene) -> tuple[object, ...]:
+    """The objects of ``scene`` a :class:`RestRig` is derived from."""
+    vertex, point = scene.vertex_influences, scene.point_influences
+    parts = [(j.rotation, j.translation, j.scale) for j in scene.joints] + \
+        [(p.rotation, p.position, p.scale) for p in scene.points]
+    return (scene.joints, scene.points, scene.positions, vertex, vertex.joints, point,
+            point.joints, *scene.joints, *scene.points, *(a for part in parts for a in part))
+
+
+class _Rig:
+    """One clip's view of the :class:`RestRig`: the error limit (tolerance × the rest
+    diagonal) and the reach (largest local offset over the samples) summed from the
+    root down to each joint; the chain levers when first needed."""
+
+    def __init__(self, scene: Scene, tolerance: float, translations: np.ndarray,
+                 rest: RestRig | None = None) -> None:
+        if rest is None or not rest.serves(scene):
+            rest = RestRig(scene)
+        self.shared = rest
+        self.scaled, self.parents, self.rest = rest.scaled, rest.parents, rest.rest
+        diagonal = rest.diagonal
+        # a hair inside: the rest joints here are composed in another order
+        self.limit = tolerance * (diagonal if diagonal > 0.0 else 1.0) * (1.0 - 1e-12)
+        # Sample translations bound every lever: they move linearly between samples.
+        self.reach = np.sqrt(np.einsum("njc,njc->jn", translations, translations).max(axis=1))
+        self.reach_sum = rest.down_chain(self.reach)
+        self._levers: np.ndarray | None = None
+
+    def down_chain(self, values: np.ndarray) -> np.ndarray:
+        """(J, ...) sums of ``values`` over each joint and its ancestors."""
+        return self.shared.down_chain(values)
 
     def settles(self, joint_gap: np.ndarray) -> bool:
         """Whether no skinned vertex or point strays past the limit when each joint's
@@ -500,55 +591,31 @@ class _Rig:
             return False
         reach2 = np.divide(room, turned, out=np.full_like(room, np.inf), where=turned > 0.0) ** 2
         return all(bool(np.all(distance2 <= np.take(reach2, joint)))
-                   for joint, distance2 in self._influence_distances())
-
-    def _influence_distances(self) -> list[tuple[np.ndarray, np.ndarray]]:
-        """(joint, squared distance from its rest position) of every influence of a
-        vertex or point on a joint."""
-        if self._distances is not None:
-            return self._distances
-        scene, count = self._scene, self.parents.shape[0]
-        self._distances = []
-        for influences, where in ((scene.vertex_influences, scene.positions),
-                                  (scene.point_influences, self._points)):
-            joints = np.asarray(influences.joints, dtype=np.int64)
-            where = np.asarray(where, dtype=np.float64)
-            if joints.shape[0] != where.shape[0] or joints.size == 0:
-                continue
-            valid = (joints >= 0) & (joints < count)
-            joint = joints[valid]
-            offset = (np.take(where, np.nonzero(valid)[0], axis=0)
-                      - np.take(self.joint_positions, joint, axis=0))
-            self._distances.append((joint, np.einsum("ic,ic->i", offset, offset)))
-        return self._distances
+                   for joint, distance2 in self.shared.influence_distances())
 
     @property
     def levers(self) -> np.ndarray:
         """(J, J) :func:`chain_levers` of the rig."""
         if self._levers is None:
-            radii = joint_radii(self._scene, self.joint_positions)
             path = self.reach_sum[None, :] - self.reach_sum[:, None]
-            self._levers = np.where(_ancestors(self.parents) > 0.0, path + radii[None, :], 0.0)
+            self._levers = np.where(self.shared.ancestors, path + self.shared.radii[None, :],
+                                    0.0)
         return self._levers
 
     @property
     def levels(self) -> list[np.ndarray]:
-        if self._levels is None:
-            self._levels = depth_levels(self.parents)
-        return self._levels
+        return self.shared.levels
 
     @property
     def corners(self) -> np.ndarray:
-        """(J, 4, 8) each joint's box corners in its bind frame (built when measuring)."""
-        if self._corners is None:
-            inv_bind = rigid_inverse(self.rest)
-            self._corners = inv_bind @ joint_boxes(self._scene, self.rest[:, :3, 3])
-        return self._corners
+        """(J, 4, 8) each joint's box corners in its bind frame."""
+        return self.shared.corners
 
 
 def refine_between_samples(
     scene: Scene, clip: SkeletalClip, times: np.ndarray, pose: LocalPose, world: np.ndarray,
     segments: Segments, fps: float, tolerance: float, legacy_loop: bool,
+    rest: RestRig | None = None,
 ) -> tuple[np.ndarray, LocalPose, np.ndarray]:
     """Add samples inside frame intervals where players' slerp between per-frame
     samples strays from the program's NLERP between keys by more than ``tolerance`` ×
@@ -561,13 +628,15 @@ def refine_between_samples(
     joints the bound does not settle, at the corners of the box around what each
     moves; the worst failing point of an interval becomes a sample (its pose and
     world from the measurement), and the halves are checked again, until none fails.
-    Returns the times, local pose and world transforms with the new samples."""
+    ``rest``: the scene's :class:`RestRig`, shared by the bakes of its clips (made
+    here when absent or made for another scene). Returns the times, local pose and
+    world transforms with the new samples."""
     min_span = JUMP_INTERVAL_FRAMES / fps  # shorter intervals are the first-key jumps
     if pose.scales is not None and pose.scales.shape != pose.translations.shape:
         # rest scales come broadcast over the times: one row per sample to insert into
         pose = LocalPose(pose.translations, pose.rotations,
                          np.broadcast_to(pose.scales, pose.translations.shape).copy())
-    rig = _Rig(scene, tolerance, pose.translations)
+    rig = _Rig(scene, tolerance, pose.translations, rest)
     # The bound's levers are rigid distances: scaled joints are measured instead.
     rigid = pose.scales is None and not rig.scaled and "rotation" in segments
     arcs = None

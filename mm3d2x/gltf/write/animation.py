@@ -76,6 +76,8 @@ class AnimationWriter:
         self._attach = layout.point_parent_joint
         #: Clip id → animation name, unique within the file (:func:`~mm3d2x.naming.unique_clip_names`).
         self.names: dict[str, str] = {}
+        #: What the sub-frame checks of the scene's skeletal bakes share (made on first use).
+        self._rest: anim.RestRig | None = None
 
     # -- helpers ----------------------------------------------------------------------
 
@@ -135,8 +137,10 @@ class AnimationWriter:
             self.report.info("clip-empty",
                              f"skeletal clip {clip.name!r} has no frames; not written")
             return
+        if self._rest is None:
+            self._rest = anim.RestRig(self.scene)
         bake = anim.bake_skeletal(self.scene, clip, legacy_loop=self.options.legacy_loop,
-                                  report=self.report)
+                                  report=self.report, rest=self._rest)
         keep = strictly_increasing_times(bake.times, self.report, clip.name)
         times = float32_times(np.asarray(bake.times, np.float64)[keep])
         samplers: list[dict[str, Any]] = []

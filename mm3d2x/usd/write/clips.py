@@ -177,12 +177,14 @@ def author_clips(
     # (UsdSkel skins the time-sampled points, so they morph first, then skin).
     sources: list[FrameClip] = [p.clip for p in frames]  # type: ignore[misc]
     morphing = [p for p in skeletal if getattr(p.clip, "morph", None) is not None]
+    rest = anim.RestRig(scene) if skeletal and scene.joints else None  # shared by the bakes
     for p in skeletal:
         clip = p.clip
         assert isinstance(clip, SkeletalClip)
         if p.frame_count == 0:
             report.info("clip-empty", f"skeletal clip {clip.name!r} has no frames")
-        bake = anim.bake_skeletal(scene, clip, legacy_loop=options.legacy_loop, report=report)
+        bake = anim.bake_skeletal(scene, clip, legacy_loop=options.legacy_loop, report=report,
+                                  rest=rest)
         times = np.asarray(bake.times, np.float64)
         codes = p.start + times * tcps
         keep = (np.ones(len(times), bool)
