@@ -5,6 +5,7 @@ texture coordinates land as reordered ones do."""
 
 from __future__ import annotations
 
+import os
 import pickle
 import struct
 from pathlib import Path
@@ -203,3 +204,20 @@ def test_arrays_in_huge_pages_are_ordinary_arrays(shape: int | tuple[int, ...]) 
     wide = widened(values, np.int64)
     assert wide.dtype == np.int64 and (wide == values).all()
     assert pickle.dumps(wide) == pickle.dumps(values.astype(np.int64))
+
+
+def test_a_sparse_read_gives_up_when_the_size_is_not_the_one_stated(tmp_path: Path) -> None:
+    """A file that shrank or grew since its size was taken is not read sparsely (the
+    caller then reads it whole, with the size checks of a plain read)."""
+    from mm3d2x.confine import _read_sparse
+
+    path = tmp_path / "f.bin"
+    path.write_bytes(bytes(range(256)) * 40)
+    fd = os.open(path, os.O_RDONLY)
+    try:
+        assert bytes(_read_sparse(fd, 10_240, 16, lambda head: [(100, 200)]) or b"")[:16] \
+            == bytes(range(16))
+        assert _read_sparse(fd, 10_240 + 1, 16, lambda head: []) is None  # shrank
+        assert _read_sparse(fd, 10_240 - 1, 16, lambda head: []) is None  # grew
+    finally:
+        os.close(fd)
