@@ -191,7 +191,7 @@ def test_call_each_closed_early_leaves_no_stale_reply() -> None:
 
 def test_a_package_preload_imports_every_module_in_it() -> None:
     with ChildRunner(memory_limit=None, preload=("mm3d2x.anim.*",)) as runner:
-        loaded = runner.call("mm3d2x.isolation:_loaded_modules", "mm3d2x.anim.")
+        loaded = runner.call("mm3d2x.isolation.protocol:_loaded_modules", "mm3d2x.anim.")
     expected = {f"mm3d2x.anim.{p.stem}" for p in
                 (Path(mm3d2x.__file__).parent / "anim").glob("*.py") if p.stem != "__init__"}
     assert expected and expected <= set(loaded)
