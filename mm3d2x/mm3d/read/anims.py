@@ -33,25 +33,16 @@ def read_animation_head(ctx: ReadContext, span: Span) -> tuple[int, str, float, 
 
 def read_skeletal(ctx: ReadContext, entry: Entry, joint_count: int) -> list[SkeletalClip]:
     """Skeletal clips: keys per joint, sorted by frame; the last of repeated keys wins."""
-    clips: list[SkeletalClip] = []
-    keyed: list[tuple[int, np.ndarray, np.ndarray]] = []
+    clips = []
     for el in Elements(ctx, entry):
         span = el.span
         flags, name, fps, frame_count = read_animation_head(ctx, span)
         frame_keys, chunks = _keyframe_blocks(ctx, span, frame_count)
         el.done()
-        recs = np.frombuffer(b"".join(chunks), dtype=L.KEYFRAME_DTYPE)
-        if recs.size:
-            dropped = int(np.count_nonzero(recs["joint"] >= joint_count))
-            if dropped:
-                ctx.warn("keyframe-joint-out-of-range", f"animation {name!r}: {dropped} "
-                         f"keyframes name joints past the {joint_count} joints; dropped",
-                         el.start)
-            keyed.append((len(clips), np.frombuffer(frame_keys, dtype=np.uint32), recs))
-        clips.append(SkeletalClip(name=name, fps=float(fps), frame_count=frame_count,
-                                  loop=bool(flags & L.ANIM_LOOP_BIT)))
-    for index, keys in _joint_keys(keyed, joint_count).items():
-        clips[index].keys = keys
+        clip = SkeletalClip(name=name, fps=float(fps), frame_count=frame_count,
+                            loop=bool(flags & L.ANIM_LOOP_BIT))
+        clip.keys = _joint_keys(ctx, frame_keys, chunks, joint_count, name, el.start)
+        clips.append(clip)
     return clips
 
 
@@ -81,45 +72,41 @@ def _keyframe_blocks(ctx: ReadContext, span: Span, frame_count: int
     return counts, chunks
 
 
-def _joint_keys(keyed: list[tuple[int, np.ndarray, np.ndarray]], joint_count: int
-                ) -> dict[int, dict[int, JointKeys]]:
-    """Keys of every clip with keys, from (clip index, keyframes per frame, records):
-    one sort for all clips (sorting clip by clip costs more in numpy calls than sorting)."""
-    if not keyed:
+def _joint_keys(ctx: ReadContext, counts: array, chunks: list[bytes | memoryview], joint_count: int,
+                name: str, offset: int) -> dict[int, JointKeys]:
+    recs = np.frombuffer(b"".join(chunks), dtype=L.KEYFRAME_DTYPE)
+    if recs.size == 0:
         return {}
-    recs = np.concatenate([r for _, _, r in keyed])
-    clip = np.repeat(np.array([c for c, _, _ in keyed], np.int64), [r.size for _, _, r in keyed])
-    frames = np.concatenate([np.repeat(np.arange(per_frame.size, dtype=np.int64), per_frame)
-                             for _, per_frame, _ in keyed])
+    per_frame = np.frombuffer(counts, dtype=np.uint32)
+    frames = np.repeat(np.arange(per_frame.size, dtype=np.int64), per_frame)
     joint = recs["joint"].astype(np.int64)
     translation = (recs["kind"] != 0).astype(np.int64)  # 0 rotation, anything else moves
     values = recs["value"].astype(np.float64)
-    idx = np.flatnonzero(joint < joint_count)  # the others were warned about
-    # Sort by (clip, joint, kind, frame, record order); the last record of each key wins.
-    order = idx[np.lexsort((idx, frames[idx], translation[idx], joint[idx], clip[idx]))]
-    c, j, t, f = clip[order], joint[order], translation[order], frames[order]
-    track_change = (c[1:] != c[:-1]) | (j[1:] != j[:-1]) | (t[1:] != t[:-1])
+    valid = joint < joint_count
+    if not valid.all():
+        ctx.warn("keyframe-joint-out-of-range", f"animation {name!r}: {int((~valid).sum())} "
+                 f"keyframes name joints past the {joint_count} joints; dropped", offset)
+    idx = np.flatnonzero(valid)
+    # Sort by (joint, kind, frame, record order); the last record of each key wins.
+    order = idx[np.lexsort((idx, frames[idx], translation[idx], joint[idx]))]
+    j, t, f = joint[order], translation[order], frames[order]
     last = np.ones(j.size, dtype=bool)
-    last[:-1] = track_change | (f[1:] != f[:-1])
-    order, c, j, t, f = order[last], c[last], j[last], t[last], f[last]
+    last[:-1] = (j[1:] != j[:-1]) | (t[1:] != t[:-1]) | (f[1:] != f[:-1])
+    order, j, t, f = order[last], j[last], t[last], f[last]
     change = np.ones(j.size + 1, dtype=bool)
-    change[1:-1] = (c[1:] != c[:-1]) | (j[1:] != j[:-1]) | (t[1:] != t[:-1])
+    change[1:-1] = (j[1:] != j[:-1]) | (t[1:] != t[:-1])
     bounds = np.flatnonzero(change)
     starts = bounds[:-1]
     track_values = values[order]
-    # Tracks come sorted by clip, then joint, rotation before translation.
-    tracks: dict[int, dict[int, list[KeyTrack | None]]] = {}
-    for a, b, index, joint_index, moves in zip(
-            starts.tolist(), bounds[1:].tolist(), c[starts].tolist(), j[starts].tolist(),
-            t[starts].tolist(), strict=True):
-        per_joint = tracks.setdefault(index, {})
-        per_joint.setdefault(joint_index, [None, None])[moves] = KeyTrack(
-            frames=f[a:b], values=track_values[a:b])
-    return {index: {joint_index: JointKeys(
-                        rotation=KeyTrack() if rotation is None else rotation,
-                        translation=KeyTrack() if translation is None else translation)
-                    for joint_index, (rotation, translation) in sorted(per_joint.items())}
-            for index, per_joint in tracks.items()}
+    # Tracks come sorted by joint, rotation before translation.
+    tracks: dict[int, list[KeyTrack | None]] = {}
+    for a, b, joint, moves in zip(starts.tolist(), bounds[1:].tolist(), j[starts].tolist(),
+                                  t[starts].tolist(), strict=True):
+        tracks.setdefault(joint, [None, None])[moves] = KeyTrack(frames=f[a:b],
+                                                                 values=track_values[a:b])
+    return {joint: JointKeys(rotation=KeyTrack() if rotation is None else rotation,
+                             translation=KeyTrack() if translation is None else translation)
+            for joint, (rotation, translation) in sorted(tracks.items())}
 
 
 def read_frame_clips(ctx: ReadContext, entry: Entry, vertex_count: int,
