@@ -77,6 +77,8 @@ def frame_point_matrices(scene: Scene, clip: FrameClip, frame: int) -> np.ndarra
 def frames_point_matrices(scene: Scene, clip: FrameClip, frames: np.ndarray) -> np.ndarray:
     """(n, P, 4, 4) :func:`frame_point_matrices` of n frames at once."""
     shown = np.asarray(frames, dtype=np.int64).reshape(-1)
+    if not scene.points:
+        return np.zeros((shown.shape[0], 0, 4, 4), dtype=np.float64)
     rest = rest_point_matrices(scene)
     out = np.repeat(rest[None], shown.shape[0], axis=0)
     rot = np.asarray(clip.point_rotations, dtype=np.float64)

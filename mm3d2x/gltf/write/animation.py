@@ -21,7 +21,7 @@ from ...scene import (
     Scene,
     SkeletalClip,
 )
-from .buffer import GltfBuilder, sparse_is_smaller
+from .buffer import GltfBuilder, one_hot_sparse_is_smaller
 from .skin import NodeLayout, unit_quats
 
 #: Animation extras key holding the clip kind ("skeletal" / "frame").
@@ -247,12 +247,15 @@ class AnimationWriter:
             times = float32_times(np.asarray(bake.times, np.float64)[keep])
             input_acc = self.b.add_accessor(times, min_max=True)
         frames = np.asarray(bake.frames, np.int64)[keep]
-        weights = np.zeros((frames.shape[0], target_count), np.float32)
-        weights[np.arange(frames.shape[0]), plan.offset + np.clip(frames, 0, plan.count - 1)] = 1
-        if sparse_is_smaller(weights):
-            out = self.b.add_sparse_accessor(weights.reshape(-1))
+        # One weight of 1 per sample: its flat index (rising) is all a sparse store needs.
+        hot = (np.arange(frames.shape[0]) * target_count + plan.offset
+               + np.clip(frames, 0, plan.count - 1))
+        if one_hot_sparse_is_smaller(hot.size, frames.shape[0] * target_count):
+            out = self.b.add_one_hot_sparse_accessor(hot, frames.shape[0] * target_count)
         else:
-            out = self.b.add_accessor(weights.reshape(-1))
+            weights = np.zeros(frames.shape[0] * target_count, np.float32)
+            weights[hot] = 1
+            out = self.b.add_accessor(weights)
         samplers.append({"input": input_acc, "output": out, "interpolation": interpolation})
         channels.append({"sampler": len(samplers) - 1,
                          "target": {"node": mesh_node, "path": "weights"}})

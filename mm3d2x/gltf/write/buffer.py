@@ -186,39 +186,37 @@ class GltfBuilder:
         self._length += flat.nbytes
         views, accessors = self.json["bufferViews"], self.json["accessors"]
         component, gl_type = COMPONENT_OF_DTYPE[flat.dtype], TYPE_OF_WIDTH[width]
-        bounds = dict(zip(wanted.tolist(), range(wanted.size), strict=True))
-        out = []
-        for i, (start, count) in enumerate(zip(starts.tolist(), count_array.tolist(),
-                                               strict=True)):
-            view: dict[str, Any] = {"buffer": 0, "byteOffset": offset + start * row_bytes,
-                                    "byteLength": count * row_bytes}
-            if target is not None:
-                view["target"] = target
-            views.append(view)
-            acc: dict[str, Any] = {"bufferView": len(views) - 1, "componentType": component,
-                                   "count": count, "type": gl_type}
-            k = bounds.get(i)
-            if k is not None and lows is not None and highs is not None:
-                acc["min"], acc["max"] = lows[k], highs[k]
-            accessors.append(acc)
-            out.append(len(accessors) - 1)
-        return out
+        first_view, first_accessor = len(views), len(accessors)
+        offsets = (offset + starts * row_bytes).tolist()
+        lengths = (count_array * row_bytes).tolist()
+        counts_list = count_array.tolist()
+        if target is None:
+            views.extend([{"buffer": 0, "byteOffset": o, "byteLength": n}
+                          for o, n in zip(offsets, lengths, strict=True)])
+        else:
+            views.extend([{"buffer": 0, "byteOffset": o, "byteLength": n, "target": target}
+                          for o, n in zip(offsets, lengths, strict=True)])
+        new = [{"bufferView": first_view + i, "componentType": component, "count": n,
+                "type": gl_type} for i, n in enumerate(counts_list)]
+        if lows is not None and highs is not None:
+            for i, low, high in zip(wanted.tolist(), lows, highs, strict=True):
+                new[i]["min"], new[i]["max"] = low, high
+        accessors.extend(new)
+        return list(range(first_accessor, first_accessor + len(new)))
 
-    def add_sparse_accessor(self, dense: np.ndarray, *, type_: str = "SCALAR") -> int:
-        """Append a float accessor whose non-zero entries are stored sparsely (no
-        base bufferView: the rest is zero)."""
-        width = WIDTH_OF_TYPE[type_]
-        flat = np.ascontiguousarray(dense, dtype=np.float32).reshape(-1, width)
-        nonzero = np.flatnonzero(np.any(flat != 0, axis=1))
-        idx_dtype = smallest_index_dtype(int(nonzero.max()) + 1 if nonzero.size else 0)
-        indices_view = self.add_view(nonzero.astype(idx_dtype).tobytes())
-        values_view = self.add_view(flat[nonzero].tobytes())
+    def add_one_hot_sparse_accessor(self, hot: np.ndarray, count: int) -> int:
+        """Append a float SCALAR accessor of ``count`` values that are 1 at the rising
+        indices ``hot`` and 0 elsewhere, stored sparsely (no base bufferView)."""
+        hot = np.asarray(hot, np.int64)
+        idx_dtype = smallest_index_dtype(int(hot[-1]) + 1 if hot.size else 0)
+        indices_view = self.add_view(hot.astype(idx_dtype).tobytes())
+        values_view = self.add_view(np.ones(hot.size, np.float32).tobytes())
         acc: dict[str, Any] = {
             "componentType": FLOAT,
-            "count": int(flat.shape[0]),
-            "type": type_,
+            "count": int(count),
+            "type": "SCALAR",
             "sparse": {
-                "count": int(nonzero.size),
+                "count": int(hot.size),
                 "indices": {"bufferView": indices_view,
                             "componentType": COMPONENT_OF_DTYPE[idx_dtype]},
                 "values": {"bufferView": values_view},
@@ -231,14 +229,13 @@ class GltfBuilder:
         return _append(self.json[kind], obj)
 
 
-def sparse_is_smaller(dense: np.ndarray, width: int = 1) -> bool:
-    """Whether a float array costs fewer bytes stored sparsely."""
-    flat = np.asarray(dense).reshape(-1, width)
-    nonzero = int(np.count_nonzero(np.any(flat != 0, axis=1)))
+def one_hot_sparse_is_smaller(nonzero: int, count: int) -> bool:
+    """Whether ``count`` float scalars of which ``nonzero`` are not 0 cost fewer bytes
+    stored sparsely."""
     if nonzero == 0:
         return True
-    idx = smallest_index_dtype(flat.shape[0]).itemsize
-    return nonzero * (idx + 4 * width) + 8 < flat.size * 4
+    idx = smallest_index_dtype(count).itemsize
+    return nonzero * (idx + 4) + 8 < count * 4
 
 
 def _append(items: list[dict[str, Any]], obj: dict[str, Any]) -> int:
