@@ -343,11 +343,15 @@ def _local_matrices(translations: np.ndarray, rotations: np.ndarray) -> np.ndarr
     xx, yy, zz = x * xs, y * ys, z * zs
     xy, xz, yz = x * ys, x * zs, y * zs
     wx, wy, wz = w * xs, w * ys, w * zs
-    zero, one = np.zeros_like(x), np.ones_like(x)
-    return np.stack([1.0 - (yy + zz), xy - wz, xz + wy, tx,
-                     xy + wz, 1.0 - (xx + zz), yz - wx, ty,
-                     xz - wy, yz + wx, 1.0 - (xx + yy), tz,
-                     zero, zero, zero, one], axis=-1).reshape(x.shape + (4, 4))
+    out = np.empty(x.shape + (4, 4))
+    for row, col, value in ((0, 0, 1.0 - (yy + zz)), (0, 1, xy - wz), (0, 2, xz + wy),
+                            (0, 3, tx), (1, 0, xy + wz), (1, 1, 1.0 - (xx + zz)),
+                            (1, 2, yz - wx), (1, 3, ty), (2, 0, xz - wy), (2, 1, yz + wx),
+                            (2, 2, 1.0 - (xx + yy)), (2, 3, tz)):
+        out[..., row, col] = value
+    out[..., 3, :3] = 0.0
+    out[..., 3, 3] = 1.0
+    return out
 
 
 def _compose(parents: np.ndarray, levels: list[np.ndarray], local: np.ndarray) -> np.ndarray:
