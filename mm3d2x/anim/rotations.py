@@ -154,15 +154,36 @@ def quat_nlerp(a: np.ndarray, b: np.ndarray, s: np.ndarray) -> np.ndarray:
 
 def quat_slerp(a: np.ndarray, b: np.ndarray, s: np.ndarray) -> np.ndarray:
     """Spherical interpolation as glTF/USD players do it (shortest path)."""
+    return _slerp_mix(*_slerp_arcs(a, b), _as_f64(s)[..., None])
+
+
+def quat_slerp_repeated(a: np.ndarray, b: np.ndarray, fractions: np.ndarray) -> np.ndarray:
+    """(k·m, ...) :func:`quat_slerp` of each of the k pairs ``a``, ``b`` (k, ..., 4) at
+    its m ``fractions`` (k, m), pair-major; each pair's arc is found once."""
+    m = fractions.shape[1]
+    a, b, theta, near, safe = (np.repeat(x, m, axis=0) for x in _slerp_arcs(a, b))
+    s = np.broadcast_to(_as_f64(fractions).reshape((-1,) + (1,) * (a.ndim - 1)),
+                        a.shape[:-1] + (1,))
+    return _slerp_mix(a, b, theta, near, safe, s)
+
+
+def _slerp_arcs(a: np.ndarray, b: np.ndarray
+                ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Unit ``a``, ``b`` on a's side, the arc between them, whether it is too short to
+    divide by its sine, and that sine (1 where it is)."""
     a, b = quat_normalize(a), quat_normalize(b)
     dot = np.sum(a * b, axis=-1, keepdims=True)
     b = np.where(dot < 0.0, -b, b)
     dot = np.clip(np.abs(dot), 0.0, 1.0)
-    s = _as_f64(s)[..., None]
     theta = np.arccos(dot)
     sin_t = np.sin(theta)
     near = sin_t < 1e-9
     safe = np.where(near, 1.0, sin_t)
+    return a, b, theta, near, safe
+
+
+def _slerp_mix(a: np.ndarray, b: np.ndarray, theta: np.ndarray, near: np.ndarray,
+               safe: np.ndarray, s: np.ndarray) -> np.ndarray:
     wa = np.where(near, 1.0 - s, np.sin((1.0 - s) * theta) / safe)
     wb = np.where(near, s, np.sin(s * theta) / safe)
     return quat_normalize(wa * a + wb * b)

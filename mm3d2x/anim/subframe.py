@@ -44,7 +44,7 @@ from .pose import (
 from .rotations import (
     quat_multiply,
     quat_nlerp,
-    quat_slerp,
+    quat_slerp_repeated,
     rigid_inverse,
 )
 from .skeleton import depth_levels, joint_parents
@@ -822,9 +822,7 @@ def _measure(
     t0, t1 = pose.translations[rows], pose.translations[rows + 1]
     played_t = (np.repeat(t0, _PROBES.size, axis=0)
                 + f * np.repeat(t1 - t0, _PROBES.size, axis=0))
-    played_r = quat_slerp(np.repeat(pose.rotations[rows], _PROBES.size, axis=0),
-                          np.repeat(pose.rotations[rows + 1], _PROBES.size, axis=0),
-                          np.broadcast_to(frac.reshape(-1, 1), played_t.shape[:2]))
+    played_r = quat_slerp_repeated(pose.rotations[rows], pose.rotations[rows + 1], frac)
     exact_t, exact_r = played_t.copy(), played_r.copy()
     scales = None if pose.scales is None else np.repeat(pose.scales[rows], _PROBES.size, axis=0)
     # where every probe sits between keys (filled below): new samples keep it
