@@ -31,10 +31,17 @@ def _report_unkept(scene: Scene, report: Report) -> None:
 
 def rest_scale_turns(scene: Scene) -> bool:
     """Whether a joint with a non-uniform rest scale has rotation keys."""
-    odd = {i for i, j in enumerate(scene.joints)
-           if not np.allclose(np.asarray(j.scale), np.asarray(j.scale)[0])}
-    return bool(odd) and any(len(k.rotation) for c in scene.skeletal_clips
-                             for i, k in c.keys.items() if i in odd)
+    turned = {i for c in scene.skeletal_clips for i, k in c.keys.items() if len(k.rotation)}
+    if not turned:
+        return False
+    scales = [np.asarray(j.scale) for j in scene.joints]
+    if len({(s.dtype, s.shape) for s in scales}) == 1 and scales[0].ndim == 1 and scales[0].size:
+        # One isclose over all joints: what allclose per joint gives, in one call.
+        stacked = np.stack(scales)
+        odd = ~np.isclose(stacked, stacked[:, :1]).all(axis=1)
+    else:
+        odd = np.array([not np.allclose(s, s[0]) for s in scales], dtype=bool)
+    return any(bool(odd[i]) for i in turned if 0 <= i < len(odd))
 
 
 def _report_approximations(scene: Scene, report: Report) -> None:
