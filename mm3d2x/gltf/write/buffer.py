@@ -105,7 +105,7 @@ class GltfBuilder:
         arr = np.ascontiguousarray(array)
         if arr.dtype.byteorder == ">":
             arr = arr.astype(arr.dtype.newbyteorder("<"))
-        width = 1 if arr.ndim == 1 else int(np.prod(arr.shape[1:]))
+        width = 1 if arr.ndim == 1 else math.prod(arr.shape[1:])
         flat = arr.reshape(arr.shape[0], width)
         gl_type = type_ or TYPE_OF_WIDTH[width]
         stride = None
@@ -246,5 +246,5 @@ def _append(items: list[dict[str, Any]], obj: dict[str, Any]) -> int:
 def _json_numbers(values: np.ndarray, dtype: np.dtype) -> list[float | int]:
     if dtype.kind == "f":
         # float32 → Python float is exact; JSON repr round-trips it.
-        return [float(v) for v in values]
-    return [int(v) for v in values]
+        return [float(v) for v in values.tolist()]
+    return [int(v) for v in values.tolist()]

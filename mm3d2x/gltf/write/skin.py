@@ -61,6 +61,35 @@ def trs_json(translation: np.ndarray, rotation: np.ndarray,
     return out
 
 
+def trs_json_rows(translations: np.ndarray, rotations: np.ndarray,
+                  scales: np.ndarray | None = None) -> list[dict[str, Any]]:
+    """:func:`trs_json` of each row of (N, 3) translations, (N, 4) rotations and
+    (N, 3) scales, in one pass over the arrays (the same values, row by row)."""
+    t = np.asarray(translations, np.float64).reshape(-1, 3).astype(np.float32)
+    q = unit_quats(np.asarray(rotations, np.float64).reshape(-1, 4))
+    moved = (t != 0).any(axis=1).tolist()
+    turned = (~((q[:, 0] == 0) & (q[:, 1] == 0) & (q[:, 2] == 0) & (q[:, 3] == 1))).tolist()
+    t_rows, q_rows = t.tolist(), q.tolist()
+    if scales is None:
+        scaled = [False] * len(t_rows)
+        s_rows: list[list[float]] = []
+    else:
+        s = np.asarray(scales, np.float64).reshape(-1, 3)
+        scaled = (s != 1.0).any(axis=1).tolist()
+        s_rows = s.astype(np.float32).tolist()
+    out: list[dict[str, Any]] = []
+    for i, t_row in enumerate(t_rows):
+        row: dict[str, Any] = {}
+        if moved[i]:
+            row["translation"] = t_row
+        if turned[i]:
+            row["rotation"] = q_rows[i]
+        if scaled[i]:
+            row["scale"] = s_rows[i]
+        out.append(row)
+    return out
+
+
 def needs_rest_root(scene: Scene, parents: np.ndarray, vertices: np.ndarray,
                     skin: SkinWeights | None = None) -> bool:
     """An extra root joint is needed for exported vertices without influence, or (glTF
@@ -119,11 +148,12 @@ def add_skeleton_nodes(nodes: list[dict[str, Any]], scene: Scene, names: list[st
     node_of[order] = base + np.arange(len(order))
     quats = anim.euler_to_quat(np.array([j.rotation for j in scene.joints], np.float64)
                                .reshape(-1, 3))
+    trs = trs_json_rows(np.array([j.translation for j in scene.joints], np.float64),
+                        quats, np.array([j.scale for j in scene.joints], np.float64))
     for j in order:
         joint = scene.joints[j]
         node = {"name": names[j]}
-        node.update(trs_json(np.asarray(joint.translation, np.float64), quats[j],
-                             joint.scale))
+        node.update(trs[j])
         node["extras"] = {ROLE: "joint", "name": joint.name, "index": int(j)}
         nodes.append(node)
     layout.joint_nodes = [int(n) for n in node_of]

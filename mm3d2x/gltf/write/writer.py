@@ -35,7 +35,7 @@ from .skin import (
     point_attachment,
     point_influence_extras,
     point_influenced,
-    trs_json,
+    trs_json_rows,
 )
 from .vertex_storage import vertex_storage
 
@@ -194,9 +194,10 @@ def _add_points(nodes: list[dict[str, Any]], scene: Scene, layout: NodeLayout,
         local[on_joint] = rigid_inverse(layout.rest_world[attach[on_joint]]) @ world[on_joint]
     t, q, _s = anim.decompose_matrix(local)
     roots = []
+    trs = trs_json_rows(t, q)
     for i, point in enumerate(scene.points):
         node: dict[str, Any] = {"name": names[i]}
-        node.update(trs_json(t[i], q[i]))
+        node.update(trs[i])
         node["extras"] = {ROLE: "point", "name": point.name, "index": i,
                           "influences": point_influence_extras(scene, i)}
         index = len(nodes)
