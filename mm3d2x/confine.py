@@ -49,7 +49,12 @@ def is_url(stored: str) -> bool:
 
 
 def _inside(path: Path, root: Path) -> bool:
-    return path == root or root in path.parents
+    """``path`` is ``root`` or lies under it (by components, as pathlib compares)."""
+    head = root.parts
+    if not head:  # '.': what ``root in path.parents`` says for it
+        return path == root or root in path.parents
+    parts = path.parts
+    return len(parts) >= len(head) and parts[:len(head)] == head
 
 
 @dataclass(frozen=True)
@@ -113,18 +118,23 @@ class Confinement:
         real = Path(os.path.realpath(path))
         if not self.allow_outside and self._root_of(real) is None:
             return self._outside(shown)
+        return self._file_refusal(real, shown)[1]
+
+    def _file_refusal(self, real: Path, shown: str) -> tuple[bool, RefusedError | None]:
+        """Whether the resolved path ``real`` exists, and why it may not be opened
+        (not a regular file, too large), or None when it may."""
         try:
             st = os.stat(real)
         except OSError:
-            return None  # missing: the caller reports it as not found
+            return False, None  # missing: the caller reports it as not found
         if not stat.S_ISREG(st.st_mode):
-            return RefusedError(f"{shown!r} is not a regular file; not opened",
-                                path=shown, reason="special")
+            return True, RefusedError(f"{shown!r} is not a regular file; not opened",
+                                      path=shown, reason="special")
         if st.st_size > self.max_file_size:
-            return RefusedError(
+            return True, RefusedError(
                 f"{shown!r} is {st.st_size} bytes, over the {self.max_file_size}-byte limit; "
                 "not opened (--max-file-size raises it)", path=shown, reason="size")
-        return None
+        return True, None
 
     def _outside(self, shown: str) -> RefusedError:
         if not self.roots:
@@ -163,17 +173,27 @@ class Confinement:
                 return None, self._outside(shown)
             root = Path(target.anchor)
         current = root
+        real: Path | None = None
         for part in target.relative_to(root).parts:
             found = case_insensitive_child(current, part)
             if found is None:
                 return None, None
             current = found
-            if not self.admits(current):  # a symlink leading out of the roots
-                return None, self._outside(shown)
-        problem = self.refusal(current, shown)
+            if not self.allow_outside:
+                real = Path(os.path.realpath(current))
+                if self._root_of(real) is None:  # a symlink leading out of the roots
+                    return None, self._outside(shown)
+        if real is None:
+            problem = self.refusal(current, shown)
+            if problem is not None:
+                return None, problem
+            return (current, None) if current.is_file() else (None, None)
+        # The last component resolved inside the roots just now: what remains of
+        # refusal() is the file test, on that same resolved path (one stat, not three).
+        exists, problem = self._file_refusal(real, shown)
         if problem is not None:
             return None, problem
-        return (current, None) if current.is_file() else (None, None)
+        return (current, None) if exists else (None, None)
 
     def read_bytes(self, path: str | os.PathLike[str], stored: str | None = None) -> bytes:
         """The bytes of ``path`` if this policy admits it; raises :class:`RefusedError`

@@ -64,10 +64,7 @@ def _report_approximations(scene: Scene, report: Report) -> None:
                         "vertex weights written normalised (MM3D normalises them when "
                         "skinning; the stored values are not kept)")
     if scene.groups:
-        counts = np.zeros(scene.triangle_count, np.int64)
-        for g in scene.groups:
-            t = g.triangles[(g.triangles >= 0) & (g.triangles < scene.triangle_count)]
-            np.add.at(counts, sorted_unique(t), 1)
+        counts = _group_counts(scene)
         if np.any(counts > 1):
             report.info("group-overlap-written-once",
                         f"{int((counts > 1).sum())} triangle(s) in several groups: written "
@@ -77,3 +74,19 @@ def _report_approximations(scene: Scene, report: Report) -> None:
                     "skeletal keys are written as per-frame samples (the sparse key lists "
                     "are not kept)")
 
+
+def _group_counts(scene: Scene) -> np.ndarray:
+    """How many groups list each triangle (each group counted once per triangle)."""
+    count = scene.triangle_count
+    lists = [np.asarray(g.triangles).ravel() for g in scene.groups]
+    if not all(t.dtype.kind in "iu" for t in lists):
+        counts = np.zeros(count, np.int64)
+        for t in lists:
+            np.add.at(counts, sorted_unique(t[(t >= 0) & (t < count)]), 1)
+        return counts
+    # Every group's distinct triangles at once, as distinct (group, triangle) pairs.
+    tris = np.concatenate(lists).astype(np.int64)
+    group = np.repeat(np.arange(len(lists), dtype=np.int64), [t.size for t in lists])
+    valid = (tris >= 0) & (tris < count)
+    pairs = sorted_unique(group[valid] * max(count, 1) + tris[valid])
+    return np.bincount(pairs % max(count, 1), minlength=count).astype(np.int64)
