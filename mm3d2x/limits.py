@@ -101,9 +101,11 @@ def applied(limits: Limits) -> Iterator[Limits]:
 def parent_depths(parents: np.ndarray) -> np.ndarray:
     """(N,) depth of every node below its root, in linear time; raises ValueError on a
     parent cycle (``parents`` holds -1 for roots and valid indices otherwise)."""
-    count = parents.shape[0]
-    depth = np.full(count, -1, dtype=np.int64)
-    on_path = np.zeros(count, dtype=bool)
+    # Python lists while walking (element access on numpy arrays costs several times more).
+    links = [int(p) for p in parents.tolist()]
+    count = len(links)
+    depth = [-1] * count
+    on_path = [False] * count
     for start in range(count):
         path: list[int] = []
         j = start
@@ -112,13 +114,13 @@ def parent_depths(parents: np.ndarray) -> np.ndarray:
                 raise ValueError(f"nodes {sorted(path[path.index(j):])} form a parent cycle")
             on_path[j] = True
             path.append(j)
-            j = int(parents[j])
-        base = -1 if j < 0 else int(depth[j])
+            j = links[j]
+        base = -1 if j < 0 else depth[j]
         for k in reversed(path):
             base += 1
             depth[k] = base
             on_path[k] = False
-    return depth
+    return np.array(depth, dtype=np.int64)
 
 
 def check_scene(scene: Scene, limits: Limits | None = None, *, file: str | None = None) -> None:

@@ -26,11 +26,13 @@ def joint_parents(scene: Scene, report: Report | None = None) -> np.ndarray:
     Invalid means < −1 or >= J. In a cycle, the joint with the lowest index becomes
     the root (one link removed per cycle, so the rest of the chain keeps its shape).
     """
-    parents = _stored_parents(scene)
-    count = parents.shape[0]
+    # Python lists while walking: indexing a numpy array one element at a time costs
+    # several times more than a list.
+    parents: list[int] = _stored_parents(scene).tolist()
+    count = len(parents)
     names = [j.name for j in scene.joints]
     for j in range(count):
-        p = int(parents[j])
+        p = parents[j]
         if p == -1:
             continue
         if p == j:
@@ -50,14 +52,14 @@ def joint_parents(scene: Scene, report: Report | None = None) -> np.ndarray:
                         f"joint {j} ({names[j]!r}) has a later joint ({p}) as parent; "
                         "evaluated topologically", section="joints")
     # Cycle detection: colour walk along parent links.
-    state = np.zeros(count, dtype=np.int8)  # 0 unvisited, 1 on current path, 2 done
+    state = [0] * count  # 0 unvisited, 1 on current path, 2 done
     for start in range(count):
         path: list[int] = []
         j = start
         while j != -1 and state[j] == 0:
             state[j] = 1
             path.append(j)
-            j = int(parents[j])
+            j = parents[j]
         if j != -1 and state[j] == 1:
             cycle = path[path.index(j):]
             root = min(cycle)
@@ -68,7 +70,7 @@ def joint_parents(scene: Scene, report: Report | None = None) -> np.ndarray:
                              f"({names[root]!r}) made a root", section="joints")
         for k in path:
             state[k] = 2
-    return parents
+    return np.array(parents, dtype=np.int64)
 
 
 def joint_depths(parents: np.ndarray) -> np.ndarray:
