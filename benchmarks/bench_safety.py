@@ -58,7 +58,17 @@ def _hostile_case(kind: str) -> tuple[str, float, int]:
         except mm3d2x.MM3DError as exc:
             outcome = f"error: {type(exc).__name__}"
         seconds = time.perf_counter() - started
-    return outcome, seconds, resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    return outcome, seconds, _peak_kib()
+
+
+def _peak_kib() -> int:
+    """This process's peak resident memory (KiB), from ``VmHWM``: unlike ``ru_maxrss``,
+    it starts afresh at exec instead of carrying the parent's peak over."""
+    with open("/proc/self/status") as f:
+        for line in f:
+            if line.startswith("VmHWM:"):
+                return int(line.split()[1])
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
 
 
 CASES = ["frames×joints 2000×30000 (.mm3d, 330 KB)", "16,000 chained joints (.mm3d)",
@@ -97,4 +107,7 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    # Run as the module the children import, so they can find ``_hostile_case``.
+    import bench_safety
+
+    bench_safety.main()

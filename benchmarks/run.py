@@ -1,14 +1,18 @@
-"""Runs every benchmark script in this folder and prints their figures (`make bench`)."""
+"""Runs every benchmark script in this folder and prints their figures (`make bench`).
+
+Each script runs in a process of its own: what one loads or leaves behind (OpenUSD's
+libraries, which keep the batch's workers from being forked; caches; a large heap the
+collector walks) must not change another's figures.
+"""
 
 from __future__ import annotations
 
-import importlib
+import subprocess
 import sys
 import time
 from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
-sys.path.insert(0, str(HERE))
 
 SCRIPTS = ["bench_mm3d", "bench_anim", "bench_gltf", "bench_usd", "bench_web", "bench_batch",
            "bench_safety",
@@ -18,17 +22,17 @@ SCRIPTS = ["bench_mm3d", "bench_anim", "bench_gltf", "bench_usd", "bench_web", "
 def main() -> int:
     failed = 0
     for name in SCRIPTS:
-        if not (HERE / f"{name}.py").is_file():
-            print(f"== {name}: missing")
+        script = HERE / f"{name}.py"
+        if not script.is_file():
+            print(f"== {name}: missing", flush=True)
             failed += 1
             continue
         t0 = time.perf_counter()
-        try:
-            importlib.import_module(name).main()
-        except Exception as exc:  # report and go on with the other benchmarks
-            print(f"== {name} failed: {type(exc).__name__}: {exc}")
+        code = subprocess.run([sys.executable, str(script)], cwd=HERE.parent).returncode
+        if code != 0:  # report and go on with the other benchmarks
+            print(f"== {name} failed (exit code {code})")
             failed += 1
-        print(f"   ({name} took {time.perf_counter() - t0:.1f} s)\n")
+        print(f"   ({name} took {time.perf_counter() - t0:.1f} s)\n", flush=True)
     return 1 if failed else 0
 
 
