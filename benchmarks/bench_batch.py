@@ -39,8 +39,9 @@ from bench_goals import SAMPLE_FILES, SAMPLES, Row, print_table
 COPIES = int(os.environ.get("MM3D2X_BENCH_BATCH_COPIES", "10"))
 PROCESS_COPIES = int(os.environ.get("MM3D2X_BENCH_BATCH_PROCESS_COPIES", "2"))
 EXE = Path(sys.executable).with_name("mm3d2x")
-#: Interleaved rounds of the library loop, -j 1 and -j 2 (the best of each is kept).
-ROUNDS = int(os.environ.get("MM3D2X_BENCH_BATCH_ROUNDS", "2"))
+#: Interleaved rounds of the library loop, -j 1 and -j 2 (the best of each is kept;
+#: with two, consecutive runs of the same code moved -j 1 between 0.67x and 0.86x).
+ROUNDS = int(os.environ.get("MM3D2X_BENCH_BATCH_ROUNDS", "4"))
 
 
 def corpus(root: Path, copies: int) -> list[Path]:
