@@ -84,3 +84,20 @@ def test_a_rest_rig_never_serves_another_or_changed_scene() -> None:
     influenced.vertex_influences = dataclasses.replace(
         influenced.vertex_influences, joints=influenced.vertex_influences.joints[::-1].copy())
     assert not influenced_rest.serves(influenced)
+
+
+def test_bakes_without_a_rest_rig_see_a_scene_edited_in_place() -> None:
+    scene = chain_rig(clips=1)
+    clip = scene.skeletal_clips[0]
+    near = anim.bake_skeletal(scene, clip)
+    assert same_bake(anim.bake_skeletal(scene, clip), near)  # reused: the same bake
+    far_alone = anim.bake_skeletal(dataclasses.replace(scene, positions=scene.positions * 3.0),
+                                   clip)
+    assert not same_bake(far_alone, near)
+    scene.positions *= 3.0  # the same array, new values
+    assert same_bake(anim.bake_skeletal(scene, clip), far_alone)
+    scene.joints[2].rotation[0] = 1.0  # a joint's rotation edited in place
+    turned = chain_rig(clips=1)
+    turned.positions = turned.positions * 3.0
+    turned.joints[2].rotation = scene.joints[2].rotation.copy()
+    assert same_bake(anim.bake_skeletal(scene, clip), anim.bake_skeletal(turned, clip))

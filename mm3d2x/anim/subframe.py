@@ -25,6 +25,7 @@ only what neither settles.
 from __future__ import annotations
 
 import math
+import weakref
 
 import numpy as np
 
@@ -460,7 +461,7 @@ class RestRig:
     positions and influences)."""
 
     def __init__(self, scene: Scene) -> None:
-        self.scene = scene
+        self._scene = weakref.ref(scene)  # kept by whoever bakes it, not by this
         self._sources = _rest_sources(scene)
         self._parents = [j.parent for j in scene.joints]
         local, self.scaled = _rest_local(scene)
@@ -483,11 +484,17 @@ class RestRig:
         self._corners: np.ndarray | None = None
         self._distances: list[tuple[np.ndarray, np.ndarray]] | None = None
 
+    @property
+    def scene(self) -> Scene:
+        scene = self._scene()
+        assert scene is not None, "the scene of a rest rig in use is alive"
+        return scene
+
     def serves(self, scene: Scene) -> bool:
         """Whether this describes ``scene``: the scene it was made for, still holding
         the same joints, points, positions and influences."""
         sources = _rest_sources(scene)
-        return (scene is self.scene and len(sources) == len(self._sources)
+        return (scene is self._scene() and len(sources) == len(self._sources)
                 and all(a is b for a, b in zip(sources, self._sources, strict=True))
                 and [j.parent for j in scene.joints] == self._parents)
 
@@ -556,6 +563,44 @@ def _rest_sources(scene: Scene) -> tuple[object, ...]:
             point.joints, *scene.joints, *scene.points, *(a for part in parts for a in part))
 
 
+def _rest_values(scene: Scene, copy: bool) -> tuple[np.ndarray, ...]:
+    """The values a :class:`RestRig` is derived from: joints' and points' rest
+    transforms and parents, positions and influence joints (copies with ``copy``)."""
+    one = (1.0, 1.0, 1.0)
+    joints = np.array([(j.rotation, j.translation, getattr(j, "scale", one))
+                       for j in scene.joints], dtype=np.float64)
+    points = np.array([(p.rotation, p.position, getattr(p, "scale", one))
+                       for p in scene.points], dtype=np.float64)
+    return (joints, points, np.array([j.parent for j in scene.joints], dtype=np.int64),
+            *(np.array(a, copy=copy) for a in (scene.positions, scene.vertex_influences.joints,
+                                               scene.point_influences.joints)))
+
+
+_last_rest: tuple[RestRig, tuple[np.ndarray, ...]] | None = None
+
+
+def reused_rest_rig(scene: Scene) -> RestRig:
+    """The :class:`RestRig` made for the last scene baked without one, when it is
+    ``scene`` still holding the same objects with the same values (bakes of one
+    scene's clips, one at a time, share it as a writer's do); else a new one, kept."""
+    global _last_rest
+    if _last_rest is not None:
+        rig, values = _last_rest
+        if rig.serves(scene) and all(np.array_equal(a, b) for a, b in zip(
+                values, _rest_values(scene, copy=False), strict=True)):
+            return rig
+    rig = RestRig(scene)
+    _last_rest = (rig, _rest_values(scene, copy=True))
+    weakref.finalize(scene, _forget_rest, rig)  # nothing kept once the scene is gone
+    return rig
+
+
+def _forget_rest(rig: RestRig) -> None:
+    global _last_rest
+    if _last_rest is not None and _last_rest[0] is rig:
+        _last_rest = None
+
+
 class _Rig:
     """One clip's view of the :class:`RestRig`: the error limit (tolerance × the rest
     diagonal) and the reach (largest local offset over the samples) summed from the
@@ -564,7 +609,7 @@ class _Rig:
     def __init__(self, scene: Scene, tolerance: float, translations: np.ndarray,
                  rest: RestRig | None = None) -> None:
         if rest is None or not rest.serves(scene):
-            rest = RestRig(scene)
+            rest = reused_rest_rig(scene)
         self.shared = rest
         self.scaled, self.parents, self.rest = rest.scaled, rest.parents, rest.rest
         diagonal = rest.diagonal
