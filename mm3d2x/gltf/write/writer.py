@@ -2,7 +2,10 @@
 
 from __future__ import annotations
 
+import errno
+import io
 import json
+import os
 import struct
 import urllib.parse
 from collections.abc import Iterator
@@ -62,16 +65,44 @@ class Document:
                           allow_nan=False, check_circular=False).encode("utf-8")
         text += b" " * ((-len(text)) % 4)
         total = 12 + 8 + len(text) + (8 + self.length if self.length else 0)
-        out.write(struct.pack("<III", 0x46546C67, 2, total))
-        out.write(struct.pack("<II", len(text), 0x4E4F534A) + text)
+        pieces = [struct.pack("<IIIII", 0x46546C67, 2, total, len(text), 0x4E4F534A), text]
         if self.length:
-            out.write(struct.pack("<II", self.length, 0x004E4942))
-            self.write_bin(out)
+            pieces.append(struct.pack("<II", self.length, 0x004E4942))
+            pieces += self.chunks
+        write_pieces(out, pieces)
 
     def write_bin(self, out: BinaryIO) -> None:
         """The binary buffer, piece by piece."""
-        for piece in self.chunks:
+        write_pieces(out, self.chunks)
+
+
+#: Pieces handed to one writev call (POSIX guarantees at least 16, Linux takes 1024).
+_IOV_BATCH = 512
+
+
+def write_pieces(out: BinaryIO, pieces: list[bytes]) -> None:
+    """Write ``pieces`` in order: gathered into few system calls when ``out`` is an
+    unbuffered file (a model's buffer is tens of separate pieces), else one by one."""
+    writev = getattr(os, "writev", None)
+    if writev is None or not isinstance(out, io.FileIO):
+        for piece in pieces:
             out.write(piece)
+        return
+    fd = out.fileno()
+    views = [memoryview(p) for p in pieces if len(p)]
+    while views:
+        batch = views[:_IOV_BATCH]
+        written = writev(fd, batch)
+        if written <= 0:
+            raise OSError(errno.EIO, "nothing written")
+        done = 0
+        # A short write: drop what went out, resume inside the piece it stopped in.
+        while done < len(batch) and written >= len(batch[done]):
+            written -= len(batch[done])
+            done += 1
+        del views[:done]
+        if written:
+            views[0] = views[0][written:]
 
 
 def build_document(scene: Scene, options: WriteOptions, report: Report, *, embed: bool,
@@ -268,14 +299,14 @@ def write_scene(scene: Scene, path: Path, *, options: WriteOptions, report: Repo
         with staged_output(path, replaces=outputs.side_file_names(path),
                            main_beside=embed) as stage:
             if embed:
-                with open(stage.file(path.name), "wb") as out:
+                with open(stage.file(path.name), "wb", buffering=0) as out:
                     doc.write_glb(out)
                 return
             text = json.dumps(doc.tree, indent=2, ensure_ascii=False, allow_nan=False,
                               check_circular=False)
             stage.write_bytes(path.name, (text + "\n").encode("utf-8"))
             if doc.length:
-                with open(stage.file(bin_name), "wb") as out:
+                with open(stage.file(bin_name), "wb", buffering=0) as out:
                     doc.write_bin(out)
             for name, data in doc.files.items():
                 stage.write_bytes(name, data)
