@@ -57,7 +57,8 @@ class GltfBuilder:
             k: [] for k in ("bufferViews", "accessors", "images", "samplers", "textures",
                             "materials", "meshes", "skins", "nodes", "animations")
         }
-        self._chunks: list[bytes] = []
+        # Pieces are bytes, or byte views of arrays handed over by add_accessor_runs.
+        self._chunks: list[bytes | memoryview] = []
         self._length = 0
 
     # -- raw data -------------------------------------------------------------------
@@ -78,7 +79,7 @@ class GltfBuilder:
         self._length += len(data)
         return _append(self.json["bufferViews"], view)
 
-    def chunks(self) -> list[bytes]:
+    def chunks(self) -> list[bytes | memoryview]:
         """The binary buffer as its pieces (padded to 4 bytes), to stream out
         without joining them in memory."""
         pad = (-self._length) % 4
@@ -156,7 +157,8 @@ class GltfBuilder:
         """Append one accessor per run of ``counts`` consecutive rows of ``rows`` (R, k),
         each over its own bufferView, laid out as one :meth:`add_accessor` call per
         run would lay them out (rows must be a multiple of 4 bytes, so no padding falls
-        between runs), from one write of the data and one bound reduction per side."""
+        between runs), from one write of the data and one bound reduction per side.
+        The buffer keeps a view of ``rows`` (no copy): the caller must not change them."""
         flat = np.ascontiguousarray(rows)
         if flat.dtype.byteorder == ">":
             flat = flat.astype(flat.dtype.newbyteorder("<"))
@@ -182,7 +184,7 @@ class GltfBuilder:
             self._chunks.append(b"\x00" * pad)
             self._length += pad
         offset = self._length
-        self._chunks.append(flat.tobytes())
+        self._chunks.append(flat.data.cast("B"))
         self._length += flat.nbytes
         views, accessors = self.json["bufferViews"], self.json["accessors"]
         component, gl_type = COMPONENT_OF_DTYPE[flat.dtype], TYPE_OF_WIDTH[width]

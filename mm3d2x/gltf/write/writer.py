@@ -8,7 +8,7 @@ import json
 import os
 import struct
 import urllib.parse
-from collections.abc import Iterator
+from collections.abc import Iterator, Sequence
 from itertools import chain
 from pathlib import Path
 from typing import Any, BinaryIO
@@ -51,7 +51,7 @@ MORPH_TARGET_COMFORT = 64
 class Document:
     """A finished document: JSON tree, binary buffer, image files (``.gltf`` only)."""
 
-    def __init__(self, tree: dict[str, Any], chunks: list[bytes], length: int,
+    def __init__(self, tree: dict[str, Any], chunks: Sequence[bytes | memoryview], length: int,
                  files: dict[str, bytes]) -> None:
         self.tree = tree
         self.chunks = chunks
@@ -65,10 +65,10 @@ class Document:
                           allow_nan=False, check_circular=False).encode("utf-8")
         text += b" " * ((-len(text)) % 4)
         total = 12 + 8 + len(text) + (8 + self.length if self.length else 0)
-        pieces = [struct.pack("<IIIII", 0x46546C67, 2, total, len(text), 0x4E4F534A), text]
+        pieces: list[bytes | memoryview] = [struct.pack("<IIIII", 0x46546C67, 2, total, len(text), 0x4E4F534A), text]
         if self.length:
             pieces.append(struct.pack("<II", self.length, 0x004E4942))
-            pieces += self.chunks
+            pieces.extend(self.chunks)
         write_pieces(out, pieces)
 
     def write_bin(self, out: BinaryIO) -> None:
@@ -80,7 +80,7 @@ class Document:
 _IOV_BATCH = 512
 
 
-def write_pieces(out: BinaryIO, pieces: list[bytes]) -> None:
+def write_pieces(out: BinaryIO, pieces: Sequence[bytes | memoryview]) -> None:
     """Write ``pieces`` in order: gathered into few system calls when ``out`` is an
     unbuffered file (a model's buffer is tens of separate pieces), else one by one."""
     writev = getattr(os, "writev", None)
