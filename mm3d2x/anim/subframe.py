@@ -483,6 +483,7 @@ class RestRig:
         self._levels: list[np.ndarray] | None = None
         self._corners: np.ndarray | None = None
         self._distances: list[tuple[np.ndarray, np.ndarray]] | None = None
+        self._farthest: tuple[np.ndarray, np.ndarray] | None = None
 
     @property
     def scene(self) -> Scene:
@@ -524,6 +525,18 @@ class RestRig:
                       - np.take(self.joint_positions, joint, axis=0))
             self._distances.append((joint, np.einsum("ic,ic->i", offset, offset)))
         return self._distances
+
+    def farthest_influences(self) -> tuple[np.ndarray, np.ndarray]:
+        """The joints some vertex or point is skinned to and, for each, the largest
+        :meth:`influence_distances` of its influences (one comparison per joint
+        decides what one per influence does)."""
+        if self._farthest is None:
+            farthest = np.full(self.parents.shape[0], -np.inf)
+            for joint, distance2 in self.influence_distances():
+                np.maximum.at(farthest, joint, distance2)
+            influenced = np.flatnonzero(farthest != -np.inf)  # NaN stays: it never settles
+            self._farthest = influenced, farthest[influenced]
+        return self._farthest
 
     @property
     def radii(self) -> np.ndarray:
@@ -639,8 +652,8 @@ class _Rig:
         if room.min(initial=0.0) < 0.0:
             return False
         reach2 = np.divide(room, turned, out=np.full_like(room, np.inf), where=turned > 0.0) ** 2
-        return all(bool(np.all(distance2 <= np.take(reach2, joint)))
-                   for joint, distance2 in self.shared.influence_distances())
+        influenced, farthest2 = self.shared.farthest_influences()
+        return bool(np.all(farthest2 <= reach2[influenced]))
 
     @property
     def levers(self) -> np.ndarray:
