@@ -104,9 +104,9 @@ def _convert_fn(src: Path, out: Path, suffix: str = ".glb") -> Callable[[], obje
     import mm3d2x
 
     def run() -> None:
-        dst = _fresh_name(out, src.stem, suffix)
-        mm3d2x.convert(src, dst)
-        dst.unlink()
+        # The output stays (removed with the work folder), as Assimp's do: deleting a
+        # file is not part of converting it.
+        mm3d2x.convert(src, _fresh_name(out, src.stem, suffix))
 
     return run
 
