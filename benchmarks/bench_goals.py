@@ -149,23 +149,29 @@ def subframe_cost(rows: list[Row]) -> None:
          large_scene(triangles=1664, joints=44, skeletal_clips=1, frames=300)),
     ]
     for label, scene in models:
-        dense = checked = best_dense = best_checked = 0.0
-        added = 0
-        for clip in scene.skeletal_clips:
-            # Bakes of a millisecond need many runs; on a shared machine their median
-            # can land on runs another process preempted, so the best runs (what the
-            # work itself costs) are shown beside the medians and judged.
-            t0 = time.perf_counter()
-            anim.bake_skeletal(scene, clip, subframe_tolerance=None)
-            runs = int(min(200, max(5, 0.25 / max(time.perf_counter() - t0, 1e-6))))
-            fns: list[Callable[[], object]] = [
-                lambda clip=clip, scene=scene: anim.bake_skeletal(scene, clip,
-                                                               subframe_tolerance=None),
-                lambda clip=clip, scene=scene: anim.bake_skeletal(scene, clip)]
-            (d, c), (bd, bc) = _interleaved_medians_and_best(fns, runs)
-            dense, checked, best_dense, best_checked = (
-                dense + d, checked + c, best_dense + bd, best_checked + bc)
-            added += anim.bake_skeletal(scene, clip).times.size - clip.frame_count - 1
+        clips = list(scene.skeletal_clips)
+
+        def dense_bakes(scene=scene, clips=clips) -> None:
+            for clip in clips:
+                anim.bake_skeletal(scene, clip, subframe_tolerance=None)
+
+        def checked_bakes(scene=scene, clips=clips) -> None:
+            # As a writer bakes: what the check derives from the rest pose is made once
+            # per scene and shared by its clips (and counted here).
+            rest = anim.RestRig(scene)
+            for clip in clips:
+                anim.bake_skeletal(scene, clip, rest=rest)
+
+        # Bakes of a millisecond need many runs; on a shared machine their median can
+        # land on runs another process preempted, so the best runs (what the work
+        # itself costs) are shown beside the medians and judged.
+        t0 = time.perf_counter()
+        dense_bakes()
+        runs = int(min(200, max(5, 0.25 / max(time.perf_counter() - t0, 1e-6))))
+        (dense, checked), (best_dense, best_checked) = _interleaved_medians_and_best(
+            [dense_bakes, checked_bakes], runs)
+        added = sum(anim.bake_skeletal(scene, clip).times.size - clip.frame_count - 1
+                    for clip in clips)
         share = (checked - dense) / dense
         best = (best_checked - best_dense) / best_dense
         rows.append(Row("check", f"{label}: sub-frame check vs the dense bake",
