@@ -82,6 +82,13 @@ def interleaved_medians(fns: Sequence[Callable[[], object]], repeat: int = REPEA
                         ) -> list[float]:
     """Median seconds of each function, the runs interleaved round-robin (after one
     untimed warm-up run of each)."""
+    return [statistics.median(t) for t in _interleaved_times(fns, repeat)]
+
+
+def _interleaved_times(fns: Sequence[Callable[[], object]], repeat: int
+                       ) -> list[list[float]]:
+    """Seconds of every run of each function, the runs interleaved round-robin (after
+    one untimed warm-up run of each)."""
     for fn in fns:
         fn()
     times: list[list[float]] = [[] for _ in fns]
@@ -90,7 +97,7 @@ def interleaved_medians(fns: Sequence[Callable[[], object]], repeat: int = REPEA
             t0 = time.perf_counter()
             fn()
             times[i].append(time.perf_counter() - t0)
-    return [statistics.median(t) for t in times]
+    return times
 
 
 def _run(cmd: list[str], cwd: Path | None = None) -> None:
@@ -184,14 +191,7 @@ def _interleaved_medians_and_best(fns: Sequence[Callable[[], object]], repeat: i
                                   ) -> tuple[list[float], list[float]]:
     """Median and best seconds of each function, runs interleaved round-robin (after
     one untimed warm-up run of each)."""
-    for fn in fns:
-        fn()
-    times: list[list[float]] = [[] for _ in fns]
-    for _ in range(repeat):
-        for i, fn in enumerate(fns):
-            t0 = time.perf_counter()
-            fn()
-            times[i].append(time.perf_counter() - t0)
+    times = _interleaved_times(fns, repeat)
     return [statistics.median(t) for t in times], [min(t) for t in times]
 
 

@@ -8,6 +8,8 @@ import sys
 import threading
 from types import TracebackType
 
+from ..isolation.forking import status_bytes
+
 _PAGE = os.sysconf("SC_PAGE_SIZE") if hasattr(os, "sysconf") else 4096
 
 
@@ -34,14 +36,7 @@ def reset_peak() -> bool:
 
 def peak_since_reset() -> int | None:
     """The kernel's high-water mark of the resident set (``VmHWM``), in bytes."""
-    try:
-        with open("/proc/self/status", "rb") as f:
-            for line in f:
-                if line.startswith(b"VmHWM:"):
-                    return int(line.split()[1]) * 1024
-    except (OSError, ValueError, IndexError):
-        pass
-    return None
+    return status_bytes("VmHWM")
 
 
 class PeakMemory:

@@ -71,16 +71,23 @@ def fork_is_safe() -> bool:
     return native <= 1 + _openblas_threads()
 
 
-def _data_bytes() -> int | None:
-    """This process's data (``VmData``: what ``RLIMIT_DATA`` counts), in bytes."""
+def status_bytes(field: str) -> int | None:
+    """A size this process's ``/proc/self/status`` gives (``VmData``: what
+    ``RLIMIT_DATA`` counts; ``VmHWM``: the resident high-water mark), in bytes; None
+    where it cannot be read (not Linux)."""
+    key = field.encode() + b":"
     try:
         with open("/proc/self/status", "rb") as f:
             for line in f:
-                if line.startswith(b"VmData:"):
+                if line.startswith(key):
                     return int(line.split()[1]) * 1024
     except (OSError, ValueError, IndexError):
         pass
     return None
+
+
+def _data_bytes() -> int | None:
+    return status_bytes("VmData")
 
 
 def _close_fds_except(keep: set[int]) -> None:

@@ -184,13 +184,7 @@ class ChildRunner:
         request = pickle.dumps((name, args, kwargs), protocol=pickle.HIGHEST_PROTOCOL)
         with self._lock:
             self.start()
-            try:
-                _write_frame(self._to_child, request)
-            except BrokenPipeError:
-                pass  # the child is gone: reading says how
-            except BaseException:
-                self._discard()
-                raise
+            self._send(request)
             kind, value = self._receive(name, limit, _deadline(limit))
         return self._outcome(name, kind, value)
 
