@@ -576,44 +576,6 @@ def _rest_sources(scene: Scene) -> tuple[object, ...]:
             point.joints, *scene.joints, *scene.points, *(a for part in parts for a in part))
 
 
-def _rest_values(scene: Scene, copy: bool) -> tuple[np.ndarray, ...]:
-    """The values a :class:`RestRig` is derived from: joints' and points' rest
-    transforms and parents, positions and influence joints (copies with ``copy``)."""
-    one = (1.0, 1.0, 1.0)
-    joints = np.array([(j.rotation, j.translation, getattr(j, "scale", one))
-                       for j in scene.joints], dtype=np.float64)
-    points = np.array([(p.rotation, p.position, getattr(p, "scale", one))
-                       for p in scene.points], dtype=np.float64)
-    return (joints, points, np.array([j.parent for j in scene.joints], dtype=np.int64),
-            *(np.array(a, copy=copy) for a in (scene.positions, scene.vertex_influences.joints,
-                                               scene.point_influences.joints)))
-
-
-_last_rest: tuple[RestRig, tuple[np.ndarray, ...]] | None = None
-
-
-def reused_rest_rig(scene: Scene) -> RestRig:
-    """The :class:`RestRig` made for the last scene baked without one, when it is
-    ``scene`` still holding the same objects with the same values (bakes of one
-    scene's clips, one at a time, share it as a writer's do); else a new one, kept."""
-    global _last_rest
-    if _last_rest is not None:
-        rig, values = _last_rest
-        if rig.serves(scene) and all(np.array_equal(a, b) for a, b in zip(
-                values, _rest_values(scene, copy=False), strict=True)):
-            return rig
-    rig = RestRig(scene)
-    _last_rest = (rig, _rest_values(scene, copy=True))
-    weakref.finalize(scene, _forget_rest, rig)  # nothing kept once the scene is gone
-    return rig
-
-
-def _forget_rest(rig: RestRig) -> None:
-    global _last_rest
-    if _last_rest is not None and _last_rest[0] is rig:
-        _last_rest = None
-
-
 class _Rig:
     """One clip's view of the :class:`RestRig`: the error limit (tolerance × the rest
     diagonal) and the reach (largest local offset over the samples) summed from the
@@ -622,7 +584,7 @@ class _Rig:
     def __init__(self, scene: Scene, tolerance: float, translations: np.ndarray,
                  rest: RestRig | None = None) -> None:
         if rest is None or not rest.serves(scene):
-            rest = reused_rest_rig(scene)
+            rest = RestRig(scene)
         self.shared = rest
         self.scaled, self.parents, self.rest = rest.scaled, rest.parents, rest.rest
         diagonal = rest.diagonal
